@@ -1,0 +1,132 @@
+"""Forward kinematics, Jacobians and manipulability of one arm, with Pinocchio.
+
+`RobotKinematics` follows Pinocchio's Model/Data split: the `pin.Model` is built once from
+the URDF the project writes (`takeapart.robots.urdf`), and the instance owns one `pin.Data`
+workspace (not thread-safe: give each thread its own instance via `copy()`).
+
+Poses are in the world frame: `T_world_base` places the arm in the cell. The Jacobian is the
+TCP's spatial Jacobian in world-aligned axes, rows (v, omega).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from takeapart.robots.tools import TOOL_LINK, Tool
+from takeapart.robots.ur_params import JOINT_NAMES, LINK_NAMES, URParameters
+from takeapart.robots.urdf import CAMERA_LINK, FLANGE_LINK, TCP_LINK, write_urdf
+
+
+@dataclass(frozen=True)
+class Manipulability:
+    """Yoshikawa's w = sqrt(det(J J^T)) and the condition number lambda_max / lambda_min of
+    J J^T (the paper's w_lambda, "Comparison Metrics")."""
+
+    yoshikawa: float
+    condition_number: float
+
+
+def manipulability_of(J: np.ndarray) -> Manipulability:
+    JJt = J @ J.T
+    eig = np.linalg.eigvalsh(JJt)
+    lam_min = max(float(eig[0]), 0.0)
+    lam_max = float(eig[-1])
+    w = float(np.sqrt(max(np.linalg.det(JJt), 0.0)))
+    cond = lam_max / lam_min if lam_min > 1e-300 else float("inf")
+    return Manipulability(yoshikawa=w, condition_number=cond)
+
+
+class RobotKinematics:
+    """FK, Jacobian and manipulability of one UR arm with its tool, placed in the world."""
+
+    def __init__(
+        self,
+        params: URParameters,
+        tool: Tool,
+        T_world_base: np.ndarray | None = None,
+        T_flange_camera: np.ndarray | None = None,
+    ):
+        self.params = params
+        self.tool = tool
+        self.T_world_base = np.eye(4) if T_world_base is None else np.array(T_world_base, float)
+        self.T_flange_camera = None if T_flange_camera is None else np.array(T_flange_camera)
+        self.model = pin.buildModelFromXML(
+            write_urdf(params, tool, T_flange_camera=self.T_flange_camera, collision=False)
+        )
+        self.data = self.model.createData()
+        self._frame = {
+            name: self.model.getFrameId(name)
+            for name in (*LINK_NAMES, FLANGE_LINK, TOOL_LINK, TCP_LINK)
+        }
+        if self.T_flange_camera is not None:
+            self._frame[CAMERA_LINK] = self.model.getFrameId(CAMERA_LINK)
+        # link i's frame = joint i's frame (Pinocchio puts the child link on the joint)
+        self._link_joint = [0] + [self.model.getJointId(n) for n in JOINT_NAMES]
+        self._R = self.T_world_base[:3, :3].copy()
+        self._p = self.T_world_base[:3, 3].copy()
+
+    def copy(self) -> RobotKinematics:
+        return RobotKinematics(self.params, self.tool, self.T_world_base, self.T_flange_camera)
+
+    @property
+    def lower(self) -> np.ndarray:
+        return self.params.lower
+
+    @property
+    def upper(self) -> np.ndarray:
+        return self.params.upper
+
+    def _to_world(self, M: pin.SE3) -> np.ndarray:
+        T = np.eye(4)
+        T[:3, :3] = self._R @ M.rotation
+        T[:3, 3] = self._R @ M.translation + self._p
+        return T
+
+    def frame_pose(self, q: np.ndarray, frame: str = TCP_LINK) -> np.ndarray:
+        """T_world_<frame> at configuration q."""
+        fid = self._frame[frame]
+        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        return self._to_world(self.data.oMf[fid])
+
+    def fk(self, q: np.ndarray) -> np.ndarray:
+        """T_world_tcp."""
+        return self.frame_pose(q, TCP_LINK)
+
+    def tcp_position(self, q: np.ndarray) -> np.ndarray:
+        return self.fk(q)[:3, 3]
+
+    def link_poses(self, q: np.ndarray) -> np.ndarray:
+        """World poses (8, 4, 4) of base_link, the six moving links and the tool link."""
+        pin.forwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        out = np.empty((8, 4, 4))
+        for i, j in enumerate(self._link_joint):
+            out[i] = self._to_world(self.data.oMi[j])
+        pin.updateFramePlacement(self.model, self.data, self._frame[TOOL_LINK])
+        out[7] = self._to_world(self.data.oMf[self._frame[TOOL_LINK]])
+        return out
+
+    def jacobian(self, q: np.ndarray, frame: str = TCP_LINK) -> np.ndarray:
+        """6x6 Jacobian of `frame`'s origin, world-aligned axes, rows (v, omega)."""
+        q = np.asarray(q, dtype=float)
+        fid = self._frame[frame]
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+        J = pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
+        out = np.empty((6, 6))
+        out[:3] = self._R @ J[:3]
+        out[3:] = self._R @ J[3:]
+        return out
+
+    def fk_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        J = self.jacobian(q)
+        return self._to_world(self.data.oMf[self._frame[TCP_LINK]]), J
+
+    def manipulability(self, q: np.ndarray) -> Manipulability:
+        return manipulability_of(self.jacobian(q))
+
+    def within_limits(self, q: np.ndarray, tol: float = 0.0) -> bool:
+        q = np.asarray(q, dtype=float)
+        return bool(np.all(q >= self.lower - tol) and np.all(q <= self.upper + tol))
