@@ -23,10 +23,16 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
+
+@app.callback()
+def _root() -> None:
+    """Multi-robot disassembly in a simulated dual-UR10e cell (see shared/DESIGN.md)."""
+
+
 # Sub-command modules, each with `register(app)`.
 COMMAND_MODULES = (
     "takeapart.commands.cell",
-    "takeapart.commands.bench",
+    # "takeapart.commands.bench",
 )
 
 

@@ -19,4 +19,5 @@ class ConfigError(UserError):
         self.source = source
         self.field = field
         self.problem = problem
-        super().__init__(f"{source}: field '{field}': {problem}")
+        where = field if field.startswith(("line ", "(")) else f"field '{field}'"
+        super().__init__(f"{source}: {where}: {problem}")

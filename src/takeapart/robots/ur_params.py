@@ -105,7 +105,7 @@ UR10E = URParameters(
     link_masses=(4.0, 7.369, 13.051, 3.989, 2.1, 1.98, 0.615),
     capsules=(
         Capsule("base_link", (0.0, 0.0, 0.045), (0.0, 0.0, 0.05), 0.09, "base"),
-        Capsule("shoulder_link", (0.0, 0.0, 0.09), (0.0, 0.0, _D1), 0.075, "shoulder_column"),
+        Capsule("shoulder_link", (0.0, 0.0, 0.11), (0.0, 0.0, _D1), 0.075, "shoulder_column"),
         Capsule("shoulder_link", (0.0, 0.06, _D1), (0.0, -0.10, _D1), 0.075, "shoulder_motor"),
         Capsule(
             "upper_arm_link",

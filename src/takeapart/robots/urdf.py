@@ -23,6 +23,9 @@ from takeapart.robots.ur_params import JOINT_NAMES, LINK_NAMES, Capsule, URParam
 FLANGE_LINK = "flange"
 TCP_LINK = "tcp"
 CAMERA_LINK = "camera_link"
+# links that stand on the robot's mount and cannot move relative to it (base, pan-only shoulder):
+# contact with the mount is by design, as in MoveIt's ACM for a robot on its table
+MOUNT_LINKS = ("base_link", "shoulder_link")
 
 
 def rotation_to_rpy(R: np.ndarray) -> tuple[float, float, float]:

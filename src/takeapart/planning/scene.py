@@ -1,0 +1,276 @@
+"""The planning scene (digital twin) of one robot, on coal (FCL's maintained successor).
+
+As in the paper (Fig. 3: "each URDF embeds a replica of the other robot"), robot R_j's scene
+holds its own links, a replica of every other robot driven by that robot's joint state, the
+static cell, the part it holds (attached to its TCP after a grasp) and the occupancy map. A
+query at a configuration q of the own arm gives the signed distances of the paper's
+"System Configuration" section:
+
+    d_env   own links and held part  vs  static cell and occupancy map
+    d_self  own links vs own links (pairs the allowed-collision matrix keeps), held part vs arm
+    d_robot own links and held part  vs  every replica (and what the replica holds)
+    d_total = min(d_env, d_self, d_robot)
+
+with the nearest point pair of the closest contact (for markers and the avoidance vector).
+Only the planner's own knowledge enters: joint states, the occupancy map built from the depth
+camera, the static cell from its CAD, and what perception reported. The simulated world never
+leaks in.
+
+Every capsule, box and the octree is a coal object; the query loops over the pairs in Python
+(about a microsecond each in coal). The fast approximation for inner loops, spheres against a
+distance field, lives in `takeapart.planning.sphere_scene` and is tested against this one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+
+from takeapart.robots.tools import TOOL_LINK
+from takeapart.robots.urdf import MOUNT_LINKS
+from takeapart.world.cell import Box, Cell, CellRobot
+
+_Z = np.array([0.0, 0.0, 1.0])
+
+
+def _rotation_z_to(d: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(d)
+    if n < 1e-12:
+        return np.eye(3)
+    z = d / n
+    v = np.cross(_Z, z)
+    c = float(np.dot(_Z, z))
+    if c < -1 + 1e-12:
+        return np.diag([1.0, -1.0, -1.0])
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + vx + vx @ vx / (1.0 + c)
+
+
+def capsule_transform(a: np.ndarray, b: np.ndarray) -> coal.Transform3s:
+    """coal's capsule is along z, centred: the transform that puts it on segment a-b."""
+    return coal.Transform3s(_rotation_z_to(b - a), 0.5 * (a + b))
+
+
+@dataclass(frozen=True)
+class NearestPair:
+    kind: str  # "env", "self", "robot"
+    a: str  # own body, e.g. "r1/wrist_3_link" or "r1/held:cable_1"
+    b: str  # the other body: "table", "octomap", "r2/forearm_link", ...
+    distance: float
+    point_a: np.ndarray
+    point_b: np.ndarray
+
+
+@dataclass(frozen=True)
+class SceneDistances:
+    d_env: float
+    d_self: float
+    d_robot: float
+    nearest: NearestPair | None  # the pair that gives d_total
+    nearest_env: NearestPair | None = None
+    nearest_robot: NearestPair | None = None
+
+    @property
+    def d_total(self) -> float:
+        return min(self.d_env, self.d_self, self.d_robot)
+
+
+@dataclass
+class _Body:
+    name: str
+    geom: coal.CollisionGeometry
+    link: int  # collision-link index within its arm, -1 for a held part
+    a_local: np.ndarray | None = None
+    b_local: np.ndarray | None = None
+    T_link_part: np.ndarray | None = None  # held part's pose in the tool frame
+    tf: coal.Transform3s | None = None
+
+
+class _ArmBodies:
+    """The coal capsules of one arm (and its held part), placed from a joint configuration."""
+
+    def __init__(self, robot: CellRobot):
+        self.robot = robot
+        g = robot.geometry
+        self.links = g.links
+        self.bodies = [
+            _Body(
+                f"{robot.name}/{g.links[g.link_index[k]]}",
+                coal.Capsule(float(g.radii[k]), float(np.linalg.norm(g.b_local[k] - g.a_local[k]))),
+                int(g.link_index[k]),
+                g.a_local[k],
+                g.b_local[k],
+            )
+            for k in range(len(g.capsules))
+        ]
+        self.held: _Body | None = None
+        self.held_id: str | None = None
+        self.q: np.ndarray | None = None
+
+    def attach(self, part_id: str, size: np.ndarray, T_tcp_part: np.ndarray) -> None:
+        T_flange_tcp = self.robot.tool.T_flange_tcp
+        size = np.asarray(size, dtype=float)
+        self.held = _Body(
+            f"{self.robot.name}/held:{part_id}",
+            coal.Box(*size.tolist()),
+            -1,
+            T_link_part=T_flange_tcp @ np.asarray(T_tcp_part, dtype=float),
+        )
+        self.held_id = part_id
+        if self.q is not None:
+            self.place(self.q)
+
+    def detach(self) -> None:
+        self.held = None
+        self.held_id = None
+
+    def place(self, q: np.ndarray) -> None:
+        self.q = np.asarray(q, dtype=float).copy()
+        poses = self.robot.kinematics.link_poses(self.q)
+        a, b, _ = self.robot.geometry.capsules_world(poses)
+        for k, body in enumerate(self.bodies):
+            body.tf = capsule_transform(a[k], b[k])
+        if self.held is not None:
+            T = poses[len(self.links) - 1] @ self.held.T_link_part
+            self.held.tf = coal.Transform3s(T[:3, :3], T[:3, 3])
+
+    def all_bodies(self) -> list[_Body]:
+        return self.bodies + ([self.held] if self.held is not None else [])
+
+
+class PlanningScene:
+    """Robot `robot`'s digital twin (see the module docstring)."""
+
+    def __init__(self, cell: Cell, robot: str, env_ignore_links: tuple[str, ...] = ("base_link",)):
+        self.cell = cell
+        self.own = _ArmBodies(cell.robot(robot))
+        self.name = robot
+        self.replicas = {r.name: _ArmBodies(r) for r in cell.robots if r.name != robot}
+        for name, rep in self.replicas.items():
+            rep.place(cell.robot(name).home)
+        self.own.place(self.own.robot.home)
+        self.static: dict[str, tuple[coal.CollisionGeometry, coal.Transform3s, Box]] = {}
+        for box in cell.static:
+            self.add_box(box)
+        self.octree: coal.OcTree | None = None
+        self.octree_resolution = 0.03
+        self.env_ignore_links = set(env_ignore_links)
+        g = self.own.robot.geometry
+        self._self_pairs = [(int(i), int(j)) for i, j in g.self_pairs]
+        self._held_self_links = [
+            k
+            for k, b in enumerate(self.own.bodies)
+            if g.links[b.link] not in (TOOL_LINK,) and g.links[b.link] not in ("wrist_3_link",)
+        ]
+        self._req = coal.DistanceRequest()
+        self._req.enable_signed_distance = True
+        self._res = coal.DistanceResult()
+
+    # -- scene updates ----------------------------------------------------------------------
+    def add_box(self, box: Box) -> None:
+        T = box.T_world_box
+        self.static[box.name] = (
+            coal.Box(*np.asarray(box.size, float).tolist()),
+            coal.Transform3s(T[:3, :3], T[:3, 3]),
+            box,
+        )
+
+    def remove_box(self, name: str) -> None:
+        self.static.pop(name, None)
+
+    def set_joint_state(self, robot: str, q: np.ndarray) -> None:
+        """Drive the replica of `robot` (or the own arm's stored state) with its joint state."""
+        if robot == self.name:
+            self.own.place(q)
+        else:
+            self.replicas[robot].place(q)
+
+    def replica_state(self, robot: str) -> np.ndarray:
+        q = self.replicas[robot].q
+        assert q is not None
+        return q.copy()
+
+    def attach(self, part_id: str, size: np.ndarray, T_tcp_part: np.ndarray) -> None:
+        self.own.attach(part_id, size, T_tcp_part)
+
+    def detach(self) -> None:
+        self.own.detach()
+
+    def set_replica_attachment(
+        self, robot: str, part_id: str | None, size=None, T_tcp_part=None
+    ) -> None:
+        rep = self.replicas[robot]
+        if part_id is None:
+            rep.detach()
+        else:
+            rep.attach(part_id, size, T_tcp_part)
+
+    def set_occupancy(self, occupied_centers: np.ndarray, resolution: float = 0.03) -> None:
+        """The occupancy map's occupied voxel centres (world), as a coal octree."""
+        pts = np.asarray(occupied_centers, dtype=float).reshape(-1, 3)
+        self.octree_resolution = resolution
+        self.octree = coal.makeOctree(pts, resolution) if len(pts) else None
+
+    # -- queries ----------------------------------------------------------------------------
+    def _dist(self, g1, t1, g2, t2) -> tuple[float, np.ndarray, np.ndarray]:
+        self._res.clear()
+        d = coal.distance(g1, t1, g2, t2, self._req, self._res)
+        return float(d), self._res.getNearestPoint1().copy(), self._res.getNearestPoint2().copy()
+
+    def distances(self, q: np.ndarray | None = None, max_env: float = np.inf) -> SceneDistances:
+        """Signed distances at own configuration q (default: the stored one)."""
+        if q is not None:
+            self.own.place(q)
+        own = self.own.all_bodies()
+        links = self.own.robot.geometry.links
+        inf = float("inf")
+        best_env: NearestPair | None = None
+        d_env = inf
+        for body in own:
+            link = links[body.link] if body.link >= 0 else None
+            if link in self.env_ignore_links:
+                continue
+            for name, (geom, tf, box) in self.static.items():
+                if link in MOUNT_LINKS and self.name in box.mount_for:
+                    continue
+                d, pa, pb = self._dist(body.geom, body.tf, geom, tf)
+                if d < d_env:
+                    d_env, best_env = d, NearestPair("env", body.name, name, d, pa, pb)
+            if self.octree is not None:
+                d, pa, pb = self._dist(body.geom, body.tf, self.octree, coal.Transform3s())
+                if d < d_env:
+                    d_env, best_env = d, NearestPair("env", body.name, "octomap", d, pa, pb)
+        d_self, best_self = inf, None
+        bodies = self.own.bodies
+        for i, j in self._self_pairs:
+            d, pa, pb = self._dist(bodies[i].geom, bodies[i].tf, bodies[j].geom, bodies[j].tf)
+            if d < d_self:
+                d_self, best_self = (
+                    d,
+                    NearestPair("self", bodies[i].name, bodies[j].name, d, pa, pb),
+                )
+        held = self.own.held
+        if held is not None:
+            for k in self._held_self_links:
+                d, pa, pb = self._dist(held.geom, held.tf, bodies[k].geom, bodies[k].tf)
+                if d < d_self:
+                    d_self, best_self = d, NearestPair("self", held.name, bodies[k].name, d, pa, pb)
+        d_robot, best_robot = inf, None
+        for rep in self.replicas.values():
+            for body in own:
+                for other in rep.all_bodies():
+                    d, pa, pb = self._dist(body.geom, body.tf, other.geom, other.tf)
+                    if d < d_robot:
+                        d_robot = d
+                        best_robot = NearestPair("robot", body.name, other.name, d, pa, pb)
+        candidates = [p for p in (best_env, best_self, best_robot) if p is not None]
+        nearest = min(candidates, key=lambda p: p.distance) if candidates else None
+        return SceneDistances(d_env, d_self, d_robot, nearest, best_env, best_robot)
+
+    def in_collision(self, q: np.ndarray | None = None) -> bool:
+        return self.distances(q).d_total <= 0.0
+
+    def is_valid(self, q: np.ndarray, d_min: float = 0.0) -> bool:
+        return self.distances(q).d_total >= d_min
