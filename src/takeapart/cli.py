@@ -32,7 +32,9 @@ def _root() -> None:
 # Sub-command modules, each with `register(app)`.
 COMMAND_MODULES = (
     "takeapart.commands.cell",
-    # "takeapart.commands.bench",
+    "takeapart.commands.tasks",
+    "takeapart.commands.learn",
+    "takeapart.commands.bench",
 )
 
 

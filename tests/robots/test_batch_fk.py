@@ -14,4 +14,5 @@ def test_batch_fk_matches_pinocchio(rng):
     batch = BatchFK(UR10E, T).link_poses(Q)
     assert batch.shape == (50, 8, 4, 4)
     for i, q in enumerate(Q):
-        np.testing.assert_allclose(batch[i], kin.link_poses(q), atol=1e-12)
+        np.testing.assert_allclose(batch[i], kin.link_poses_pinocchio(q), atol=1e-12)
+        np.testing.assert_allclose(kin.link_poses(q), kin.link_poses_pinocchio(q), atol=1e-12)

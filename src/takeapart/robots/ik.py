@@ -14,6 +14,7 @@ import itertools
 import numpy as np
 import ur_analytic_ik
 
+from takeapart.robots.batch_fk import BatchFK
 from takeapart.robots.kinematics import RobotKinematics
 
 _TWO_PI = 2.0 * np.pi
@@ -31,33 +32,40 @@ class AnalyticIK:
             raise ValueError(f"ur-analytic-ik has no model '{kin.params.model}'") from None
         self._T_base_world = np.linalg.inv(kin.T_world_base)
         self._T_tcp_flange = np.linalg.inv(kin.tool.T_flange_tcp)
+        self._fk = BatchFK(kin.params, kin.T_world_base)
 
     def flange_target(self, T_world_tcp: np.ndarray) -> np.ndarray:
         """T_base_flange for a TCP target in the world."""
         return self._T_base_world @ np.asarray(T_world_tcp, dtype=float) @ self._T_tcp_flange
 
-    def solve_wrapped(self, T_world_tcp: np.ndarray) -> list[np.ndarray]:
-        """The distinct analytic solutions in (-pi, pi], each verified by FK."""
+    def solve_wrapped(self, T_world_tcp: np.ndarray) -> np.ndarray:
+        """The distinct analytic solutions in [-pi, pi), each verified by FK, shape (n, 6)."""
+        T_world_tcp = np.asarray(T_world_tcp, dtype=float)
         T = np.ascontiguousarray(self.flange_target(T_world_tcp))
-        sols = []
-        for q in self._solver.inverse_kinematics(T):
-            q = np.asarray(q, dtype=float)
-            if not np.all(np.isfinite(q)):
-                continue
-            q = (q + np.pi) % _TWO_PI - np.pi
-            if any(np.allclose(q, s, atol=1e-9) for s in sols):
-                continue
-            if self._error(q, T_world_tcp) <= self.tolerance:
-                sols.append(q)
-        return sols
+        raw = self._solver.inverse_kinematics(T)
+        if not raw:
+            return np.zeros((0, 6))
+        Q = np.asarray(raw, dtype=float).reshape(-1, 6)
+        Q = Q[np.all(np.isfinite(Q), axis=1)]
+        Q = (Q + np.pi) % _TWO_PI - np.pi
+        if len(Q) == 0:
+            return Q
+        # verify all branches at once with the batched FK (flange = link 7)
+        F = self._fk.link_poses(Q)[:, 7] @ self.kin.tool.T_flange_tcp
+        err = np.maximum(
+            np.abs(F[:, :3, 3] - T_world_tcp[:3, 3]).max(axis=1),
+            np.abs(F[:, :3, :3] - T_world_tcp[:3, :3]).max(axis=(1, 2)),
+        )
+        Q = Q[err <= self.tolerance]
+        # drop duplicates (the solver repeats branches at singular wrists)
+        keep: list[int] = []
+        for i in range(len(Q)):
+            if not any(np.abs(Q[i] - Q[j]).max() < 1e-9 for j in keep):
+                keep.append(i)
+        return Q[keep]
 
-    def _error(self, q: np.ndarray, T_world_tcp: np.ndarray) -> float:
-        T = self.kin.fk(q)
-        dp = np.linalg.norm(T[:3, 3] - T_world_tcp[:3, 3])
-        dR = np.linalg.norm(T[:3, :3] - T_world_tcp[:3, :3])
-        return float(max(dp, dR))
-
-    def _shifts(self, qi: float, lo: float, hi: float) -> list[float]:
+    @staticmethod
+    def _shifts(qi: float, lo: float, hi: float) -> list[float]:
         return [v for v in (qi - _TWO_PI, qi, qi + _TWO_PI) if lo - 1e-12 <= v <= hi + 1e-12]
 
     def solve_all(self, T_world_tcp: np.ndarray) -> np.ndarray:
@@ -69,36 +77,38 @@ class AnalyticIK:
             out.extend(itertools.product(*options))
         return np.asarray(out, dtype=float).reshape(-1, 6)
 
+    def nearest_equivalents(
+        self, Q: np.ndarray, q_ref: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """For each row of Q, the 2 pi shift nearest q_ref joint by joint (exact, since the
+        distance is separable), and whether it lies within the limits."""
+        Q = np.atleast_2d(Q)
+        shifts = np.array([-_TWO_PI, 0.0, _TWO_PI])
+        cand = Q[:, :, None] + shifts  # (n, 6, 3)
+        lo, hi = self.kin.lower[None, :, None], self.kin.upper[None, :, None]
+        ok = (cand >= lo - 1e-12) & (cand <= hi + 1e-12)
+        dist = np.where(ok, np.abs(cand - q_ref[None, :, None]), np.inf)
+        k = dist.argmin(axis=2)
+        best = np.take_along_axis(cand, k[..., None], axis=2)[..., 0]
+        valid = np.isfinite(np.take_along_axis(dist, k[..., None], axis=2)[..., 0]).all(axis=1)
+        return best, valid
+
     def nearest_equivalent(self, q: np.ndarray, q_ref: np.ndarray) -> np.ndarray | None:
         """The 2 pi shift of q nearest q_ref, joint by joint, within limits (None if none)."""
-        lo, hi = self.kin.lower, self.kin.upper
-        out = np.empty(6)
-        for i in range(6):
-            opts = self._shifts(q[i], lo[i], hi[i])
-            if not opts:
-                return None
-            out[i] = min(opts, key=lambda v, i=i: abs(v - q_ref[i]))
-        return out
+        best, valid = self.nearest_equivalents(np.asarray(q, float)[None], np.asarray(q_ref, float))
+        return best[0] if valid[0] else None
+
+    def solve_sorted(self, T_world_tcp: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
+        """One solution per analytic branch (its shift nearest q_ref), nearest first, (n, 6)."""
+        q_ref = np.asarray(q_ref, dtype=float)
+        Q = self.solve_wrapped(T_world_tcp)
+        if len(Q) == 0:
+            return Q
+        best, valid = self.nearest_equivalents(Q, q_ref)
+        best = best[valid]
+        return best[np.argsort(np.linalg.norm(best - q_ref, axis=1), kind="stable")]
 
     def solve_nearest(self, T_world_tcp: np.ndarray, q_ref: np.ndarray) -> np.ndarray | None:
         """The solution within limits nearest q_ref (Euclidean in joint space), or None."""
-        q_ref = np.asarray(q_ref, dtype=float)
-        best, best_d = None, np.inf
-        for q in self.solve_wrapped(T_world_tcp):
-            cand = self.nearest_equivalent(q, q_ref)
-            if cand is None:
-                continue
-            d = float(np.linalg.norm(cand - q_ref))
-            if d < best_d:
-                best, best_d = cand, d
-        return best
-
-    def solve_sorted(self, T_world_tcp: np.ndarray, q_ref: np.ndarray) -> list[np.ndarray]:
-        """One solution per analytic branch (its shift nearest q_ref), nearest first."""
-        q_ref = np.asarray(q_ref, dtype=float)
-        cands = []
-        for q in self.solve_wrapped(T_world_tcp):
-            cand = self.nearest_equivalent(q, q_ref)
-            if cand is not None:
-                cands.append(cand)
-        return sorted(cands, key=lambda c: float(np.linalg.norm(c - q_ref)))
+        sols = self.solve_sorted(T_world_tcp, q_ref)
+        return sols[0] if len(sols) else None

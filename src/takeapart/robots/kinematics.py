@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from takeapart.robots.batch_fk import BatchFK
 from takeapart.robots.tools import TOOL_LINK, Tool
 from takeapart.robots.ur_params import JOINT_NAMES, LINK_NAMES, URParameters
 from takeapart.robots.urdf import CAMERA_LINK, FLANGE_LINK, TCP_LINK, write_urdf
@@ -66,7 +67,8 @@ class RobotKinematics:
         # link i's frame = joint i's frame (Pinocchio puts the child link on the joint)
         self._link_joint = [0] + [self.model.getJointId(n) for n in JOINT_NAMES]
         self._R = self.T_world_base[:3, :3].copy()
-        self._p = self.T_world_base[:3, 3].copy()
+        self._base_identity = bool(np.allclose(self.T_world_base, np.eye(4), atol=0.0))
+        self._batch = BatchFK(params, self.T_world_base)
 
     def copy(self) -> RobotKinematics:
         return RobotKinematics(self.params, self.tool, self.T_world_base, self.T_flange_camera)
@@ -80,16 +82,16 @@ class RobotKinematics:
         return self.params.upper
 
     def _to_world(self, M: pin.SE3) -> np.ndarray:
-        T = np.eye(4)
-        T[:3, :3] = self._R @ M.rotation
-        T[:3, 3] = self._R @ M.translation + self._p
-        return T
+        T = M.homogeneous
+        if self._base_identity:
+            return T
+        return self.T_world_base @ T
 
     def frame_pose(self, q: np.ndarray, frame: str = TCP_LINK) -> np.ndarray:
         """T_world_<frame> at configuration q."""
         fid = self._frame[frame]
-        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
-        return self._to_world(self.data.oMf[fid])
+        pin.forwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        return self._to_world(pin.updateFramePlacement(self.model, self.data, fid))
 
     def fk(self, q: np.ndarray) -> np.ndarray:
         """T_world_tcp."""
@@ -99,30 +101,37 @@ class RobotKinematics:
         return self.fk(q)[:3, 3]
 
     def link_poses(self, q: np.ndarray) -> np.ndarray:
-        """World poses (8, 4, 4) of base_link, the six moving links and the tool link."""
+        """World poses (8, 4, 4) of base_link, the six moving links and the tool link (the
+        batched numpy FK, tested against Pinocchio's)."""
+        return self._batch.link_poses(np.asarray(q, dtype=float)[None])[0]
+
+    def link_poses_pinocchio(self, q: np.ndarray) -> np.ndarray:
+        """The same poses from Pinocchio (the reference for `link_poses`)."""
         pin.forwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
         out = np.empty((8, 4, 4))
         for i, j in enumerate(self._link_joint):
             out[i] = self._to_world(self.data.oMi[j])
-        pin.updateFramePlacement(self.model, self.data, self._frame[TOOL_LINK])
-        out[7] = self._to_world(self.data.oMf[self._frame[TOOL_LINK]])
+        out[7] = self._to_world(
+            pin.updateFramePlacement(self.model, self.data, self._frame[TOOL_LINK])
+        )
         return out
 
     def jacobian(self, q: np.ndarray, frame: str = TCP_LINK) -> np.ndarray:
         """6x6 Jacobian of `frame`'s origin, world-aligned axes, rows (v, omega)."""
-        q = np.asarray(q, dtype=float)
-        fid = self._frame[frame]
-        pin.computeJointJacobians(self.model, self.data, q)
-        pin.updateFramePlacements(self.model, self.data)
-        J = pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
-        out = np.empty((6, 6))
-        out[:3] = self._R @ J[:3]
-        out[3:] = self._R @ J[3:]
-        return out
+        return self.fk_and_jacobian(q, frame)[1]
 
-    def fk_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        J = self.jacobian(q)
-        return self._to_world(self.data.oMf[self._frame[TCP_LINK]]), J
+    def fk_and_jacobian(
+        self, q: np.ndarray, frame: str = TCP_LINK
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(T_world_<frame>, its 6x6 world-aligned Jacobian) from one Pinocchio pass."""
+        fid = self._frame[frame]
+        J = pin.computeFrameJacobian(
+            self.model, self.data, np.asarray(q, dtype=float), fid, pin.LOCAL_WORLD_ALIGNED
+        )
+        T = self._to_world(self.data.oMf[fid])
+        if not self._base_identity:
+            J = np.vstack([self._R @ J[:3], self._R @ J[3:]])
+        return T, J
 
     def manipulability(self, q: np.ndarray) -> Manipulability:
         return manipulability_of(self.jacobian(q))
