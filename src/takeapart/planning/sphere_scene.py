@@ -25,7 +25,7 @@ from typing import Protocol
 
 import numpy as np
 
-from takeapart.planning.segments import norm3, point_segment_distance, segment_segment_distance
+from takeapart.planning import kernels
 from takeapart.robots.batch_fk import BatchFK
 from takeapart.robots.urdf import MOUNT_LINKS
 from takeapart.world.cell import Box, Cell, CellRobot
@@ -63,22 +63,38 @@ class _Arm:
     state: dict | None = None  # world geometry at q (replicas)
 
     def geometry(self, Q: np.ndarray) -> dict:
-        """World capsules (a, b: (N, C, 3)), arm spheres (N, S, 3) and held spheres."""
-        poses = self.fk.link_poses(Q)
+        """World capsules (a, b: (N, C, 3)), arm spheres (N, S, 3) and held spheres (N, H, 3),
+        from one compiled pass over Q (`kernels.arm_geometry`)."""
         g = self.robot.geometry
-        R = poses[:, g.link_index][..., :3, :3]
-        p = poses[:, g.link_index][..., :3, 3]
-        a = (R @ g.a_local[:, :, None])[..., 0] + p
-        b = (R @ g.b_local[:, :, None])[..., 0] + p
-        si = g.spheres.link_index
-        Rs = poses[:, si][..., :3, :3]
-        ps = poses[:, si][..., :3, 3]
-        s = (Rs @ g.spheres.centers_local[:, :, None])[..., 0] + ps
-        out = {"a": a, "b": b, "r": g.radii, "s": s, "sr": g.spheres.radii}
-        if self.held_local is not None:
-            Rt, pt = poses[:, 7, :3, :3], poses[:, 7, :3, 3]
-            out["h"] = np.einsum("nij,sj->nsi", Rt, self.held_local) + pt[:, None, :]
-            out["hr"] = self.held_radii
+        p = self.robot.params
+        n = Q.shape[0]
+        held = self.held_local if self.held_local is not None else np.zeros((0, 3))
+        out = {
+            "a": np.empty((n, len(g.radii), 3)),
+            "b": np.empty((n, len(g.radii), 3)),
+            "r": g.radii,
+            "s": np.empty((n, len(g.spheres.radii), 3)),
+            "sr": g.spheres.radii,
+            "h": np.empty((n, len(held), 3)),
+            "hr": self.held_radii if self.held_radii is not None else np.zeros(0),
+        }
+        kernels.arm_geometry(
+            np.ascontiguousarray(Q, dtype=np.float64),
+            self.fk.T_world_base,
+            np.asarray(p.d, float),
+            np.asarray(p.a, float),
+            np.asarray(p.alpha, float),
+            g.link_index,
+            g.a_local,
+            g.b_local,
+            g.spheres.link_index,
+            g.spheres.centers_local,
+            np.ascontiguousarray(held),
+            out["a"],
+            out["b"],
+            out["s"],
+            out["h"],
+        )
         return out
 
 
@@ -91,24 +107,6 @@ class BatchDistances:
     @property
     def d_total(self) -> np.ndarray:
         return np.minimum(np.minimum(self.d_env, self.d_self), self.d_robot)
-
-
-def _capsules_vs_capsules(x: dict, y: dict) -> np.ndarray:
-    """Min over all capsule pairs of two arms: (N,) (y may have batch size 1)."""
-    d = segment_segment_distance(
-        x["a"][:, :, None], x["b"][:, :, None], y["a"][:, None], y["b"][:, None]
-    )
-    return (d - x["r"][None, :, None] - y["r"][None, None, :]).min(axis=(1, 2))
-
-
-def _spheres_vs_capsules(s: np.ndarray, sr: np.ndarray, y: dict) -> np.ndarray:
-    d = point_segment_distance(s[:, :, None], y["a"][:, None], y["b"][:, None])
-    return (d - sr[None, :, None] - y["r"][None, None, :]).min(axis=(1, 2))
-
-
-def _spheres_vs_spheres(s1, r1, s2, r2) -> np.ndarray:
-    d = norm3(s1[:, :, None] - s2[:, None])
-    return (d - r1[None, :, None] - r2[None, None, :]).min(axis=(1, 2))
 
 
 class SphereScene:
@@ -138,7 +136,7 @@ class SphereScene:
         self._self_j = g.self_pairs[:, 1]
         hang = [links.index("wrist_3_link"), links.index("tool_link")]
         self._held_vs_caps = np.flatnonzero(~np.isin(g.link_index, hang))
-        self._static_cache: tuple | None = None
+        self._box_cache: tuple | None = None
 
     # -- updates ----------------------------------------------------------------------------
     def set_joint_state(self, robot: str, q: np.ndarray) -> None:
@@ -170,81 +168,101 @@ class SphereScene:
 
     def add_box(self, box: Box) -> None:
         self.boxes[box.name] = box
-        self._static_cache = None
+        self._box_cache = None
 
     def remove_box(self, name: str) -> None:
         self.boxes.pop(name, None)
-        self._static_cache = None
+        self._box_cache = None
 
     def set_field(self, field: DistanceFieldLike | None) -> None:
         """The occupancy map's distance field (must never over-estimate)."""
         self.field = field
 
     # -- queries ----------------------------------------------------------------------------
-    def _static_arrays(self):
-        if self._static_cache is None:
-            boxes = list(self.boxes.values())
-            # all box rotations side by side: one GEMM maps points into every box frame
-            R = np.concatenate([b.T_world_box[:3, :3] for b in boxes], axis=1).reshape(3, -1)
-            c = np.concatenate([b.T_world_box[:3, 3] @ b.T_world_box[:3, :3] for b in boxes])
-            h = np.concatenate([0.5 * np.asarray(b.size, float) for b in boxes])
-            mounts = np.array([self.name in b.mount_for for b in boxes], dtype=bool)
-            self._static_cache = (R, c, h, len(boxes), mounts)
-        return self._static_cache
-
-    def env_distance(
-        self, centers: np.ndarray, radii: np.ndarray, skip_mounts: np.ndarray | None = None
-    ) -> np.ndarray:
-        """Per sphere (..., S): distance to the static boxes and the field, minus radius.
-        Spheres flagged in `skip_mounts` (S,) ignore the robot's own mount."""
-        R, c, h, nb, mounts = self._static_arrays()
-        shape = centers.shape[:-1]
-        pts = centers.reshape(-1, 3)
-        d = np.full(len(pts), np.inf)
-        if nb:
-            q = (np.abs(pts @ R - c) - h).reshape(-1, nb, 3)
-            qx, qy, qz = q[..., 0], q[..., 1], q[..., 2]
-            out = norm3(np.maximum(q, 0.0))
-            inside = np.minimum(np.maximum(np.maximum(qx, qy), qz), 0.0)
-            box_d = (out + inside).reshape(*shape, nb)
-            if skip_mounts is not None and mounts.any():
-                box_d = np.where(skip_mounts[:, None] & mounts[None, :], np.inf, box_d)
-            d = box_d.min(axis=-1).reshape(-1)
-        if self.field is not None:
-            d = np.minimum(d, self.field.distance(pts))
-        return d.reshape(shape) - radii
-
     def distances_batch(self, Q: np.ndarray) -> BatchDistances:
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        n = len(Q)
         x = self.own.geometry(Q)
+        d_env = np.full(n, np.inf)
+        d_self = np.full(n, np.inf)
+        d_robot = np.full(n, np.inf)
         es = self._env_spheres
-        d_env = self.env_distance(x["s"][:, es], x["sr"][es], self._mount_spheres).min(axis=1)
-        i, j = self._self_i, self._self_j
-        d_self = (
-            segment_segment_distance(x["a"][:, i], x["b"][:, i], x["a"][:, j], x["b"][:, j])
-            - x["r"][i]
-            - x["r"][j]
-        ).min(axis=1, initial=np.inf)
-        if "h" in x:
-            d_env = np.minimum(d_env, self.env_distance(x["h"], x["hr"]).min(axis=1))
-            k = self._held_vs_caps
-            sub = {"a": x["a"][:, k], "b": x["b"][:, k], "r": x["r"][k]}
-            d_self = np.minimum(d_self, _spheres_vs_capsules(x["h"], x["hr"], sub))
-        d_robot = np.full(len(Q), np.inf)
+        self._env_min(np.ascontiguousarray(x["s"][:, es]), x["sr"][es], self._mount_spheres, d_env)
+        kernels.capsule_pairs_min(x["a"], x["b"], x["r"], self._self_i, self._self_j, d_self)
+        has_held = x["h"].shape[1] > 0
+        if has_held:
+            self._env_min(x["h"], x["hr"], np.zeros(x["h"].shape[1], np.bool_), d_env)
+            kernels.spheres_capsules_min(
+                x["h"], x["hr"], x["a"], x["b"], x["r"], self._held_vs_caps, d_self
+            )
         for arm in self.replicas.values():
             y = arm.state
             if y is None:
                 continue
-            d_robot = np.minimum(d_robot, _capsules_vs_capsules(x, y))
-            if "h" in y:
-                d_robot = np.minimum(d_robot, _spheres_vs_capsules(y["h"], y["hr"], x))
-            if "h" in x:
-                d_robot = np.minimum(d_robot, _spheres_vs_capsules(x["h"], x["hr"], y))
-                if "h" in y:
-                    d_robot = np.minimum(
-                        d_robot, _spheres_vs_spheres(x["h"], x["hr"], y["h"], y["hr"])
-                    )
+            kernels.capsules_min(x["a"], x["b"], x["r"], y["a"], y["b"], y["r"], d_robot)
+            all_caps = np.arange(len(x["r"]))
+            if y["h"].shape[1] > 0:
+                kernels.spheres_capsules_min(
+                    y["h"], y["hr"], x["a"], x["b"], x["r"], all_caps, d_robot
+                )
+            if has_held:
+                kernels.spheres_capsules_min(
+                    x["h"], x["hr"], y["a"], y["b"], y["r"], np.arange(len(y["r"])), d_robot
+                )
+                if y["h"].shape[1] > 0:
+                    kernels.spheres_spheres_min(x["h"], x["hr"], y["h"], y["hr"], d_robot)
         return BatchDistances(d_env, d_self, d_robot)
+
+    def _env_min(self, S: np.ndarray, SR: np.ndarray, skip_mount: np.ndarray, out: np.ndarray):
+        R, c, h, mounts = self._box_arrays()
+        f = self.field
+        if f is not None and hasattr(f, "_values"):
+            kernels.spheres_env_min(
+                S,
+                SR,
+                skip_mount,
+                R,
+                c,
+                h,
+                mounts,
+                True,
+                f._values,
+                f._lo_u,
+                f._inv_c,
+                f.cell_size,
+                np.asarray(f.shape, np.int64),
+                out,
+            )
+        else:
+            kernels.spheres_env_min(
+                S,
+                SR,
+                skip_mount,
+                R,
+                c,
+                h,
+                mounts,
+                False,
+                np.zeros((2, 2, 2)),
+                np.zeros(3),
+                1.0,
+                1.0,
+                np.array([2, 2, 2], np.int64),
+                out,
+            )
+            if f is not None:  # any other field: its own (numpy) query
+                fd = f.distance(S.reshape(-1, 3)).reshape(S.shape[:2]) - SR
+                np.minimum(out, fd.min(axis=1), out=out)
+
+    def _box_arrays(self):
+        if self._box_cache is None:
+            boxes = list(self.boxes.values())
+            R = np.array([b.T_world_box[:3, :3] for b in boxes]).reshape(-1, 3, 3)
+            c = np.array([b.T_world_box[:3, 3] for b in boxes]).reshape(-1, 3)
+            h = np.array([0.5 * np.asarray(b.size, float) for b in boxes]).reshape(-1, 3)
+            mounts = np.array([self.name in b.mount_for for b in boxes], dtype=np.bool_)
+            self._box_cache = (R, c, h, mounts)
+        return self._box_cache
 
     def d_total(self, q: np.ndarray) -> float:
         return float(self.distances_batch(q).d_total[0])

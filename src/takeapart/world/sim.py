@@ -219,6 +219,11 @@ class SimulatedCell:
     def attached(self) -> dict[str, str]:
         return {p: r for p, (r, _) in self._attached.items()}
 
+    def held_parts(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """robot -> (size, T_tcp_part) of the component it holds (for self filtering)."""
+        sizes = {c.id: c.size for c in self.cell.all_components}
+        return {r: (sizes.get(p, np.full(3, 0.05)), T) for p, (r, T) in self._attached.items()}
+
     def allow_contact(self, a: str, b: str, allowed: bool = True) -> None:
         """Mark a pair (e.g. a tool and the part it is about to grasp) as a contact by design."""
         key = frozenset((a, b))

@@ -1,0 +1,573 @@
+"""Occupancy map of the cell: an OctoMap (pyoctomap) filled from a depth camera, robots removed.
+
+This is the paper's environment model ("Environment Collisions"): a 0.03 m OctoMap built
+from the fixed depth camera by MoveIt's occupancy map updater, with the robots' own bodies
+filtered out. ``OccupancyMap.integrate`` does what that updater does, in this order:
+
+1. **Range.** Points farther than ``max_range`` from the sensor are no hit; their rays
+   clear free space up to ``max_range`` (MoveIt's "clip" cells).
+2. **Voxel-grid downsample** of the cloud at the map resolution: every raw point is reduced
+   to the key of the voxel it falls in, and each distinct voxel becomes one ray to its
+   centre. MoveIt's updater does the same (it collects keys in a KeySet and casts rays to
+   the key centres); it makes a 640x480 frame cost about what a 320x240 frame does.
+3. **Self filter.** Every raw point within ``padding`` of an excluded body (capsules,
+   spheres, boxes: the robots' links, a grasped part) is removed. The test is exact per raw
+   point but cheap: a voxel whose centre is deeper than half a voxel diagonal inside the
+   padded body is dropped whole, one farther than that outside is kept whole, and only the
+   shell in between tests its raw points. Voxels left with no point (the bodies' "model
+   cells") are no hit, but their rays clear free space up to the body, as in MoveIt, so an
+   obstacle that leaves the space in front of a robot disappears too.
+4. **Bounds.** With ``bounds`` only voxels whose centre lies inside the workspace box are
+   ever marked occupied. Rays still clear free space everywhere.
+5. **Ray casting** with pyoctomap's native ``OcTree.insertPointCloud``.
+6. **Stale body voxels.** Any occupied voxel whose centre lies within
+   ``padding - voxel_diagonal / 2`` of an excluded body is set free (MoveIt sets model cells
+   to the minimum log-odds), so the map never holds a voxel inside a robot even after the
+   robot moved into space that was mapped before.
+
+What pyoctomap's insertion actually does (measured, pyoctomap 1.2 / OctoMap 1.10)
+--------------------------------------------------------------------------------------
+- ``insertPointCloud(points, origin, max_range=-1, lazy_eval=False, discretize=False)``
+  calls OctoMap's C++ ``insertPointCloud``: for every point, the voxels on the ray from the
+  origin up to (not including) the end voxel get a miss, the end voxel a hit; a voxel that is
+  both an end and on some ray in the same call counts as a hit only. So yes: it clears
+  along the rays.
+- A point farther than ``max_range`` (> 0) is a *max-range measurement*: its ray clears up
+  to ``max_range`` along its direction and nothing is marked occupied. This is also the only
+  way through the bindings to cast a clear-only ray, which steps 1, 3 and 4 use (rays to
+  the model cells and to voxels outside the bounds are inserted as max-range measurements,
+  grouped by their length rounded down to a voxel).
+- ``discretize=True`` runs a *Python* loop over a set of keys before insertion (slow: about
+  3x the plain call); the numpy downsample here replaces it.
+- ``lazy_eval=False`` prunes as it goes and the wrapper then runs ``updateInnerOccupancy`` on
+  the whole tree after every call; we insert with ``lazy_eval=True`` and refresh the inner
+  nodes once, only when someone asks for ``tree``.
+- OctoMap's own bounding-box limit (``useBBXLimit``) is *not* used: with it, rays are
+  traced from the origin and abandoned at the first voxel outside the box, so a camera
+  mounted outside the workspace box clears nothing, and max-range rays are skipped. The
+  bounds here are applied to the hits in numpy instead.
+- With OctoMap's default sensor model (hit 0.7, miss 0.4, clamping 0.12/0.97) a voxel hit
+  once still reads occupied after one miss (log-odds 0.85 - 0.41 > 0), and one hit for many
+  frames needs about nine. The monitor needs a moved obstacle gone after the next frame, so
+  the defaults here clamp the log-odds to [logit 0.4, logit 0.58]: one hit makes any voxel
+  occupied, one miss makes any voxel free (the last observation wins). Raise ``clamp_max``
+  for a noisy real sensor.
+
+Bookkeeping
+-----------
+A voxel can only become occupied by being hit, so the set of occupied voxels after a frame
+is contained in (occupied before) | (hit now). We keep that set as a sorted array of packed
+OctoMap keys and, after each frame, ask the tree only about the voxels occupied before and
+not hit now. ``occupied_centers``, ``is_occupied`` and ``n_occupied`` are then numpy
+operations, with no walk over the octree's leaves.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pyoctomap
+
+from takeapart.perception.camera import (
+    Box,
+    Capsule,
+    CameraIntrinsics,
+    Sphere,
+    depth_to_points,
+)
+
+__all__ = ["ExcludedBodies", "IntegrationStats", "OccupancyMap"]
+
+_KEY_OFFSET = 32768  # OctoMap's tree_max_val for its 16-level trees
+_DENSE_LIMIT = 1 << 25  # largest dense key box (cells) used for the numpy downsample
+
+
+def _logit(p: float) -> float:
+    return math.log(p / (1.0 - p))
+
+
+def _empty3() -> np.ndarray:
+    return np.zeros((0, 3))
+
+
+def _empty1() -> np.ndarray:
+    return np.zeros(0)
+
+
+@dataclass(frozen=True)
+class ExcludedBodies:
+    """Bodies whose points must never enter the map (robot links, attached parts).
+
+    Capsules (segments ``capsule_a``-``capsule_b``, (M,3) each, with ``capsule_radius``
+    (M,)), spheres, and oriented boxes (``box_T_world_box`` (B,4,4), ``box_half_extents``
+    (B,3)), all in the world frame. A point is excluded when its distance to a body is at
+    most ``padding`` (metres), MoveIt's self-filter padding.
+    """
+
+    capsule_a: np.ndarray = field(default_factory=_empty3)
+    capsule_b: np.ndarray = field(default_factory=_empty3)
+    capsule_radius: np.ndarray = field(default_factory=_empty1)
+    sphere_center: np.ndarray = field(default_factory=_empty3)
+    sphere_radius: np.ndarray = field(default_factory=_empty1)
+    box_T_world_box: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
+    box_half_extents: np.ndarray = field(default_factory=_empty3)
+    padding: float = 0.04
+
+    def __post_init__(self) -> None:
+        def arr(name: str, shape_tail: tuple[int, ...]) -> np.ndarray:
+            a = np.asarray(getattr(self, name), dtype=np.float64)
+            a = a.reshape((-1, *shape_tail)) if a.size else np.zeros((0, *shape_tail))
+            object.__setattr__(self, name, a)
+            return a
+
+        a = arr("capsule_a", (3,))
+        b = arr("capsule_b", (3,))
+        r = arr("capsule_radius", ())
+        c = arr("sphere_center", (3,))
+        s = arr("sphere_radius", ())
+        T = arr("box_T_world_box", (4, 4))
+        h = arr("box_half_extents", (3,))
+        if not (a.shape[0] == b.shape[0] == r.shape[0]):
+            raise ValueError("capsule_a, capsule_b and capsule_radius must have equal lengths")
+        if c.shape[0] != s.shape[0]:
+            raise ValueError("sphere_center and sphere_radius must have equal lengths")
+        if T.shape[0] != h.shape[0]:
+            raise ValueError("box_T_world_box and box_half_extents must have equal lengths")
+        if self.padding < 0:
+            raise ValueError(f"padding must be >= 0, got {self.padding}")
+
+    @classmethod
+    def from_shapes(
+        cls,
+        capsules: Sequence[Capsule] = (),
+        spheres: Sequence[Sphere] = (),
+        boxes: Sequence[Box] = (),
+        padding: float = 0.04,
+    ) -> ExcludedBodies:
+        return cls(
+            capsule_a=np.array([c.a for c in capsules], dtype=float).reshape(-1, 3),
+            capsule_b=np.array([c.b for c in capsules], dtype=float).reshape(-1, 3),
+            capsule_radius=np.array([c.radius for c in capsules], dtype=float),
+            sphere_center=np.array([s.center for s in spheres], dtype=float).reshape(-1, 3),
+            sphere_radius=np.array([s.radius for s in spheres], dtype=float),
+            box_T_world_box=np.array([b.T_world_box for b in boxes], dtype=float).reshape(
+                -1, 4, 4
+            ),
+            box_half_extents=np.array([b.half_extents for b in boxes], dtype=float).reshape(
+                -1, 3
+            ),
+            padding=padding,
+        )
+
+    def merged(self, other: ExcludedBodies) -> ExcludedBodies:
+        """Both sets of bodies; the larger padding."""
+        return ExcludedBodies(
+            np.concatenate([self.capsule_a, other.capsule_a]),
+            np.concatenate([self.capsule_b, other.capsule_b]),
+            np.concatenate([self.capsule_radius, other.capsule_radius]),
+            np.concatenate([self.sphere_center, other.sphere_center]),
+            np.concatenate([self.sphere_radius, other.sphere_radius]),
+            np.concatenate([self.box_T_world_box, other.box_T_world_box]),
+            np.concatenate([self.box_half_extents, other.box_half_extents]),
+            max(self.padding, other.padding),
+        )
+
+    @property
+    def empty(self) -> bool:
+        return (
+            self.capsule_radius.size == 0
+            and self.sphere_radius.size == 0
+            and self.box_half_extents.shape[0] == 0
+        )
+
+    def surface_distance(self, points: np.ndarray, chunk: int = 16384) -> np.ndarray:
+        """Signed distance (N,) from each point to the union of the bodies (negative
+        inside, no padding); +inf when there are no bodies."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        out = np.full(p.shape[0], np.inf)
+        for s in range(0, p.shape[0], chunk):
+            out[s : s + chunk] = self._distance_chunk(p[s : s + chunk])
+        return out
+
+    def _distance_chunk(self, p: np.ndarray) -> np.ndarray:
+        d = np.full(p.shape[0], np.inf)
+        if self.capsule_radius.size:
+            a, ab = self.capsule_a, self.capsule_b - self.capsule_a
+            ab2 = np.einsum("mk,mk->m", ab, ab)
+            ap = p[:, None, :] - a[None, :, :]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                t = np.einsum("nmk,mk->nm", ap, ab) / ab2
+            t = np.clip(np.nan_to_num(t, nan=0.0), 0.0, 1.0)
+            diff = ap - t[..., None] * ab
+            dc = np.sqrt(np.einsum("nmk,nmk->nm", diff, diff)) - self.capsule_radius
+            d = np.minimum(d, dc.min(axis=1))
+        if self.sphere_radius.size:
+            diff = p[:, None, :] - self.sphere_center[None, :, :]
+            ds = np.sqrt(np.einsum("nmk,nmk->nm", diff, diff)) - self.sphere_radius
+            d = np.minimum(d, ds.min(axis=1))
+        for T, h in zip(self.box_T_world_box, self.box_half_extents, strict=True):
+            q = np.abs((p - T[:3, 3]) @ T[:3, :3]) - h
+            outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
+            inside = np.minimum(q.max(axis=1), 0.0)
+            d = np.minimum(d, outside + inside)
+        return d
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        """True for points within ``padding`` of a body (the points the filter removes)."""
+        return self.surface_distance(points) <= self.padding
+
+
+@dataclass(frozen=True)
+class IntegrationStats:
+    """What one ``integrate`` call did."""
+
+    n_points: int  # finite points handed in
+    n_in_range: int  # of those, within max_range
+    n_self_filtered: int  # raw points removed by the self filter
+    n_hit_voxels: int  # voxels inserted as hits (after filter and bounds)
+    n_model_voxels: int  # voxels wholly on excluded bodies (clear-only rays)
+    n_clear_rays: int  # clear-only rays (max range, model cells, outside bounds)
+    n_occupied: int  # occupied voxels in the map afterwards (inside bounds)
+    n_added: int  # voxels that became occupied
+    n_removed: int  # voxels that became free
+    time_s: float
+
+
+class OccupancyMap:
+    """An OctoMap occupancy map with MoveIt-like self filtering and ray clearing.
+
+    ``resolution`` is the voxel edge (m); ``max_range`` the sensor range used for
+    insertion (m, <= 0: unlimited); ``bounds`` an optional workspace box ``(lo, hi)``
+    (world, m) outside which nothing is marked occupied. The sensor model (``prob_hit``,
+    ``prob_miss``, clamping) defaults to "last observation wins" (see the module docstring).
+    """
+
+    def __init__(
+        self,
+        resolution: float = 0.03,
+        max_range: float = 3.0,
+        bounds: tuple[Sequence[float], Sequence[float]] | None = None,
+        prob_hit: float = 0.7,
+        prob_miss: float = 0.4,
+        clamp_min: float = 0.4,
+        clamp_max: float = 0.58,
+        occupancy_threshold: float = 0.5,
+    ) -> None:
+        if resolution <= 0:
+            raise ValueError(f"resolution must be positive, got {resolution}")
+        self.resolution = float(resolution)
+        self.max_range = float(max_range)
+        self._inv_h = 1.0 / self.resolution
+        self._half_diag = self.resolution * math.sqrt(3.0) / 2.0
+        if bounds is not None:
+            lo = np.asarray(bounds[0], dtype=float).reshape(3)
+            hi = np.asarray(bounds[1], dtype=float).reshape(3)
+            if np.any(hi <= lo):
+                raise ValueError(f"bounds need lo < hi, got {lo} and {hi}")
+            self.bounds: tuple[np.ndarray, np.ndarray] | None = (lo, hi)
+        else:
+            self.bounds = None
+        self._tree = pyoctomap.OcTree(self.resolution)
+        self._tree.setProbHit(prob_hit)
+        self._tree.setProbMiss(prob_miss)
+        self._tree.setClampingThresMin(clamp_min)
+        self._tree.setClampingThresMax(clamp_max)
+        self._tree.setOccupancyThres(occupancy_threshold)
+        self._occ_log = _logit(occupancy_threshold)
+        self._free_update = _logit(clamp_min) - _logit(clamp_max) - 1.0
+        # With these parameters does one hit always leave a voxel occupied?
+        self._hit_decides = (
+            min(_logit(clamp_max), _logit(clamp_min) + _logit(prob_hit)) >= self._occ_log
+        )
+        self._occ = np.zeros(0, dtype=np.int64)  # sorted packed keys of occupied voxels
+        self._inner_dirty = False
+
+    # ---------------------------------------------------------------- keys
+    @staticmethod
+    def _pack(idx: np.ndarray) -> np.ndarray:
+        k = idx + _KEY_OFFSET
+        return (k[:, 0] << 32) | (k[:, 1] << 16) | k[:, 2]
+
+    @staticmethod
+    def _unpack(packed: np.ndarray) -> np.ndarray:
+        out = np.empty((packed.shape[0], 3), dtype=np.int64)
+        out[:, 0] = packed >> 32
+        out[:, 1] = (packed >> 16) & 0xFFFF
+        out[:, 2] = packed & 0xFFFF
+        return out - _KEY_OFFSET
+
+    def _voxel_index(self, points: np.ndarray) -> np.ndarray:
+        return np.floor(points * self._inv_h).astype(np.int64)
+
+    def _centres(self, idx: np.ndarray) -> np.ndarray:
+        return (idx + 0.5) * self.resolution
+
+    def _in_bounds(self, centres: np.ndarray) -> np.ndarray:
+        if self.bounds is None:
+            return np.ones(centres.shape[0], dtype=bool)
+        lo, hi = self.bounds
+        return np.all((centres >= lo) & (centres <= hi), axis=1)
+
+    # ---------------------------------------------------------------- queries
+    @property
+    def tree(self) -> pyoctomap.OcTree:
+        """The underlying pyoctomap OcTree (inner nodes brought up to date)."""
+        if self._inner_dirty:
+            self._tree.updateInnerOccupancy()
+            self._inner_dirty = False
+        return self._tree
+
+    @property
+    def n_occupied(self) -> int:
+        return int(self._occ.shape[0])
+
+    def occupied_keys(self) -> np.ndarray:
+        """Integer voxel indices (N,3) of the occupied voxels: voxel i spans
+        [i * resolution, (i + 1) * resolution) on each axis."""
+        return self._unpack(self._occ)
+
+    def occupied_centers(self) -> np.ndarray:
+        """Centres (N,3) of the occupied voxels (inside the bounds), world frame."""
+        return self._centres(self.occupied_keys())
+
+    def is_occupied(self, points: np.ndarray) -> np.ndarray:
+        """Whether the voxel containing each point (N,3) is occupied."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        if self._occ.size == 0 or p.shape[0] == 0:
+            return np.zeros(p.shape[0], dtype=bool)
+        idx = self._voxel_index(p)
+        ok = np.all(np.abs(idx) < _KEY_OFFSET, axis=1)
+        packed = self._pack(np.where(ok[:, None], idx, 0))
+        pos = np.searchsorted(self._occ, packed)
+        pos = np.minimum(pos, self._occ.shape[0] - 1)
+        return ok & (self._occ[pos] == packed)
+
+    def clear(self) -> None:
+        """Forget everything."""
+        self._tree.clear()
+        self._occ = np.zeros(0, dtype=np.int64)
+        self._inner_dirty = False
+
+    def to_coal_octree(self):  # -> coal.OcTree
+        """The occupied voxels as a coal OcTree (for exact coal/FCL distance queries)."""
+        import coal
+
+        return coal.makeOctree(np.ascontiguousarray(self.occupied_centers()), self.resolution)
+
+    # ---------------------------------------------------------------- integration
+    def integrate_depth(
+        self,
+        depth_m: np.ndarray,
+        intrinsics: CameraIntrinsics,
+        T_world_optical: np.ndarray,
+        exclude: ExcludedBodies | None = None,
+        stride: int = 1,
+        edge_threshold: float | None = None,
+        mask: np.ndarray | None = None,
+    ) -> IntegrationStats:
+        """Back-project a depth image (see ``camera.depth_to_points``) and ``integrate`` it;
+        the sensor origin is the camera's optical centre."""
+        T = np.asarray(T_world_optical, dtype=float)
+        pts = depth_to_points(
+            depth_m, intrinsics, stride=stride, mask=mask, edge_threshold=edge_threshold, T=T
+        )
+        return self.integrate(pts, T[:3, 3], exclude=exclude)
+
+    def integrate(
+        self,
+        points_world: np.ndarray,
+        sensor_origin_world: Sequence[float] | np.ndarray,
+        exclude: ExcludedBodies | None = None,
+    ) -> IntegrationStats:
+        """Insert one point cloud (N,3, world frame) seen from ``sensor_origin_world``:
+        range limit, voxel downsample, self filter, bounds, ray casting (module docstring)."""
+        t0 = time.perf_counter()
+        h = self.resolution
+        o = np.asarray(sensor_origin_world, dtype=np.float64).reshape(3)
+        p = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
+        if not np.isfinite(p).all():
+            p = p[np.isfinite(p[:, 0] + p[:, 1] + p[:, 2])]
+        n_points = p.shape[0]
+        if exclude is not None and exclude.empty:
+            exclude = None
+
+        clear_targets: list[np.ndarray] = []
+        clear_lengths: list[np.ndarray] = []
+
+        # 1. range
+        if self.max_range > 0 and n_points:
+            rel = p - o
+            far = (rel[:, 0] ** 2 + rel[:, 1] ** 2 + rel[:, 2] ** 2) > self.max_range**2
+            if far.any():
+                dirs = rel[far] / np.linalg.norm(rel[far], axis=1, keepdims=True)
+                end_idx = np.unique(self._voxel_index(o + dirs * self.max_range), axis=0)
+                clear_targets.append(self._centres(end_idx))
+                clear_lengths.append(np.full(end_idx.shape[0], self.max_range))
+                p = p[~far]
+        n_in_range = p.shape[0]
+
+        # 2. voxel downsample
+        idx = self._voxel_index(p)
+        vox_lin, lin, base, dims, dense = _unique_cells(idx)
+        vox = _decode(vox_lin, base, dims)
+        centres = self._centres(vox)
+
+        # 3. self filter
+        n_filtered = 0
+        model = np.zeros(vox.shape[0], dtype=bool)
+        if exclude is not None and vox.shape[0]:
+            dv = exclude.surface_distance(centres) - exclude.padding
+            whole = dv <= -self._half_diag
+            shell = ~whole & (dv <= self._half_diag)
+            model = whole.copy()
+            in_whole = _member(lin, vox_lin[whole], dims, dense)
+            n_filtered += int(in_whole.sum())
+            if shell.any():
+                shell_lin = vox_lin[shell]
+                raw = np.nonzero(_member(lin, shell_lin, dims, dense))[0]
+                drop = exclude.contains(p[raw])
+                n_filtered += int(drop.sum())
+                surviving = np.unique(lin[raw[~drop]])
+                model[np.nonzero(shell)[0][~np.isin(shell_lin, surviving)]] = True
+        model_centres = centres[model]
+        hit_centres = centres[~model]
+        hit_vox = vox[~model]
+        if model_centres.shape[0]:
+            clear_targets.append(model_centres)
+            clear_lengths.append(np.linalg.norm(model_centres - o, axis=1) - self._half_diag)
+
+        # 4. bounds
+        inb = self._in_bounds(hit_centres)
+        if not inb.all():
+            out = hit_centres[~inb]
+            clear_targets.append(out)
+            clear_lengths.append(np.linalg.norm(out - o, axis=1) - self._half_diag)
+            hit_centres = hit_centres[inb]
+            hit_vox = hit_vox[inb]
+
+        # 5. ray casting: clear-only rays first, then the hits (so hits win)
+        n_clear = 0
+        if clear_targets:
+            n_clear = self._clear_rays(np.concatenate(clear_targets), np.concatenate(clear_lengths), o)
+        tree = self._tree
+        if hit_centres.shape[0]:
+            tree.insertPointCloud(np.ascontiguousarray(hit_centres), o, -1.0, True, False)
+        hit_packed = np.sort(self._pack(hit_vox))
+
+        # 6. stale voxels inside the excluded bodies, and the occupied set
+        prev = self._occ
+        cand = prev[~_sorted_isin(prev, hit_packed)]
+        if exclude is not None and cand.size:
+            cc = self._centres(self._unpack(cand))
+            inside = exclude.surface_distance(cc) < exclude.padding - self._half_diag
+            for c in cc[inside]:
+                tree.updateNode(c, self._free_update, True)
+            cand = cand[~inside]
+        if self._hit_decides:
+            still = self._query_occupied(cand)
+            new_occ = np.union1d(hit_packed, cand[still])
+        else:
+            both = np.union1d(cand, hit_packed)
+            new_occ = both[self._query_occupied(both)]
+        n_added = int(new_occ.size - np.count_nonzero(_sorted_isin(new_occ, prev)))
+        n_removed = int(prev.size - np.count_nonzero(_sorted_isin(prev, new_occ)))
+        self._occ = new_occ
+        self._inner_dirty = True
+        return IntegrationStats(
+            n_points=n_points,
+            n_in_range=n_in_range,
+            n_self_filtered=n_filtered,
+            n_hit_voxels=int(hit_packed.size),
+            n_model_voxels=int(model_centres.shape[0]),
+            n_clear_rays=n_clear,
+            n_occupied=int(new_occ.size),
+            n_added=n_added,
+            n_removed=n_removed,
+            time_s=time.perf_counter() - t0,
+        )
+
+    def _query_occupied(self, packed: np.ndarray) -> np.ndarray:
+        out = np.zeros(packed.shape[0], dtype=bool)
+        if packed.size == 0:
+            return out
+        tree, thr = self._tree, self._occ_log
+        for i, c in enumerate(self._centres(self._unpack(packed))):
+            node = tree.search(c)
+            out[i] = node is not None and node.getLogOdds() >= thr
+        return out
+
+    def _clear_rays(self, targets: np.ndarray, lengths: np.ndarray, o: np.ndarray) -> int:
+        """Clear free space from ``o`` towards each target, for ``lengths`` metres (rounded
+        down to a whole voxel) without marking an end voxel: pyoctomap's max-range
+        measurements, one insertion per distinct length."""
+        h = self.resolution
+        steps = np.floor(lengths * self._inv_h + 1e-9).astype(np.int64)
+        keep = steps >= 1
+        if not keep.any():
+            return 0
+        targets, steps = targets[keep], steps[keep]
+        dirs = targets - o
+        dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+        order = np.argsort(steps, kind="stable")
+        steps, dirs = steps[order], dirs[order]
+        cuts = np.flatnonzero(np.diff(steps)) + 1
+        for lo, hi in zip(np.r_[0, cuts], np.r_[cuts, steps.size], strict=True):
+            rng = float(steps[lo]) * h
+            pts = np.ascontiguousarray(o + dirs[lo:hi] * (rng + h))
+            self._tree.insertPointCloud(pts, o, rng, True, False)
+        return int(steps.size)
+
+
+# ------------------------------------------------------------------ helpers
+def _unique_cells(
+    idx: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+    """Distinct integer cells of ``idx`` (N,3): their sorted linear codes within the cells'
+    bounding box, each point's code, the box origin and size, and whether the box was small
+    enough for the dense (bincount-free flag array) path instead of a sort."""
+    if idx.shape[0] == 0:
+        z = np.zeros(0, dtype=np.int64)
+        return z, z, np.zeros(3, dtype=np.int64), np.ones(3, dtype=np.int64), True
+    cols = [idx[:, i] for i in range(3)]
+    base = np.array([c.min() for c in cols], dtype=np.int64)
+    dims = np.array([c.max() for c in cols], dtype=np.int64) - base + 1
+    lin = ((cols[0] - base[0]) * dims[1] + (cols[1] - base[1])) * dims[2] + (cols[2] - base[2])
+    total = int(dims[0] * dims[1] * dims[2])
+    if total <= _DENSE_LIMIT:
+        flags = np.zeros(total, dtype=bool)
+        flags[lin] = True
+        return np.flatnonzero(flags), lin, base, dims, True
+    return np.unique(lin), lin, base, dims, False
+
+
+def _decode(lin: np.ndarray, base: np.ndarray, dims: np.ndarray) -> np.ndarray:
+    out = np.empty((lin.shape[0], 3), dtype=np.int64)
+    yz = dims[1] * dims[2]
+    out[:, 0] = lin // yz
+    rem = lin - out[:, 0] * yz
+    out[:, 1] = rem // dims[2]
+    out[:, 2] = rem - out[:, 1] * dims[2]
+    return out + base
+
+
+def _member(lin: np.ndarray, subset: np.ndarray, dims: np.ndarray, dense: bool) -> np.ndarray:
+    """Which of ``lin`` are in ``subset`` (both linear codes of the same box)."""
+    if subset.size == 0:
+        return np.zeros(lin.shape[0], dtype=bool)
+    if dense:
+        flags = np.zeros(int(dims[0] * dims[1] * dims[2]), dtype=bool)
+        flags[subset] = True
+        return flags[lin]
+    return np.isin(lin, subset)
+
+
+def _sorted_isin(a: np.ndarray, sorted_b: np.ndarray) -> np.ndarray:
+    """``np.isin(a, sorted_b)`` for a sorted ``sorted_b``."""
+    if sorted_b.size == 0 or a.size == 0:
+        return np.zeros(a.shape[0], dtype=bool)
+    pos = np.minimum(np.searchsorted(sorted_b, a), sorted_b.size - 1)
+    return sorted_b[pos] == a
