@@ -21,8 +21,23 @@ _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 
 
 @nb.njit(**_JIT)
-def arm_geometry(Q, T_base, d, a, alpha, link_of_cap, a_local, b_local, link_of_sph, s_local,
-                 held_local, caps_a, caps_b, sph, held):
+def arm_geometry(
+    Q,
+    T_base,
+    d,
+    a,
+    alpha,
+    link_of_cap,
+    a_local,
+    b_local,
+    link_of_sph,
+    s_local,
+    held_local,
+    caps_a,
+    caps_b,
+    sph,
+    held,
+):
     """World capsule end points (N,C,3) x2, arm spheres (N,S,3) and held-part spheres (N,H,3)
     for configurations Q (N,6): the DH chain of `BatchFK` (link i+1 = DH frame i turned by
     joint i+1; link 7 = flange)."""
@@ -60,20 +75,36 @@ def arm_geometry(Q, T_base, d, a, alpha, link_of_cap, a_local, b_local, link_of_
         for j in range(link_of_cap.shape[0]):
             P = poses[link_of_cap[j]]
             for r in range(3):
-                caps_a[k, j, r] = (P[r, 0] * a_local[j, 0] + P[r, 1] * a_local[j, 1]
-                                   + P[r, 2] * a_local[j, 2] + P[r, 3])
-                caps_b[k, j, r] = (P[r, 0] * b_local[j, 0] + P[r, 1] * b_local[j, 1]
-                                   + P[r, 2] * b_local[j, 2] + P[r, 3])
+                caps_a[k, j, r] = (
+                    P[r, 0] * a_local[j, 0]
+                    + P[r, 1] * a_local[j, 1]
+                    + P[r, 2] * a_local[j, 2]
+                    + P[r, 3]
+                )
+                caps_b[k, j, r] = (
+                    P[r, 0] * b_local[j, 0]
+                    + P[r, 1] * b_local[j, 1]
+                    + P[r, 2] * b_local[j, 2]
+                    + P[r, 3]
+                )
         for j in range(link_of_sph.shape[0]):
             P = poses[link_of_sph[j]]
             for r in range(3):
-                sph[k, j, r] = (P[r, 0] * s_local[j, 0] + P[r, 1] * s_local[j, 1]
-                                + P[r, 2] * s_local[j, 2] + P[r, 3])
+                sph[k, j, r] = (
+                    P[r, 0] * s_local[j, 0]
+                    + P[r, 1] * s_local[j, 1]
+                    + P[r, 2] * s_local[j, 2]
+                    + P[r, 3]
+                )
         P = poses[7]
         for j in range(held_local.shape[0]):
             for r in range(3):
-                held[k, j, r] = (P[r, 0] * held_local[j, 0] + P[r, 1] * held_local[j, 1]
-                                 + P[r, 2] * held_local[j, 2] + P[r, 3])
+                held[k, j, r] = (
+                    P[r, 0] * held_local[j, 0]
+                    + P[r, 1] * held_local[j, 1]
+                    + P[r, 2] * held_local[j, 2]
+                    + P[r, 3]
+                )
 
 
 @nb.njit(**_JIT)
@@ -137,10 +168,24 @@ def capsules_min(A1, B1, R1, A2, B2, R2, out):
         best = out[k]
         for i in range(A1.shape[1]):
             for j in range(A2.shape[1]):
-                dd = _seg_seg(A1[k, i, 0], A1[k, i, 1], A1[k, i, 2],
-                              B1[k, i, 0], B1[k, i, 1], B1[k, i, 2],
-                              A2[k2, j, 0], A2[k2, j, 1], A2[k2, j, 2],
-                              B2[k2, j, 0], B2[k2, j, 1], B2[k2, j, 2]) - R1[i] - R2[j]
+                dd = (
+                    _seg_seg(
+                        A1[k, i, 0],
+                        A1[k, i, 1],
+                        A1[k, i, 2],
+                        B1[k, i, 0],
+                        B1[k, i, 1],
+                        B1[k, i, 2],
+                        A2[k2, j, 0],
+                        A2[k2, j, 1],
+                        A2[k2, j, 2],
+                        B2[k2, j, 0],
+                        B2[k2, j, 1],
+                        B2[k2, j, 2],
+                    )
+                    - R1[i]
+                    - R2[j]
+                )
                 if dd < best:
                     best = dd
         out[k] = best
@@ -154,8 +199,20 @@ def capsule_pairs_min(A, B, R, pi, pj, out):
         for m in range(pi.shape[0]):
             i = pi[m]
             j = pj[m]
-            dd = _seg_seg(A[k, i, 0], A[k, i, 1], A[k, i, 2], B[k, i, 0], B[k, i, 1], B[k, i, 2],
-                          A[k, j, 0], A[k, j, 1], A[k, j, 2], B[k, j, 0], B[k, j, 1], B[k, j, 2])
+            dd = _seg_seg(
+                A[k, i, 0],
+                A[k, i, 1],
+                A[k, i, 2],
+                B[k, i, 0],
+                B[k, i, 1],
+                B[k, i, 2],
+                A[k, j, 0],
+                A[k, j, 1],
+                A[k, j, 2],
+                B[k, j, 0],
+                B[k, j, 1],
+                B[k, j, 2],
+            )
             dd -= R[i] + R[j]
             if dd < best:
                 best = dd
@@ -174,8 +231,21 @@ def spheres_capsules_min(S, SR, A, B, R, caps, out):
         for i in range(S.shape[1]):
             for m in range(caps.shape[0]):
                 j = caps[m]
-                dd = _pt_seg(S[ks, i, 0], S[ks, i, 1], S[ks, i, 2], A[ka, j, 0], A[ka, j, 1],
-                             A[ka, j, 2], B[ka, j, 0], B[ka, j, 1], B[ka, j, 2]) - SR[i] - R[j]
+                dd = (
+                    _pt_seg(
+                        S[ks, i, 0],
+                        S[ks, i, 1],
+                        S[ks, i, 2],
+                        A[ka, j, 0],
+                        A[ka, j, 1],
+                        A[ka, j, 2],
+                        B[ka, j, 0],
+                        B[ka, j, 1],
+                        B[ka, j, 2],
+                    )
+                    - SR[i]
+                    - R[j]
+                )
                 if dd < best:
                     best = dd
         out[k] = best
@@ -230,9 +300,8 @@ def field_distance(px, py, pz, values, lo, inv_c, cell, shape):
 
 
 @nb.njit(**_JIT)
-def spheres_env_min(S, SR, skip_mount, box_R, box_c, box_h, box_mount, use_field, values, lo,
-                    inv_c, cell, shape, out):
-    """out[k] = min over spheres of (min(box signed distances, field distance) - radius).
+def spheres_boxes_min(S, SR, skip_mount, box_R, box_c, box_h, box_mount, out):
+    """out[k] = min(out[k], min over spheres and boxes of (signed box distance - radius)).
     Boxes flagged `box_mount` are skipped for spheres flagged `skip_mount`."""
     nb_ = box_c.shape[0]
     for k in range(S.shape[0]):
@@ -241,7 +310,6 @@ def spheres_env_min(S, SR, skip_mount, box_R, box_c, box_h, box_mount, use_field
             x = S[k, i, 0]
             y = S[k, i, 1]
             z = S[k, i, 2]
-            dmin = 1e300
             for b in range(nb_):
                 if skip_mount[i] and box_mount[b]:
                     continue
@@ -256,13 +324,30 @@ def spheres_env_min(S, SR, skip_mount, box_R, box_c, box_h, box_mount, use_field
                 oy = max(ly, 0.0)
                 oz = max(lz, 0.0)
                 dd = math.sqrt(ox * ox + oy * oy + oz * oz) + min(max(lx, max(ly, lz)), 0.0)
-                if dd < dmin:
-                    dmin = dd
-            if use_field:
-                fd = field_distance(x, y, z, values, lo, inv_c, cell, shape)
-                if fd < dmin:
-                    dmin = fd
-            dd = dmin - SR[i]
+                dd -= SR[i]
+                if dd < best:
+                    best = dd
+        out[k] = best
+
+
+@nb.njit(**_JIT)
+def spheres_field_min(S, SR, values, lo, inv_c, cell, shape, allow_lo, allow_hi, use_allow, out):
+    """out[k] = min(out[k], min over spheres of (field distance - radius)), skipping spheres
+    whose centre lies in the allowed box [allow_lo, allow_hi] (the target's approach volume,
+    where the tool may meet the part it is about to take)."""
+    for k in range(S.shape[0]):
+        best = out[k]
+        for i in range(S.shape[1]):
+            x = S[k, i, 0]
+            y = S[k, i, 1]
+            z = S[k, i, 2]
+            if use_allow and (
+                allow_lo[0] <= x <= allow_hi[0]
+                and allow_lo[1] <= y <= allow_hi[1]
+                and allow_lo[2] <= z <= allow_hi[2]
+            ):
+                continue
+            dd = field_distance(x, y, z, values, lo, inv_c, cell, shape) - SR[i]
             if dd < best:
                 best = dd
         out[k] = best

@@ -156,6 +156,8 @@ class PlanningScene:
             self.add_box(box)
         self.octree: coal.OcTree | None = None
         self.octree_resolution = 0.03
+        self._centers = np.zeros((0, 3))
+        self._allow: tuple[np.ndarray, np.ndarray] | None = None
         self.env_ignore_links = set(env_ignore_links)
         g = self.own.robot.geometry
         self._self_pairs = [(int(i), int(j)) for i, j in g.self_pairs]
@@ -209,9 +211,22 @@ class PlanningScene:
 
     def set_occupancy(self, occupied_centers: np.ndarray, resolution: float = 0.03) -> None:
         """The occupancy map's occupied voxel centres (world), as a coal octree."""
-        pts = np.asarray(occupied_centers, dtype=float).reshape(-1, 3)
+        self._centers = np.asarray(occupied_centers, dtype=float).reshape(-1, 3)
         self.octree_resolution = resolution
-        self.octree = coal.makeOctree(pts, resolution) if len(pts) else None
+        self._build_octree()
+
+    def set_allowed_region(self, lo: np.ndarray | None, hi: np.ndarray | None = None) -> None:
+        """An axis-aligned world box whose voxels are left out of the map (the target's approach
+        volume, as `SphereScene.set_allowed_region`); None clears it."""
+        self._allow = None if lo is None else (np.asarray(lo, float), np.asarray(hi, float))
+        self._build_octree()
+
+    def _build_octree(self) -> None:
+        pts = self._centers
+        if self._allow is not None and len(pts):
+            lo, hi = self._allow
+            pts = pts[~np.all((pts >= lo) & (pts <= hi), axis=1)]
+        self.octree = coal.makeOctree(pts, self.octree_resolution) if len(pts) else None
 
     # -- queries ----------------------------------------------------------------------------
     def _dist(self, g1, t1, g2, t2) -> tuple[float, np.ndarray, np.ndarray]:
@@ -268,6 +283,43 @@ class PlanningScene:
         candidates = [p for p in (best_env, best_self, best_robot) if p is not None]
         nearest = min(candidates, key=lambda p: p.distance) if candidates else None
         return SceneDistances(d_env, d_self, d_robot, nearest, best_env, best_robot)
+
+    def pairs_within(
+        self, q: np.ndarray | None, epsilon: float, include_static: bool = True
+    ) -> list[NearestPair]:
+        """For every own body (links and held part), its nearest environment body and its
+        nearest body of another robot, when closer than `epsilon`: the near-collision pairs
+        whose vectors the avoidance sums (self pairs are left out: the arm's own links are
+        always close at the joints; `include_static=False` leaves out the static cell)."""
+        if q is not None:
+            self.own.place(q)
+        links = self.own.robot.geometry.links
+        out: list[NearestPair] = []
+        for body in self.own.all_bodies():
+            link = links[body.link] if body.link >= 0 else None
+            best: NearestPair | None = None
+            if link not in self.env_ignore_links:
+                for name, (geom, tf, box) in self.static.items() if include_static else ():
+                    if link in MOUNT_LINKS and self.name in box.mount_for:
+                        continue
+                    d, pa, pb = self._dist(body.geom, body.tf, geom, tf)
+                    if d < epsilon and (best is None or d < best.distance):
+                        best = NearestPair("env", body.name, name, d, pa, pb)
+                if self.octree is not None:
+                    d, pa, pb = self._dist(body.geom, body.tf, self.octree, coal.Transform3s())
+                    if d < epsilon and (best is None or d < best.distance):
+                        best = NearestPair("env", body.name, "octomap", d, pa, pb)
+            if best is not None:
+                out.append(best)
+            best = None
+            for rep in self.replicas.values():
+                for other in rep.all_bodies():
+                    d, pa, pb = self._dist(body.geom, body.tf, other.geom, other.tf)
+                    if d < epsilon and (best is None or d < best.distance):
+                        best = NearestPair("robot", body.name, other.name, d, pa, pb)
+            if best is not None:
+                out.append(best)
+        return out
 
     def in_collision(self, q: np.ndarray | None = None) -> bool:
         return self.distances(q).d_total <= 0.0

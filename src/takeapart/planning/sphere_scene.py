@@ -100,9 +100,11 @@ class _Arm:
 
 @dataclass(frozen=True)
 class BatchDistances:
-    d_env: np.ndarray  # (N,)
+    d_env: np.ndarray  # (N,) min of d_static and d_map
     d_self: np.ndarray
     d_robot: np.ndarray
+    d_static: np.ndarray | None = None  # the static cell's boxes
+    d_map: np.ndarray | None = None  # the occupancy map's field (outside the allowed region)
 
     @property
     def d_total(self) -> np.ndarray:
@@ -137,6 +139,7 @@ class SphereScene:
         hang = [links.index("wrist_3_link"), links.index("tool_link")]
         self._held_vs_caps = np.flatnonzero(~np.isin(g.link_index, hang))
         self._box_cache: tuple | None = None
+        self._allow: tuple[np.ndarray, np.ndarray] | None = None
 
     # -- updates ----------------------------------------------------------------------------
     def set_joint_state(self, robot: str, q: np.ndarray) -> None:
@@ -183,15 +186,18 @@ class SphereScene:
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         n = len(Q)
         x = self.own.geometry(Q)
-        d_env = np.full(n, np.inf)
+        d_static = np.full(n, np.inf)
+        d_map = np.full(n, np.inf)
         d_self = np.full(n, np.inf)
         d_robot = np.full(n, np.inf)
         es = self._env_spheres
-        self._env_min(np.ascontiguousarray(x["s"][:, es]), x["sr"][es], self._mount_spheres, d_env)
+        S_env = np.ascontiguousarray(x["s"][:, es])
+        self._env_min(S_env, x["sr"][es], self._mount_spheres, d_static, d_map)
         kernels.capsule_pairs_min(x["a"], x["b"], x["r"], self._self_i, self._self_j, d_self)
         has_held = x["h"].shape[1] > 0
         if has_held:
-            self._env_min(x["h"], x["hr"], np.zeros(x["h"].shape[1], np.bool_), d_env)
+            no_mount = np.zeros(x["h"].shape[1], np.bool_)
+            self._env_min(x["h"], x["hr"], no_mount, d_static, d_map)
             kernels.spheres_capsules_min(
                 x["h"], x["hr"], x["a"], x["b"], x["r"], self._held_vs_caps, d_self
             )
@@ -200,10 +206,9 @@ class SphereScene:
             if y is None:
                 continue
             kernels.capsules_min(x["a"], x["b"], x["r"], y["a"], y["b"], y["r"], d_robot)
-            all_caps = np.arange(len(x["r"]))
             if y["h"].shape[1] > 0:
                 kernels.spheres_capsules_min(
-                    y["h"], y["hr"], x["a"], x["b"], x["r"], all_caps, d_robot
+                    y["h"], y["hr"], x["a"], x["b"], x["r"], np.arange(len(x["r"])), d_robot
                 )
             if has_held:
                 kernels.spheres_capsules_min(
@@ -211,48 +216,37 @@ class SphereScene:
                 )
                 if y["h"].shape[1] > 0:
                     kernels.spheres_spheres_min(x["h"], x["hr"], y["h"], y["hr"], d_robot)
-        return BatchDistances(d_env, d_self, d_robot)
+        d_env = np.minimum(d_static, d_map)
+        return BatchDistances(d_env, d_self, d_robot, d_static, d_map)
 
-    def _env_min(self, S: np.ndarray, SR: np.ndarray, skip_mount: np.ndarray, out: np.ndarray):
-        R, c, h, mounts = self._box_arrays()
-        f = self.field
-        if f is not None and hasattr(f, "_values"):
-            kernels.spheres_env_min(
-                S,
-                SR,
-                skip_mount,
-                R,
-                c,
-                h,
-                mounts,
-                True,
-                f._values,
-                f._lo_u,
-                f._inv_c,
-                f.cell_size,
-                np.asarray(f.shape, np.int64),
-                out,
-            )
+    def set_allowed_region(self, lo: np.ndarray | None, hi: np.ndarray | None = None) -> None:
+        """An axis-aligned world box in which the occupancy map is ignored (the target's
+        approach volume: the tool is meant to meet the part there); None clears it."""
+        if lo is None:
+            self._allow = None
         else:
-            kernels.spheres_env_min(
-                S,
-                SR,
-                skip_mount,
-                R,
-                c,
-                h,
-                mounts,
-                False,
-                np.zeros((2, 2, 2)),
-                np.zeros(3),
-                1.0,
-                1.0,
-                np.array([2, 2, 2], np.int64),
-                out,
-            )
-            if f is not None:  # any other field: its own (numpy) query
-                fd = f.distance(S.reshape(-1, 3)).reshape(S.shape[:2]) - SR
-                np.minimum(out, fd.min(axis=1), out=out)
+            self._allow = (np.asarray(lo, float).copy(), np.asarray(hi, float).copy())
+
+    def _env_min(self, S, SR, skip_mount, out_static, out_map) -> None:
+        R, c, h, mounts = self._box_arrays()
+        if len(c):
+            kernels.spheres_boxes_min(S, SR, skip_mount, R, c, h, mounts, out_static)
+        f = self.field
+        if f is None:
+            return
+        if hasattr(f, "_values"):
+            lo, hi = self._allow if self._allow is not None else (np.zeros(3), np.zeros(3))
+            kernels.spheres_field_min(
+                S, SR, f._values, f._lo_u, f._inv_c, f.cell_size,
+                np.asarray(f.shape, np.int64), lo, hi, self._allow is not None, out_map,
+            )  # fmt: skip
+        else:  # any other field: its own (numpy) query
+            fd = f.distance(S.reshape(-1, 3)).reshape(S.shape[:2]) - SR
+            if self._allow is not None:
+                lo, hi = self._allow
+                inside = np.all((S >= lo) & (S <= hi), axis=-1)
+                fd = np.where(inside, np.inf, fd)
+            np.minimum(out_map, fd.min(axis=1), out=out_map)
 
     def _box_arrays(self):
         if self._box_cache is None:

@@ -1,0 +1,372 @@
+"""Reactive execution of N robots on one simulated clock (the paper's "Online / Reactive
+Execution" layer, Algorithm 2 with avoid_collision and replanning).
+
+Each robot has its own controller, fast and exact planning scenes (replicas of the others
+driven by their joint states every cycle), collision monitor and planner. Every cycle
+(`rate_hz`, 125 Hz by default, UR's control rate class):
+
+1. when the fixed depth camera is due (its `rate_hz`), its frame goes into the workspace map
+   (robots and held parts filtered) and every monitor gets the new distance field;
+2. each monitor decides: contact -> protective stop, then replan; d_min <= epsilon ->
+   avoid_collision (the tool velocity steered by eqs. 8-9, mapped to joint velocities by damped
+   least squares) until the near-collision clears, then a controlled stop and a replan from the
+   current configuration to the same target;
+3. the controllers step and the simulated world takes the new joint states;
+4. the simulated world reports real contacts (every `contact_check_every` cycles): the judge.
+
+Planning costs simulated time: a robot that plans stands still for the planning wall time
+(the paper's end-to-end times include planning), while the others keep moving.
+
+Give-up rule (never an endless loop; the paper's deadlock near a singular configuration ends
+and is reported): a motion fails when it needed more than `max_replans` replans, when one
+avoidance episode lasts longer than `max_avoid_s`, when avoidance drives the arm near a
+singularity (condition number of J J^T above `singular_condition`), when a replan finds no path
+`max_plan_failures` times in a row (retried every `retry_wait_s`), or after `timeout_s`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from takeapart.execution.avoidance import dls_joint_velocity, steer
+from takeapart.execution.controller import JointController, Mode
+from takeapart.execution.monitor import CONTACT, NEAR, CollisionMonitor, MonitorEvent
+from takeapart.execution.trajectory import JointTrajectory
+from takeapart.perception.workspace import WorkspaceMap
+from takeapart.planning.scene import PlanningScene
+from takeapart.planning.sphere_scene import SphereScene
+from takeapart.world.cell import Cell
+from takeapart.world.sim import SimulatedCell
+
+
+@dataclass(frozen=True)
+class PlanRequest:
+    robot: str
+    q_start: np.ndarray
+    q_goal: np.ndarray
+    replan: bool  # False for the first plan of a motion
+
+
+# A planner: (request, fast scene, exact scene) -> (trajectory or None, reason)
+PlannerFn = Callable[[PlanRequest, SphereScene, PlanningScene], tuple[JointTrajectory | None, str]]
+
+
+@dataclass(frozen=True)
+class GiveUp:
+    max_replans: int = 8
+    max_avoid_s: float = 4.0
+    singular_condition: float = 1e4
+    max_plan_failures: int = 6
+    retry_wait_s: float = 0.5
+    timeout_s: float = 120.0
+
+
+@dataclass
+class MotionRecord:
+    """What one motion did (for metrics, reports and replays)."""
+
+    robot: str
+    label: str
+    q_goal: np.ndarray
+    t_start: float
+    t_end: float | None = None
+    status: str = "running"  # running, done, failed
+    reason: str = ""
+    replans: int = 0
+    near_collisions: int = 0
+    contacts_predicted: int = 0
+    planning_wall_s: float = 0.0
+    q_path: list[np.ndarray] = field(default_factory=list)
+    t_path: list[float] = field(default_factory=list)
+    planned_paths: list[np.ndarray] = field(default_factory=list)
+
+
+@dataclass
+class _Runtime:
+    name: str
+    controller: JointController
+    monitor: CollisionMonitor
+    fast: SphereScene
+    exact: PlanningScene
+    state: str = "idle"  # idle, planning, executing, avoiding, stopping, waiting
+    motion: MotionRecord | None = None
+    busy_until: float = 0.0
+    pending_traj: JointTrajectory | None = None
+    avoid_since: float = 0.0
+    plan_failures: int = 0
+    after_stop: str = ""  # what to do once stopped: "replan"
+
+
+class ReactiveExecutor:
+    def __init__(
+        self,
+        cell: Cell,
+        sim: SimulatedCell,
+        planner: PlannerFn,
+        wmap: WorkspaceMap | None = None,
+        epsilon: float = 0.15,
+        rate_hz: float = 125.0,
+        give_up: GiveUp = GiveUp(),
+        contact_check_every: int = 1,
+        camera: str | None = None,
+        count_planning_time: bool = True,
+    ):
+        self.cell, self.sim, self.planner = cell, sim, planner
+        self.wmap = wmap if wmap is not None else WorkspaceMap(cell)
+        self.dt = 1.0 / rate_hz
+        self.t = 0.0
+        self.give_up = give_up
+        self.contact_check_every = contact_check_every
+        self.count_planning_time = count_planning_time
+        cams = cell.cameras if camera is None else [c for c in cell.cameras if c.name == camera]
+        self.camera = cams[0] if cams else None
+        self._next_frame = 0.0
+        self._cycle = 0
+        self.events: list[MonitorEvent] = []
+        self.log: list[tuple[float, str, str, str]] = []  # (t, robot, event, detail)
+        self.real_contacts: list[tuple[float, str, str, float]] = []
+        self.min_separation = np.inf
+        self.records: list[MotionRecord] = []
+        self.robots: dict[str, _Runtime] = {}
+        for r in cell.robots:
+            fast, exact = SphereScene(cell, r.name), PlanningScene(cell, r.name)
+            ctl = JointController(
+                sim.joint_positions(r.name),
+                r.params.lower,
+                r.params.upper,
+                r.params.velocity_limits,
+                r.params.acceleration_limits,
+                rate_hz,
+            )
+            mon = CollisionMonitor(r.name, fast, exact, epsilon)
+            self.robots[r.name] = _Runtime(r.name, ctl, mon, fast, exact)
+        self._sync_replicas()
+
+    # -- commands -----------------------------------------------------------------------------
+    def move(self, robot: str, q_goal: np.ndarray, label: str = "") -> MotionRecord:
+        """Plan and execute a motion of `robot` to `q_goal` (asynchronously: call `step`)."""
+        rt = self.robots[robot]
+        if rt.motion is not None and rt.motion.status == "running":
+            raise RuntimeError(f"robot {robot} is still executing {rt.motion.label}")
+        rec = MotionRecord(robot, label, np.asarray(q_goal, float).copy(), self.t)
+        rt.motion, rt.plan_failures = rec, 0
+        self.records.append(rec)
+        self._plan(rt, replan=False)
+        return rec
+
+    def attach(self, robot: str, part: str, size: np.ndarray) -> None:
+        """A grasp: in the simulated world and in every planning scene."""
+        self.sim.attach(part, robot)
+        T_tcp_part = np.linalg.inv(self.sim.link_pose(robot, "tcp")) @ self.sim.body_pose(part)
+        for name, rt in self.robots.items():
+            if name == robot:
+                rt.fast.attach(part, size, T_tcp_part)
+                rt.exact.attach(part, size, T_tcp_part)
+            else:
+                rt.fast.set_replica_attachment(robot, part, size, T_tcp_part)
+                rt.exact.set_replica_attachment(robot, part, size, T_tcp_part)
+
+    def detach(self, robot: str, part: str) -> None:
+        self.sim.detach(part)
+        for name, rt in self.robots.items():
+            if name == robot:
+                rt.fast.detach()
+                rt.exact.detach()
+            else:
+                rt.fast.set_replica_attachment(robot, None)
+                rt.exact.set_replica_attachment(robot, None)
+
+    def busy(self, robot: str | None = None) -> bool:
+        rts = self.robots.values() if robot is None else [self.robots[robot]]
+        return any(rt.motion is not None and rt.motion.status == "running" for rt in rts)
+
+    def run(self, until: Callable[[], bool] | None = None, max_time: float = 600.0) -> None:
+        """Step until no motion runs (or `until()` holds), at most `max_time` simulated s."""
+        t_end = self.t + max_time
+        while self.t < t_end:
+            if until is not None and until():
+                return
+            if until is None and not self.busy():
+                return
+            self.step()
+
+    # -- internals ----------------------------------------------------------------------------
+    def _joint_states(self) -> dict[str, np.ndarray]:
+        return {name: rt.controller.q for name, rt in self.robots.items()}
+
+    def _sync_replicas(self) -> None:
+        js = self._joint_states()
+        for rt in self.robots.values():
+            rt.monitor.update_joint_states(js)
+
+    def _note(self, robot: str, event: str, detail: str = "") -> None:
+        self.log.append((self.t, robot, event, detail))
+
+    def _plan(self, rt: _Runtime, replan: bool) -> None:
+        rec = rt.motion
+        assert rec is not None
+        req = PlanRequest(rt.name, rt.controller.q.copy(), rec.q_goal, replan)
+        self._sync_replicas()
+        w0 = time.perf_counter()
+        traj, reason = self.planner(req, rt.fast, rt.exact)
+        wall = time.perf_counter() - w0
+        rec.planning_wall_s += wall
+        rt.busy_until = self.t + (wall if self.count_planning_time else 0.0)
+        if traj is None:
+            rt.plan_failures += 1
+            self._note(rt.name, "plan_failed", reason)
+            if rt.plan_failures >= self.give_up.max_plan_failures:
+                self._fail(rt, f"no path after {rt.plan_failures} attempts: {reason}")
+                return
+            rt.state, rt.pending_traj = "waiting", None
+            rt.busy_until += self.give_up.retry_wait_s
+            return
+        rt.plan_failures = 0
+        rec.planned_paths.append(traj.q.copy())
+        self._note(rt.name, "replan" if replan else "plan", f"{traj.duration:.2f} s")
+        rt.pending_traj, rt.state = traj, "planning"
+
+    def _fail(self, rt: _Runtime, reason: str) -> None:
+        rec = rt.motion
+        assert rec is not None
+        rec.status, rec.reason, rec.t_end = "failed", reason, self.t
+        if rt.controller.moving:
+            rt.controller.stop()
+        rt.state = "idle"
+        self._note(rt.name, "failed", reason)
+
+    def _camera_due(self) -> None:
+        if self.camera is None or self.t + 1e-12 < self._next_frame:
+            return
+        self._next_frame = self.t + 1.0 / self.camera.rate_hz
+        frame = self.sim.render_fixed_camera(self.camera.name, shadow=False)
+        self.wmap.integrate(
+            frame.depth,
+            frame.intrinsics,
+            frame.T_world_camera,
+            self._joint_states(),
+            self.sim.held_parts(),
+        )
+        centers = self.wmap.occupied_centers()
+        for rt in self.robots.values():
+            rt.monitor.update_map(self.wmap.field, centers, self.wmap.resolution)
+
+    def step(self) -> None:
+        self._camera_due()
+        self._sync_replicas()
+        for rt in self.robots.values():
+            self._decide(rt)
+        for name, rt in self.robots.items():
+            st = rt.controller.step()
+            self.sim.set_joint_positions(name, st.q)
+            rec = rt.motion
+            if rec is not None and rec.status == "running":
+                rec.q_path.append(st.q.copy())
+                rec.t_path.append(self.t + self.dt)
+        self.t += self.dt
+        self._cycle += 1
+        if self._cycle % self.contact_check_every == 0:
+            self._judge()
+
+    def _judge(self) -> None:
+        for c in self.sim.collisions():
+            self.real_contacts.append((self.t, c.a, c.b, c.distance))
+        names = list(self.robots)
+        for i, a in enumerate(names):
+            for b in names[i + 1 :]:
+                self.min_separation = min(
+                    self.min_separation, self.sim.min_distance_between_robots(a, b, 1.0)
+                )
+
+    def _decide(self, rt: _Runtime) -> None:
+        rec = rt.motion
+        if rec is None or rec.status != "running":
+            return
+        ctl = rt.controller
+        if self.t - rec.t_start > self.give_up.timeout_s:
+            self._fail(rt, f"timeout after {self.give_up.timeout_s:.0f} s")
+            return
+        if rt.state in ("planning", "waiting"):
+            if self.t + 1e-12 < rt.busy_until:
+                return
+            if rt.state == "waiting":
+                self._plan(rt, replan=True)
+                return
+            traj = rt.pending_traj
+            assert traj is not None
+            # the arm may have drifted while braking: start from where it is
+            if np.max(np.abs(traj.q[0] - ctl.q)) > 1e-3:
+                self._plan(rt, replan=True)
+                return
+            ctl.follow(traj)
+            rt.pending_traj, rt.state = None, "executing"
+            return
+        if rt.state == "stopping":
+            if not ctl.moving:
+                rec.replans += 1
+                if rec.replans > self.give_up.max_replans:
+                    self._fail(rt, f"gave up after {self.give_up.max_replans} replans")
+                    return
+                self._plan(rt, replan=True)
+            return
+        decision = rt.monitor.check(ctl.q)
+        if decision.kind == CONTACT:
+            rec.contacts_predicted += 1
+            self._publish(rt, decision)
+            ctl.halt()
+            rt.state = "stopping"
+            self._note(rt.name, "stop", f"predicted contact d={decision.d_min:.3f}")
+            return
+        if rt.state == "executing":
+            if ctl.finished and not ctl.moving:
+                rec.status, rec.t_end = "done", self.t
+                rt.state = "idle"
+                self._note(rt.name, "done", rec.label)
+                return
+            if decision.kind == NEAR:
+                rec.near_collisions += 1
+                self._publish(rt, decision)
+                rt.state, rt.avoid_since = "avoiding", self.t
+                self._note(rt.name, "near_collision", f"d={decision.d_min:.3f}")
+                self._avoid(rt, decision)
+            return
+        if rt.state == "avoiding":
+            if decision.kind != NEAR:
+                ctl.stop()
+                rt.state = "stopping"
+                return
+            if self.t - rt.avoid_since > self.give_up.max_avoid_s:
+                self._fail(rt, f"avoidance did not clear within {self.give_up.max_avoid_s} s")
+                return
+            self._publish(rt, decision)
+            self._avoid(rt, decision)
+
+    def _avoid(self, rt: _Runtime, decision) -> None:
+        robot = self.cell.robot(rt.name)
+        T, J = robot.kinematics.fk_and_jacobian(rt.controller.q)
+        m = float(np.linalg.cond(J @ J.T))
+        if m > self.give_up.singular_condition:
+            self._fail(
+                rt, f"deadlock: avoidance reached a near-singular configuration (cond {m:.0f})"
+            )
+            return
+        v = (J @ rt.controller.qd)[:3]
+        s = steer(v, decision.vectors, retreat_speed=0.1)
+        twist = np.concatenate([s.v_out, np.zeros(3)])
+        qd = dls_joint_velocity(J, twist, damping=0.05, v_max=robot.params.velocity_limits)
+        rt.controller.command_velocity(qd)
+
+    def _publish(self, rt: _Runtime, decision) -> None:
+        pairs = tuple(
+            (p.a, p.b, float(p.distance), tuple(p.point_a.tolist()), tuple(p.point_b.tolist()))
+            for p in decision.pairs
+        )
+        self.events.append(MonitorEvent(self.t, rt.name, decision.kind, decision.d_min, pairs))
+
+    @property
+    def modes(self) -> dict[str, Mode]:
+        return {n: rt.controller.mode for n, rt in self.robots.items()}

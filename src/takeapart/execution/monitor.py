@@ -1,0 +1,123 @@
+"""The collision monitor of one robot (the paper's Algorithm 2).
+
+Every cycle: update the planning scene from the sensors (the other robots' joint states every
+cycle; the occupancy map's distance field whenever the fixed camera delivers a frame), query
+the collision state and the minimum distance, and decide:
+
+    contact (d_total <= contact_margin)  -> stop
+    d_min <= epsilon (0.15 m)            -> avoid_collision, then replan
+    otherwise                            -> clear
+
+The decision uses the fast conservative scene (`SphereScene`: its distances never exceed the
+exact ones, so it can only warn early, never late). Only when a near-collision is flagged does
+the monitor ask the exact coal scene for the contact pairs (the paper's FCL contact points,
+drawn as red spheres in its Fig. 4): each pair within epsilon gives a vector c_n from the robot
+towards the obstacle, weighted by its proximity (epsilon - d) / epsilon so that the nearest
+obstacle dominates the sum c that the steering turns away from.
+
+What counts as a near-collision: the other robots and the occupancy map (what moves, and what
+only the camera knows). The static cell (table, pedestals, tray) enters the contact test only:
+the planner keeps every path d_min clear of it, and the arms work within 0.15 m of the table
+all the time. Self distances, likewise, enter only the contact test (the arm's own links are
+always within epsilon of each other at the joints). While a robot works at its target, the
+map inside the target's approach volume is ignored (`set_allowed_region`), as MoveIt allows
+the gripper to touch the object it picks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from takeapart.planning.scene import NearestPair, PlanningScene
+from takeapart.planning.sphere_scene import SphereScene
+
+CLEAR, NEAR, CONTACT = "clear", "near", "contact"
+
+
+@dataclass(frozen=True)
+class MonitorEvent:
+    """What the monitor publishes each flagged cycle (for reports and replays)."""
+
+    t: float
+    robot: str
+    kind: str  # "near" or "contact"
+    d_min: float
+    pairs: tuple[tuple[str, str, float, tuple, tuple], ...] = ()
+
+
+@dataclass(frozen=True)
+class Decision:
+    kind: str
+    d_min: float  # min(d_env, d_robot) (the near-collision distance)
+    d_self: float
+    vectors: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    pairs: tuple[NearestPair, ...] = ()
+
+
+class CollisionMonitor:
+    def __init__(
+        self,
+        robot: str,
+        fast: SphereScene,
+        exact: PlanningScene,
+        epsilon: float = 0.15,
+        contact_margin: float = 0.0,
+    ):
+        self.robot = robot
+        self.fast = fast
+        self.exact = exact
+        self.epsilon = epsilon
+        self.contact_margin = contact_margin
+        self._pending: dict[str, np.ndarray] = {}
+
+    def update_joint_states(self, joint_states: dict[str, np.ndarray]) -> None:
+        """The other robots' joint states into the replicas (the exact scene's lazily: it is
+        only queried when something is near)."""
+        for name, q in joint_states.items():
+            if name != self.robot:
+                self.fast.set_joint_state(name, q)
+                self._pending[name] = q
+
+    def _exact(self):
+        for name, q in self._pending.items():
+            self.exact.set_joint_state(name, q)
+        self._pending.clear()
+        return self.exact
+
+    def update_map(self, field, occupied_centers: np.ndarray | None, resolution: float) -> None:
+        self.fast.set_field(field)
+        if occupied_centers is not None:
+            self.exact.set_occupancy(occupied_centers, resolution)
+
+    def set_allowed_region(self, lo: np.ndarray | None, hi: np.ndarray | None = None) -> None:
+        self.fast.set_allowed_region(lo, hi)
+        self.exact.set_allowed_region(lo, hi)
+
+    def check(self, q: np.ndarray) -> Decision:
+        d = self.fast.distances_batch(q)
+        d_near = float(min(d.d_map[0], d.d_robot[0]))
+        d_self = float(d.d_self[0])
+        if float(d.d_total[0]) <= self.contact_margin:
+            # confirm in the exact scene before stopping (the fast one errs early)
+            e = self._exact().distances(q)
+            if e.d_total <= self.contact_margin:
+                pairs = (e.nearest,) if e.nearest is not None else ()
+                return Decision(CONTACT, min(e.d_env, e.d_robot), e.d_self, pairs=pairs)
+            d_self = e.d_self
+        if d_near <= self.epsilon:
+            pairs = tuple(self._exact().pairs_within(q, self.epsilon, include_static=False))
+            if not pairs:  # the fast scene's margin: exactly, nothing is within epsilon
+                return Decision(CLEAR, d_near, d_self)
+            vec = []
+            for p in pairs:
+                u = p.point_b - p.point_a
+                n = np.linalg.norm(u)
+                if n < 1e-9:
+                    continue
+                vec.append(u / n * (self.epsilon - p.distance) / self.epsilon)
+            return Decision(
+                NEAR, min(p.distance for p in pairs), d_self, np.array(vec).reshape(-1, 3), pairs
+            )
+        return Decision(CLEAR, d_near, d_self)
