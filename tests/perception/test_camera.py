@@ -144,9 +144,7 @@ def test_edge_rejection_drops_flying_pixels():
 def test_projection_matrix_matches_pybullet():
     pybullet = pytest.importorskip("pybullet")
     for k in (CameraIntrinsics.d435(), CameraIntrinsics.d435(320, 240)):
-        ref = np.array(
-            pybullet.computeProjectionMatrixFOV(k.fov_y_deg, k.aspect, k.near, k.far)
-        )
+        ref = np.array(pybullet.computeProjectionMatrixFOV(k.fov_y_deg, k.aspect, k.near, k.far))
         np.testing.assert_allclose(k.projection_matrix_gl_list(), ref, rtol=1e-6, atol=1e-7)
 
 
@@ -155,8 +153,9 @@ def test_projection_matrix_agrees_with_pinhole_and_depth_buffer():
     the depth buffer linearises back to z."""
     k = CameraIntrinsics(200, 100, 180.0, 170.0, 90.3, 55.7, near=0.2, far=4.0)
     rng = np.random.default_rng(3)
-    p_opt = np.column_stack([rng.uniform(-0.5, 0.5, 50), rng.uniform(-0.3, 0.3, 50),
-                             rng.uniform(0.3, 3.5, 50)])
+    p_opt = np.column_stack(
+        [rng.uniform(-0.5, 0.5, 50), rng.uniform(-0.3, 0.3, 50), rng.uniform(0.3, 3.5, 50)]
+    )
     p_gl = transform_points(T_gl_optical, p_opt)
     clip = np.column_stack([p_gl, np.ones(50)]) @ k.projection_matrix_gl().T
     ndc = clip[:, :3] / clip[:, 3:]

@@ -169,9 +169,9 @@ def test_self_filter_keeps_robot_and_attached_part_out(depths):
     np.testing.assert_array_equal(np.unique(m.occupied_keys(), axis=0), expect)
     # the pack top under and around the arm is still there where the camera sees it
     s = surface_samples(PACK)
-    far_from_bodies = (
-        np.min([capsule_distance(s, cap) for cap in ARM], axis=0) > 0.04 + 2 * H
-    ) & (box_distance(s, PART) > 0.04 + 2 * H)
+    far_from_bodies = (np.min([capsule_distance(s, cap) for cap in ARM], axis=0) > 0.04 + 2 * H) & (
+        box_distance(s, PART) > 0.04 + 2 * H
+    )
     s = s[well_inside_voxel(s) & visible(s, depths["arm"]) & far_from_bodies]
     assert s.shape[0] > 100
     assert m.is_occupied(s).all()
@@ -191,8 +191,10 @@ def test_moved_obstacle_is_cleared_after_the_next_frame(depths):
     m = OccupancyMap(resolution=H)
     for _ in range(4):  # seen for several frames
         m.integrate_depth(depths["obstacle"], K, T_CAM)
-    region = lambda c: box_distance(c, OBSTACLE) <= 0.0  # noqa: E731
-    above_pack = lambda c: region(c) & (c[:, 2] > 0.86 + H)  # noqa: E731
+
+    def above_pack(c):  # voxels of the obstacle above the pack's top layer
+        return (box_distance(c, OBSTACLE) <= 0.0) & (c[:, 2] > 0.86 + H)
+
     assert np.count_nonzero(above_pack(m.occupied_centers())) > 30
     stats = m.integrate_depth(depths["base"], K, T_CAM)  # it moved away
     assert stats.n_removed > 30
@@ -218,9 +220,8 @@ def test_rays_to_the_robot_clear_the_space_in_front_of_it():
     through = (old[:, None, :] + offs[None]).reshape(-1, 3)
     uv, _ = project_points(transform_points(np.linalg.inv(T_CAM), through), K)
     px = np.round(uv).astype(int)
-    ends = transform_points(T_CAM, depth_to_points(depth2, K, return_pixels=False))
+    ends, pix = depth_to_points(depth2, K, return_pixels=True, T=T_CAM)
     end_img = np.zeros((K.height, K.width, 3))
-    _, pix = depth_to_points(depth2, K, return_pixels=True)
     end_img[pix[:, 1], pix[:, 0]] = ends
     on_arm = capsule_distance(end_img[px[:, 1], px[:, 0]], arm[0])
     assert np.all(np.abs(on_arm) < 2e-3)
@@ -304,16 +305,20 @@ def test_excluded_bodies_distance_matches_geometry(seed, pad):
     box = Box.aabb(lo, lo + rng.uniform(0.01, 0.4, 3))
     bodies = ExcludedBodies.from_shapes(capsules=[cap], spheres=[sph], boxes=[box], padding=pad)
     p = rng.uniform(-0.8, 0.8, (400, 3))
-    truth = np.minimum.reduce([
-        capsule_distance_sampled(p, cap),
-        np.linalg.norm(p - sph.center, axis=1) - sph.radius,
-        np.where(box_distance(p, box) > 0, box_distance(p, box), -1.0),
-    ])
+    truth = np.minimum.reduce(
+        [
+            capsule_distance_sampled(p, cap),
+            np.linalg.norm(p - sph.center, axis=1) - sph.radius,
+            np.where(box_distance(p, box) > 0, box_distance(p, box), -1.0),
+        ]
+    )
     d = bodies.surface_distance(p)
     outside = truth > 0
     # sampled truth over-estimates the capsule distance by at most 1 mm / 2000 * 1.8
     np.testing.assert_allclose(d[outside], truth[outside], atol=1e-3)
-    np.testing.assert_allclose(capsule_distance(p, cap), capsule_distance_sampled(p, cap), atol=1e-3)
+    np.testing.assert_allclose(
+        capsule_distance(p, cap), capsule_distance_sampled(p, cap), atol=1e-3
+    )
     assert np.all(d[~outside] <= 1e-9)
     np.testing.assert_array_equal(bodies.contains(p), d <= pad)
     both = bodies.merged(ExcludedBodies.from_shapes(spheres=[Sphere(np.zeros(3), 0.05)]))

@@ -22,11 +22,13 @@ def rotation(rng):
     q = rng.normal(size=4)
     q /= np.linalg.norm(q)
     w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def random_box(rng):
@@ -74,12 +76,15 @@ def test_never_over_estimates_and_within_the_bound(seed, n_vox, n_box, k):
     f = DistanceField((LO, HI), voxel_size=H, cell_size=H / k, boxes=boxes, max_distance=0.25)
     f.update((vox + 0.5) * H)
     # points in the grid, near the surfaces, and outside the grid
-    p = np.vstack([
-        rng.uniform(f.lo, f.hi, (600, 3)),
-        (vox[rng.integers(0, len(vox), 200)] + rng.uniform(-1, 2, (200, 3))) * H
-        if len(vox) else np.zeros((0, 3)),
-        rng.uniform(f.lo - 0.2, f.hi + 0.2, (200, 3)),
-    ])
+    p = np.vstack(
+        [
+            rng.uniform(f.lo, f.hi, (600, 3)),
+            (vox[rng.integers(0, len(vox), 200)] + rng.uniform(-1, 2, (200, 3))) * H
+            if len(vox)
+            else np.zeros((0, 3)),
+            rng.uniform(f.lo - 0.2, f.hi + 0.2, (200, 3)),
+        ]
+    )
     truth = exact_distance(p, vox, boxes)
     d = f.distance(p)
     assert np.all(d <= truth + 1e-9)  # the safe side, everywhere
@@ -164,23 +169,34 @@ def test_box_formula_agrees_with_coal():
 
 def test_incremental_update_equals_full_rebuild():
     rng = np.random.default_rng(11)
-    lo, hi = np.array([-0.6, -0.45, -0.3]), np.array([0.6, 0.45, 0.3])
-    box = Box.aabb((-0.6, -0.45, -0.3), (0.6, 0.45, -0.25))
-    inc = DistanceField((lo, hi), boxes=[box], max_distance=0.15, workers=2)
+    lo, hi = np.array([-1.5, -0.3, -0.3]), np.array([1.5, 0.3, 0.3])
+    box = Box.aabb((-1.5, -0.3, -0.3), (1.5, 0.3, -0.25))
+    inc = DistanceField((lo, hi), boxes=[box], max_distance=0.09, workers=4)
     klo, khi = np.floor(lo / H).astype(int), np.ceil(hi / H).astype(int)
     vox = np.unique(rng.integers(klo, khi, (80, 3)), axis=0)
     stats = inc.update((vox + 0.5) * H)
+    assert stats.full and stats.threads > 1  # the slabs in parallel threads
+    partial = 0
+    base = vox
     for step in range(4):
-        # a small cluster appears, another disappears
-        c = rng.integers(klo + 3, khi - 3)
-        blob = c + np.array([[i, j, 0] for i in range(2) for j in range(2)])
-        vox = np.unique(np.vstack([vox[: len(vox) - 3], blob]), axis=0)
+        # an isolated small cluster appears (even steps) and disappears again (odd steps):
+        # every node within max_distance of it must change
+        if step % 2 == 0:
+            while True:
+                c = rng.integers(klo + 2, khi - 2)
+                if np.abs(base - c).max(axis=1).min() * H > 0.2:
+                    break
+            blob = c + np.array([[i, j, 0] for i in range(2) for j in range(2)])
+            vox = np.vstack([base, blob])
+        else:
+            vox = base
         stats = inc.update((vox + 0.5) * H)
-        ref = DistanceField((lo, hi), boxes=[box], max_distance=0.15, workers=1)
+        assert stats.changed_voxels > 0
+        partial += not stats.full
+        ref = DistanceField((lo, hi), boxes=[box], max_distance=0.09, workers=1)
         ref.update((vox + 0.5) * H, full=True)
         np.testing.assert_array_equal(inc.values, ref.values)
-        if step == 0:
-            assert stats.changed_voxels > 0
+    assert partial == 4  # local changes: local rebuilds
     assert inc.update((vox + 0.5) * H).nodes_recomputed == 0  # nothing changed
 
 

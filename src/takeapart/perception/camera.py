@@ -160,7 +160,7 @@ class CameraIntrinsics:
         return np.where(b >= 1.0, 0.0, z)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Box:
     """An oriented box: pose of its centre ``T_world_box`` and half extents (metres)."""
 
@@ -176,13 +176,13 @@ class Box:
         return cls(T, (hi_a - lo_a) / 2.0)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Sphere:
     center: np.ndarray
     radius: float
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Capsule:
     """Segment a-b swept by a ball of ``radius``."""
 
@@ -231,6 +231,7 @@ def depth_to_points(
     edge_threshold: float | None = None,
     return_pixels: bool = False,
     T: np.ndarray | None = None,
+    rows: bool = False,
 ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Back-project a depth image (H,W, metres of z) to points (N,3) in the optical frame,
     or, given a pose ``T`` (``T_world_optical``, say), in that pose's target frame.
@@ -239,7 +240,8 @@ def depth_to_points(
     keeps only the pixels where it is true (a segmentation, say). ``edge_threshold`` (metres)
     also drops depth-edge pixels (``depth_edge_mask``), found at full resolution before the
     ``stride`` subsampling. With ``return_pixels`` also returns the (N,2) integer (u, v) of
-    each point.
+    each point. With ``rows`` the points come as a C-contiguous (3,N) array (x, y, z rows;
+    ``.T`` is the (N,3) view) for callers that work coordinate by coordinate.
     """
     z = np.asarray(depth_m, dtype=np.float64)
     K = intrinsics
@@ -262,17 +264,22 @@ def depth_to_points(
     if s > 1:
         us = us * s
         vs = vs * s
-    xn = ((np.arange(K.width) - K.cx) / K.fx)[us]
-    yn = ((np.arange(K.height) - K.cy) / K.fy)[vs]
-    pts = np.empty((zz.shape[0], 3))
+    xz = ((np.arange(K.width) - K.cx) / K.fx)[us]
+    xz *= zz
+    yz = ((np.arange(K.height) - K.cy) / K.fy)[vs]
+    yz *= zz
     if T is None:
-        pts[:, 0] = xn * zz
-        pts[:, 1] = yn * zz
-        pts[:, 2] = zz
+        out = np.stack([xz, yz, zz])
     else:
         M = np.asarray(T, dtype=np.float64)
+        out = np.empty((3, zz.shape[0]))
         for i in range(3):
-            pts[:, i] = (M[i, 0] * xn + M[i, 1] * yn + M[i, 2]) * zz + M[i, 3]
+            r = out[i]
+            np.multiply(xz, M[i, 0], out=r)
+            r += M[i, 1] * yz
+            r += M[i, 2] * zz
+            r += M[i, 3]
+    pts = out if rows else np.ascontiguousarray(out.T)
     if return_pixels:
         return pts, np.column_stack([us, vs])
     return pts

@@ -37,18 +37,21 @@ What pyoctomap's insertion actually does (measured, pyoctomap 1.2 / OctoMap 1.10
   way through the bindings to cast a clear-only ray, which steps 1, 3 and 4 use (rays to
   the model cells and to voxels outside the bounds are inserted as max-range measurements,
   grouped by their length rounded down to a voxel).
-- ``discretize=True`` runs a *Python* loop over a set of keys before insertion (slow: about
-  3x the plain call); the numpy downsample here replaces it.
+- ``discretize=True`` deduplicates the points' keys in a *Python* loop before insertion
+  (320x240 table-top cloud: 57 ms, against 170 ms raw and 24 ms for the numpy downsample
+  here plus the insertion of the voxel centres).
 - ``lazy_eval=False`` prunes as it goes and the wrapper then runs ``updateInnerOccupancy`` on
   the whole tree after every call; we insert with ``lazy_eval=True`` and refresh the inner
   nodes once, only when someone asks for ``tree``.
-- OctoMap's own bounding-box limit (``useBBXLimit``) is *not* used: with it, rays are
-  traced from the origin and abandoned at the first voxel outside the box, so a camera
-  mounted outside the workspace box clears nothing, and max-range rays are skipped. The
-  bounds here are applied to the hits in numpy instead.
+- OctoMap's own bounding-box limit (``useBBXLimit``) is *not* used: with it, each ray is
+  walked from the sensor and abandoned at its first voxel outside the box, so a camera
+  mounted outside the workspace box (the usual place for a fixed camera) clears nothing, and
+  end points outside the box are dropped. The bounds here are applied to the hits in numpy
+  instead, and every ray clears.
 - With OctoMap's default sensor model (hit 0.7, miss 0.4, clamping 0.12/0.97) a voxel hit
-  once still reads occupied after one miss (log-odds 0.85 - 0.41 > 0), and one hit for many
-  frames needs about nine. The monitor needs a moved obstacle gone after the next frame, so
+  once still reads occupied after one miss (log-odds 0.85 - 0.41 > 0), and a voxel hit for
+  many frames needs about nine misses. The monitor needs a moved obstacle gone after the
+  next frame, so
   the defaults here clamp the log-odds to [logit 0.4, logit 0.58]: one hit makes any voxel
   occupied, one miss makes any voxel free (the last observation wins). Raise ``clamp_max``
   for a noisy real sensor.
@@ -74,8 +77,8 @@ import pyoctomap
 
 from takeapart.perception.camera import (
     Box,
-    Capsule,
     CameraIntrinsics,
+    Capsule,
     Sphere,
     depth_to_points,
 )
@@ -98,7 +101,7 @@ def _empty1() -> np.ndarray:
     return np.zeros(0)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ExcludedBodies:
     """Bodies whose points must never enter the map (robot links, attached parts).
 
@@ -154,12 +157,8 @@ class ExcludedBodies:
             capsule_radius=np.array([c.radius for c in capsules], dtype=float),
             sphere_center=np.array([s.center for s in spheres], dtype=float).reshape(-1, 3),
             sphere_radius=np.array([s.radius for s in spheres], dtype=float),
-            box_T_world_box=np.array([b.T_world_box for b in boxes], dtype=float).reshape(
-                -1, 4, 4
-            ),
-            box_half_extents=np.array([b.half_extents for b in boxes], dtype=float).reshape(
-                -1, 3
-            ),
+            box_T_world_box=np.array([b.T_world_box for b in boxes], dtype=float).reshape(-1, 4, 4),
+            box_half_extents=np.array([b.half_extents for b in boxes], dtype=float).reshape(-1, 3),
             padding=padding,
         )
 
@@ -184,37 +183,46 @@ class ExcludedBodies:
             and self.box_half_extents.shape[0] == 0
         )
 
-    def surface_distance(self, points: np.ndarray, chunk: int = 16384) -> np.ndarray:
+    @property
+    def n_bodies(self) -> int:
+        """Capsules, then spheres, then boxes."""
+        return self.capsule_radius.size + self.sphere_radius.size + self.box_half_extents.shape[0]
+
+    def surface_distance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance (N,) from each point to the union of the bodies (negative
         inside, no padding); +inf when there are no bodies."""
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        out = np.full(p.shape[0], np.inf)
-        for s in range(0, p.shape[0], chunk):
-            out[s : s + chunk] = self._distance_chunk(p[s : s + chunk])
+        if self.n_bodies == 0:
+            return np.full(p.shape[0], np.inf)
+        return self.body_distances(p).min(axis=1)
+
+    def body_distances(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance (N, n_bodies) from each point to each body (no padding)."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        out = np.empty((p.shape[0], self.n_bodies))
+        for j in range(self.n_bodies):
+            out[:, j] = self.body_distance(p, j)
         return out
 
-    def _distance_chunk(self, p: np.ndarray) -> np.ndarray:
-        d = np.full(p.shape[0], np.inf)
-        if self.capsule_radius.size:
-            a, ab = self.capsule_a, self.capsule_b - self.capsule_a
-            ab2 = np.einsum("mk,mk->m", ab, ab)
-            ap = p[:, None, :] - a[None, :, :]
-            with np.errstate(invalid="ignore", divide="ignore"):
-                t = np.einsum("nmk,mk->nm", ap, ab) / ab2
-            t = np.clip(np.nan_to_num(t, nan=0.0), 0.0, 1.0)
-            diff = ap - t[..., None] * ab
-            dc = np.sqrt(np.einsum("nmk,nmk->nm", diff, diff)) - self.capsule_radius
-            d = np.minimum(d, dc.min(axis=1))
-        if self.sphere_radius.size:
-            diff = p[:, None, :] - self.sphere_center[None, :, :]
-            ds = np.sqrt(np.einsum("nmk,nmk->nm", diff, diff)) - self.sphere_radius
-            d = np.minimum(d, ds.min(axis=1))
-        for T, h in zip(self.box_T_world_box, self.box_half_extents, strict=True):
-            q = np.abs((p - T[:3, 3]) @ T[:3, :3]) - h
-            outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
-            inside = np.minimum(q.max(axis=1), 0.0)
-            d = np.minimum(d, outside + inside)
-        return d
+    def body_distance(self, points: np.ndarray, j: int) -> np.ndarray:
+        """Signed distance (N,) from each point to body ``j`` (no padding)."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        nc, ns = self.capsule_radius.size, self.sphere_radius.size
+        if j < nc:
+            a, b = self.capsule_a[j], self.capsule_b[j]
+            ab = b - a
+            ap = p - a
+            ab2 = float(ab @ ab)
+            t = np.clip(ap @ ab / ab2, 0.0, 1.0) if ab2 > 0 else np.zeros(p.shape[0])
+            ap -= t[:, None] * ab
+            return np.sqrt(np.einsum("ij,ij->i", ap, ap)) - self.capsule_radius[j]
+        if j < nc + ns:
+            d = p - self.sphere_center[j - nc]
+            return np.sqrt(np.einsum("ij,ij->i", d, d)) - self.sphere_radius[j - nc]
+        T = self.box_T_world_box[j - nc - ns]
+        q = np.abs((p - T[:3, 3]) @ T[:3, :3]) - self.box_half_extents[j - nc - ns]
+        outside = np.sqrt(np.einsum("ij,ij->i", np.maximum(q, 0.0), np.maximum(q, 0.0)))
+        return outside + np.minimum(q.max(axis=1), 0.0)
 
     def contains(self, points: np.ndarray) -> np.ndarray:
         """True for points within ``padding`` of a body (the points the filter removes)."""
@@ -372,10 +380,16 @@ class OccupancyMap:
         """Back-project a depth image (see ``camera.depth_to_points``) and ``integrate`` it;
         the sensor origin is the camera's optical centre."""
         T = np.asarray(T_world_optical, dtype=float)
-        pts = depth_to_points(
-            depth_m, intrinsics, stride=stride, mask=mask, edge_threshold=edge_threshold, T=T
+        rows = depth_to_points(
+            depth_m,
+            intrinsics,
+            stride=stride,
+            mask=mask,
+            edge_threshold=edge_threshold,
+            T=T,
+            rows=True,
         )
-        return self.integrate(pts, T[:3, 3], exclude=exclude)
+        return self.integrate(rows.T, T[:3, 3], exclude=exclude)
 
     def integrate(
         self,
@@ -386,12 +400,14 @@ class OccupancyMap:
         """Insert one point cloud (N,3, world frame) seen from ``sensor_origin_world``:
         range limit, voxel downsample, self filter, bounds, ray casting (module docstring)."""
         t0 = time.perf_counter()
-        h = self.resolution
         o = np.asarray(sensor_origin_world, dtype=np.float64).reshape(3)
-        p = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
-        if not np.isfinite(p).all():
-            p = p[np.isfinite(p[:, 0] + p[:, 1] + p[:, 2])]
-        n_points = p.shape[0]
+        # work on (3,N) rows: per-coordinate operations on contiguous memory
+        P = np.asarray(points_world, dtype=np.float64).reshape(-1, 3).T
+        if not P.flags.c_contiguous:
+            P = np.ascontiguousarray(P)
+        if not np.isfinite(P).all():
+            P = P[:, np.isfinite(P).all(axis=0)]
+        n_points = P.shape[1]
         if exclude is not None and exclude.empty:
             exclude = None
 
@@ -400,18 +416,23 @@ class OccupancyMap:
 
         # 1. range
         if self.max_range > 0 and n_points:
-            rel = p - o
-            far = (rel[:, 0] ** 2 + rel[:, 1] ** 2 + rel[:, 2] ** 2) > self.max_range**2
+            rel = P - o[:, None]
+            r2 = np.einsum("ij,ij->j", rel, rel)
+            far = r2 > self.max_range**2
             if far.any():
-                dirs = rel[far] / np.linalg.norm(rel[far], axis=1, keepdims=True)
-                end_idx = np.unique(self._voxel_index(o + dirs * self.max_range), axis=0)
+                dirs = rel[:, far] / np.sqrt(r2[far])
+                ends = (o[:, None] + dirs * self.max_range).T
+                end_idx = np.unique(self._voxel_index(ends), axis=0)
                 clear_targets.append(self._centres(end_idx))
                 clear_lengths.append(np.full(end_idx.shape[0], self.max_range))
-                p = p[~far]
-        n_in_range = p.shape[0]
+                P = P[:, ~far]
+        n_in_range = P.shape[1]
 
         # 2. voxel downsample
-        idx = self._voxel_index(p)
+        idx = np.floor(P * self._inv_h).astype(np.int64)
+        if idx.size and np.abs(idx).max() >= _KEY_OFFSET - 1:  # beyond OctoMap's key range
+            ok = np.all(np.abs(idx) < _KEY_OFFSET - 1, axis=0)
+            P, idx = P[:, ok], idx[:, ok]
         vox_lin, lin, base, dims, dense = _unique_cells(idx)
         vox = _decode(vox_lin, base, dims)
         centres = self._centres(vox)
@@ -420,19 +441,29 @@ class OccupancyMap:
         n_filtered = 0
         model = np.zeros(vox.shape[0], dtype=bool)
         if exclude is not None and vox.shape[0]:
-            dv = exclude.surface_distance(centres) - exclude.padding
-            whole = dv <= -self._half_diag
-            shell = ~whole & (dv <= self._half_diag)
+            pad, hd = exclude.padding, self._half_diag
+            dist = exclude.body_distances(centres)  # (voxels, bodies)
+            dv = dist.min(axis=1) - pad
+            whole = dv <= -hd
+            shell = ~whole & (dv <= hd)
             model = whole.copy()
-            in_whole = _member(lin, vox_lin[whole], dims, dense)
-            n_filtered += int(in_whole.sum())
+            n_filtered += int(_member(lin, vox_lin[whole], dims, dense).sum())
             if shell.any():
-                shell_lin = vox_lin[shell]
-                raw = np.nonzero(_member(lin, shell_lin, dims, dense))[0]
-                drop = exclude.contains(p[raw])
+                # raw points of the shell voxels, each tested only against the bodies that
+                # come within padding + hd of its voxel's centre (1-Lipschitz distances)
+                shell_idx = np.flatnonzero(shell)
+                shell_lin = vox_lin[shell_idx]
+                raw = np.flatnonzero(_member(lin, shell_lin, dims, dense))
+                which = np.searchsorted(shell_lin, lin[raw])  # shell voxel of each raw point
+                near = dist[shell_idx] <= pad + hd  # (shell voxels, bodies)
+                pr = P[:, raw].T
+                drop = np.zeros(raw.size, dtype=bool)
+                for j in np.flatnonzero(near.any(axis=0)):
+                    sel = np.flatnonzero(near[which, j])
+                    drop[sel] |= exclude.body_distance(pr[sel], j) <= pad
                 n_filtered += int(drop.sum())
                 surviving = np.unique(lin[raw[~drop]])
-                model[np.nonzero(shell)[0][~np.isin(shell_lin, surviving)]] = True
+                model[shell_idx[~np.isin(shell_lin, surviving)]] = True
         model_centres = centres[model]
         hit_centres = centres[~model]
         hit_vox = vox[~model]
@@ -452,7 +483,9 @@ class OccupancyMap:
         # 5. ray casting: clear-only rays first, then the hits (so hits win)
         n_clear = 0
         if clear_targets:
-            n_clear = self._clear_rays(np.concatenate(clear_targets), np.concatenate(clear_lengths), o)
+            n_clear = self._clear_rays(
+                np.concatenate(clear_targets), np.concatenate(clear_lengths), o
+            )
         tree = self._tree
         if hit_centres.shape[0]:
             tree.insertPointCloud(np.ascontiguousarray(hit_centres), o, -1.0, True, False)
@@ -526,16 +559,21 @@ class OccupancyMap:
 def _unique_cells(
     idx: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
-    """Distinct integer cells of ``idx`` (N,3): their sorted linear codes within the cells'
-    bounding box, each point's code, the box origin and size, and whether the box was small
-    enough for the dense (bincount-free flag array) path instead of a sort."""
-    if idx.shape[0] == 0:
+    """Distinct integer cells of ``idx`` (3,N rows): their sorted linear codes within the
+    cells' bounding box, each point's code, the box origin and size, and whether the box was
+    small enough for the dense path (a flag array instead of a sort)."""
+    if idx.shape[1] == 0:
         z = np.zeros(0, dtype=np.int64)
         return z, z, np.zeros(3, dtype=np.int64), np.ones(3, dtype=np.int64), True
-    cols = [idx[:, i] for i in range(3)]
-    base = np.array([c.min() for c in cols], dtype=np.int64)
-    dims = np.array([c.max() for c in cols], dtype=np.int64) - base + 1
-    lin = ((cols[0] - base[0]) * dims[1] + (cols[1] - base[1])) * dims[2] + (cols[2] - base[2])
+    base = idx.min(axis=1)
+    dims = idx.max(axis=1) - base + 1
+    lin = idx[0] - base[0]
+    lin *= dims[1]
+    lin += idx[1]
+    lin -= base[1]
+    lin *= dims[2]
+    lin += idx[2]
+    lin -= base[2]
     total = int(dims[0] * dims[1] * dims[2])
     if total <= _DENSE_LIMIT:
         flags = np.zeros(total, dtype=bool)

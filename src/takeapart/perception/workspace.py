@@ -24,8 +24,10 @@ from takeapart.perception.occupancy import ExcludedBodies, IntegrationStats, Occ
 from takeapart.planning.distance_field import DistanceField
 from takeapart.world.cell import Cell
 
-# The cell's working volume (world): the table, both arms' reach over it, and a margin.
-DEFAULT_BOUNDS = ((-1.35, -1.05, -0.05), (1.35, 1.05, 1.65))
+# The shared working volume (world): the table and the space above it where both arms work
+# (obstacles beyond it are not mapped). 0.03 m cells and a 0.3 m saturation keep a rebuild at
+# tens of milliseconds; the field then errs on the safe side by at most sqrt(3) * 0.03 m.
+DEFAULT_BOUNDS = ((-1.05, -0.9, -0.06), (1.05, 0.9, 1.44))
 
 
 class WorkspaceMap:
@@ -35,11 +37,11 @@ class WorkspaceMap:
         self,
         cell: Cell,
         resolution: float = 0.03,
-        field_cell: float = 0.015,
+        field_cell: float = 0.03,
         bounds=DEFAULT_BOUNDS,
         robot_padding: float = 0.04,
         static_padding: float = 0.02,
-        max_distance: float = 0.5,
+        max_distance: float = 0.3,
     ):
         self.cell = cell
         self.resolution = resolution

@@ -21,10 +21,10 @@ distance from a node to ``U`` (outside) or to its boundary (inside) is the dista
 nearest *boundary node*, and one ``scipy.ndimage.distance_transform_edt`` over the node
 lattice, with the boundary nodes as features, gives the exact signed distance of ``U`` at
 every node. Boxes (any orientation) get their exact signed distance at every node in closed
-form, once, at construction. A node's value is ``v(g) = min(sd_U(g), sd_box_1(g), ...)``,
-saturated to ``[-max_distance, max_distance]``: exactly ``SD'(g)``, where ``SD'`` (the
-minimum of the parts' signed distances) equals the Euclidean distance ``D`` to the union of
-all obstacles outside them and is negative inside.
+form, once, at construction. A node's value is ``v(g) = clip(SD'(g), -max_distance,
+max_distance)`` with ``SD' = min(sd_U, sd_box_1, ...)``, the minimum of the parts' signed
+distances: it equals the Euclidean distance ``D`` to the union of all obstacles outside them
+and is negative inside (there it estimates the penetration depth; exact for ``U`` alone).
 
 The conservative query (why it never over-estimates)
 ----------------------------------------------------
@@ -32,9 +32,10 @@ The conservative query (why it never over-estimates)
 the cell that holds a point ``p``: ``SD'(p) >= SD'(g_i) - |p - g_i|``. ``distance(p)``
 returns the best of these eight lower bounds,
 
-    d(p) = max_i ( v(g_i) - |p - g_i| )  <=  min(SD'(p), max_distance)  <=  D(p),
+    d(p) = max_i ( v(g_i) - |p - g_i| )  <=  min(D(p), max_distance),
 
-which is the Lipschitz lower envelope of the corner values. (It dominates the textbook
+the Lipschitz lower envelope of the corner values. (A corner saturated at ``-max_distance``
+contributes a negative bound, which is below ``D(p) >= 0`` anyway.) (It dominates the textbook
 "trilinear interpolation minus half a cell diagonal": trilinear weights w_i give
 sum_i w_i (v_i - |p - g_i|) <= max_i (v_i - |p - g_i|), and sum_i w_i |p - g_i| <= half the
 cell diagonal.) It is also not too pessimistic: with ``g*`` the nearest corner,
@@ -43,8 +44,9 @@ cell diagonal, so
 
     min(D(p), max_distance) - sqrt(3) * cell_size  <=  d(p)  <=  min(D(p), max_distance)
 
-for every point ``p`` outside the obstacles (``error_bound`` = sqrt(3) * cell_size, 0.052 m
-at 0.03 m cells; typically 0.2-0.4 cell sizes). Inside obstacles ``d(p) <= 0``.
+for every point ``p`` of the grid outside the obstacles (``error_bound`` = sqrt(3) *
+cell_size: 0.052 m at 0.03 m cells; on random points around random voxels the mean error
+is about 0.15 cell sizes and the largest seen about one). Inside obstacles ``d(p) <= 0``.
 
 Saturation and sub-grid rebuilds
 --------------------------------
@@ -52,8 +54,8 @@ Values saturate at ``max_distance`` (0.3 m by default, twice the monitor's 0.15 
 That makes the field local: a node's value depends only on obstacles within
 ``max_distance``. A rebuild after a map update therefore recomputes only the box around the
 voxels that changed, widened by ``max_distance`` (plus a margin of the same width for the
-features), and a full rebuild is split into slabs computed in parallel threads (scipy's EDT
-releases the GIL).
+features), and a large box is split into slabs (each with that margin) computed in parallel
+threads when that pays (scipy's EDT releases the GIL).
 
 Points outside the grid
 -----------------------
@@ -118,6 +120,7 @@ class FieldUpdate:
     nodes_recomputed: int
     full: bool
     time_s: float
+    threads: int = 1
 
 
 class DistanceField:
@@ -166,7 +169,9 @@ class DistanceField:
         self.lo = vlo * h
         self.hi = vhi * h
         self.shape = tuple(int(n) * self.subdivision + 1 for n in self.n_voxels)
-        self._margin = int(math.ceil(self.max_distance / self.cell_size)) + 1
+        # nodes >= ceil(max_distance / cell) nodes (Chebyshev) from a change are at least
+        # max_distance from it, so their saturated values cannot change: one node of slack
+        self._margin = int(math.ceil(self.max_distance / self.cell_size - 1e-9))
         self._workers = max(1, min(4, os.cpu_count() or 1)) if workers is None else int(workers)
         self.boxes = tuple(boxes)
 
@@ -181,10 +186,11 @@ class DistanceField:
         self._offsets_col = self._offsets[:, None]
 
         self._occ = np.zeros(tuple(int(n) for n in self.n_voxels), dtype=bool)
-        self._static = self._static_values()
-        self._vox = np.full(self.shape, self.max_distance)
-        # values in cell units (queries subtract corner distances measured in cells)
-        self._values = np.minimum(self._static, self._vox) * self._inv_c
+        # all grids in cell units (queries subtract corner distances measured in cells)
+        self._dmax_c = self.max_distance * self._inv_c
+        self._static = self._static_values() * self._inv_c
+        self._vox = np.full(self.shape, self._dmax_c)
+        self._values = np.minimum(self._static, self._vox)
         self._flat = self._values.ravel()
 
     # ------------------------------------------------------------------ properties
@@ -200,6 +206,21 @@ class DistanceField:
         v = self._values * self.cell_size
         v.flags.writeable = False
         return v
+
+    def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, float, float, np.ndarray]:
+        """What a compiled kernel needs to evaluate ``distance`` itself: the node values in
+        cell units (C-contiguous, updated in place by ``update``: do not write), the grid
+        origin in cell units, 1 / cell_size, cell_size and the shape (int64). The query is
+        the Lipschitz envelope ``max_i(values[g_i] - |u - g_i|) * cell_size`` with ``u`` the
+        point in cell units clamped to the grid, minus the distance to the grid outside it.
+        (The attributes ``_values``, ``_lo_u`` and ``_inv_c`` are the same arrays.)"""
+        return (
+            self._values,
+            self._lo_u,
+            self._inv_c,
+            self.cell_size,
+            np.asarray(self.shape, dtype=np.int64),
+        )
 
     def node_positions(self) -> np.ndarray:
         """World positions (shape + (3,)) of every node."""
@@ -244,7 +265,7 @@ class DistanceField:
         return occ
 
     def _region_sd(self, n0: np.ndarray, n1: np.ndarray) -> np.ndarray:
-        """Exact (saturated) signed distance of the voxel union at nodes [n0, n1) per axis,
+        """Exact (saturated) signed distance, in cells, of the voxel union at nodes [n0, n1),
         using only the voxels within those nodes (valid where a node is at least
         ``_margin`` nodes from a cut that is not the grid's edge)."""
         k = self.subdivision
@@ -276,13 +297,13 @@ class DistanceField:
                     all8 &= s
         boundary = any8 & ~all8
         if not boundary.any():
-            return np.where(all8, -self.max_distance, self.max_distance)
-        d = ndimage.distance_transform_edt(~boundary, sampling=self.cell_size)
-        np.minimum(d, self.max_distance, out=d)
-        d[all8] *= -1.0
+            return np.where(all8, -self._dmax_c, self._dmax_c)
+        d = ndimage.distance_transform_edt(~boundary)  # in cells
+        np.minimum(d, self._dmax_c, out=d)
+        np.negative(d, out=d, where=all8)
         return d
 
-    def _recompute(self, d0: np.ndarray, d1: np.ndarray) -> int:
+    def _recompute(self, d0: np.ndarray, d1: np.ndarray) -> tuple[int, int]:
         """Recompute voxel distances of nodes [d0, d1): computed over that box widened by
         the margin, split along x into slabs for the worker threads."""
         shape = np.array(self.shape)
@@ -292,7 +313,7 @@ class DistanceField:
         # slabs along x, each computed with the margin on both sides: worth it only when a
         # slab (core + 2 margins) is much shorter than the whole box
         nx = int(d1[0] - d0[0])
-        parts, best = 1, 0.8 * nx  # demand a 20 % gain over one thread
+        parts, best = 1, 0.6 * nx  # demand a 40 % gain over one thread
         for p in range(2, self._workers + 1):
             if nx / p + 2 * m < best:
                 parts, best = p, nx / p + 2 * m
@@ -313,8 +334,8 @@ class DistanceField:
             with ThreadPoolExecutor(parts) as ex:
                 list(ex.map(job, range(parts)))
         sl = tuple(slice(int(a), int(b)) for a, b in zip(d0, d1, strict=True))
-        self._values[sl] = np.minimum(self._static[sl], self._vox[sl]) * self._inv_c
-        return int(np.prod(d1 - d0))
+        np.minimum(self._static[sl], self._vox[sl], out=self._values[sl])
+        return int(np.prod(d1 - d0)), parts
 
     def update(self, voxel_centers: np.ndarray, full: bool = False) -> FieldUpdate:
         """Rebuild from the occupied voxel centres (N,3) of an occupancy map with this
@@ -332,8 +353,10 @@ class DistanceField:
             return FieldUpdate(0, 0, False, time.perf_counter() - t0)
         else:
             k = self.subdivision
-            nz = [np.flatnonzero(changed.any(axis=tuple(j for j in range(3) if j != i)))
-                  for i in range(3)]
+            nz = [
+                np.flatnonzero(changed.any(axis=tuple(j for j in range(3) if j != i)))
+                for i in range(3)
+            ]
             vmin = np.array([a[0] for a in nz])
             vmax = np.array([a[-1] for a in nz])
             d0 = np.maximum(vmin * k - self._margin, 0)
@@ -341,8 +364,8 @@ class DistanceField:
             full = bool(np.prod(d1 - d0) >= 0.6 * np.prod(shape))
             if full:
                 d0, d1 = np.zeros(3, dtype=int), shape
-        n = self._recompute(d0, d1)
-        return FieldUpdate(n_changed, n, full, time.perf_counter() - t0)
+        n, threads = self._recompute(d0, d1)
+        return FieldUpdate(n_changed, n, full, time.perf_counter() - t0, threads)
 
     def update_from_map(self, occupancy_map, full: bool = False) -> FieldUpdate:
         """``update`` from anything with ``occupied_centers()`` (an ``OccupancyMap``)."""

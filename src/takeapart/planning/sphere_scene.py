@@ -234,12 +234,11 @@ class SphereScene:
         f = self.field
         if f is None:
             return
-        if hasattr(f, "_values"):
+        if hasattr(f, "kernel_arrays"):
             lo, hi = self._allow if self._allow is not None else (np.zeros(3), np.zeros(3))
             kernels.spheres_field_min(
-                S, SR, f._values, f._lo_u, f._inv_c, f.cell_size,
-                np.asarray(f.shape, np.int64), lo, hi, self._allow is not None, out_map,
-            )  # fmt: skip
+                S, SR, *f.kernel_arrays(), lo, hi, self._allow is not None, out_map
+            )
         else:  # any other field: its own (numpy) query
             fd = f.distance(S.reshape(-1, 3)).reshape(S.shape[:2]) - SR
             if self._allow is not None:
