@@ -80,7 +80,7 @@ def figures(quick: bool) -> list[Figure]:
             note="both robots: replica update + distance query + decision per cycle",
         ),
         Figure(
-            "occupancy_rate_hz",
+            "cell_map_rate_hz",
             1.0 / t_int,
             "Hz",
             "with the simulator's rendering of the frame counted in",
