@@ -40,6 +40,7 @@ from takeapart.perception.workspace import WorkspaceMap
 from takeapart.planning.scene import PlanningScene
 from takeapart.planning.sphere_scene import SphereScene
 from takeapart.world.cell import Cell
+from takeapart.world.obstacles import ScriptedObstacle
 from takeapart.world.sim import SimulatedCell
 
 
@@ -131,6 +132,7 @@ class ReactiveExecutor:
         self.real_contacts: list[tuple[float, str, str, float]] = []
         self.min_separation = np.inf
         self.records: list[MotionRecord] = []
+        self.obstacles: list[ScriptedObstacle] = []
         self.robots: dict[str, _Runtime] = {}
         for r in cell.robots:
             fast, exact = SphereScene(cell, r.name), PlanningScene(cell, r.name)
@@ -157,6 +159,13 @@ class ReactiveExecutor:
         self.records.append(rec)
         self._plan(rt, replan=False)
         return rec
+
+    def add_obstacle(self, obstacle: ScriptedObstacle) -> None:
+        """A scripted body that moves through the cell on the executor's clock; the robots
+        know of it only through the fixed depth camera."""
+        self.sim.add_obstacle(obstacle.box)
+        self.sim.set_body_pose(obstacle.box.name, obstacle.pose_at(self.t))
+        self.obstacles.append(obstacle)
 
     def attach(self, robot: str, part: str, size: np.ndarray) -> None:
         """A grasp: in the simulated world and in every planning scene."""
@@ -256,6 +265,8 @@ class ReactiveExecutor:
             rt.monitor.update_map(self.wmap.field, centers, self.wmap.resolution)
 
     def step(self) -> None:
+        for ob in self.obstacles:
+            self.sim.set_body_pose(ob.box.name, ob.pose_at(self.t))
         self._camera_due()
         self._sync_replicas()
         for rt in self.robots.values():

@@ -74,6 +74,8 @@ class SimulatedCell:
         self._attached: dict[str, tuple[str, np.ndarray]] = {}  # part -> (robot, T_tcp_part)
         self._allowed: set[frozenset[str]] = set()
         self._body_kind: dict[str, str] = {}
+        self._unknown_attached: set[str] = set()
+        self._obstacle_sizes: dict[str, np.ndarray] = {}
         for box in cell.static:
             self._add_box(box, kind="static")
         for comp in cell.components:
@@ -196,6 +198,7 @@ class SimulatedCell:
         if box.name in self._bodies:
             raise ValueError(f"a body named '{box.name}' exists already")
         self._add_box(box, kind="obstacle")
+        self._obstacle_sizes[box.name] = np.asarray(box.size, float)
 
     def remove_body(self, name: str) -> None:
         uid = self._bodies.pop(name)
@@ -204,16 +207,22 @@ class SimulatedCell:
         self._attached.pop(name, None)
         pb.removeBody(uid, physicsClientId=self.client)
 
-    def attach(self, part: str, robot: str) -> None:
-        """Grasp: `part` now moves rigidly with `robot`'s TCP (and may touch its tool)."""
+    def attach(self, part: str, robot: str, known: bool = True) -> None:
+        """Grasp: `part` now moves rigidly with `robot`'s TCP (and may touch its tool).
+        `known=False` fixes a body to the tool that the robots' software does not know about
+        (case study II's disturbance object): it is left out of `held_parts`, so perception
+        has to see it."""
         if part in self._attached:
             raise ValueError(f"'{part}' is attached to {self._attached[part][0]} already")
         T_tcp_part = inverse(self.link_pose(robot, TCP_LINK)) @ self.body_pose(part)
         self._attached[part] = (robot, T_tcp_part)
+        if not known:
+            self._unknown_attached.add(part)
         self._allowed.add(frozenset((f"{robot}/tool_link", part)))
 
     def detach(self, part: str) -> None:
         robot, _ = self._attached.pop(part)
+        self._unknown_attached.discard(part)
         self._allowed.discard(frozenset((f"{robot}/tool_link", part)))
 
     def attached(self) -> dict[str, str]:
@@ -222,7 +231,12 @@ class SimulatedCell:
     def held_parts(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """robot -> (size, T_tcp_part) of the component it holds (for self filtering)."""
         sizes = {c.id: c.size for c in self.cell.all_components}
-        return {r: (sizes.get(p, np.full(3, 0.05)), T) for p, (r, T) in self._attached.items()}
+        sizes.update(self._obstacle_sizes)
+        return {
+            r: (sizes.get(p, np.full(3, 0.05)), T)
+            for p, (r, T) in self._attached.items()
+            if p not in self._unknown_attached
+        }
 
     def allow_contact(self, a: str, b: str, allowed: bool = True) -> None:
         """Mark a pair (e.g. a tool and the part it is about to grasp) as a contact by design."""
