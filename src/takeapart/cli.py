@@ -34,6 +34,7 @@ COMMAND_MODULES = (
     "takeapart.commands.cell",
     "takeapart.commands.tasks",
     "takeapart.commands.learn",
+    "takeapart.commands.demos",
     "takeapart.commands.bench",
 )
 

@@ -36,16 +36,25 @@ _Z = np.array([0.0, 0.0, 1.0])
 
 
 def _rotation_z_to(d: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(d)
+    """The rotation taking z to d's direction (Rodrigues' form of the shortest arc), written
+    out by hand: np.cross costs microseconds on 3-vectors and this runs for every capsule of
+    every placement."""
+    x, y, z = float(d[0]), float(d[1]), float(d[2])
+    n = (x * x + y * y + z * z) ** 0.5
     if n < 1e-12:
         return np.eye(3)
-    z = d / n
-    v = np.cross(_Z, z)
-    c = float(np.dot(_Z, z))
-    if c < -1 + 1e-12:
+    x, y, z = x / n, y / n, z / n
+    if z < -1 + 1e-12:
         return np.diag([1.0, -1.0, -1.0])
-    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + vx + vx @ vx / (1.0 + c)
+    # v = z_axis x d = (-y, x, 0), c = z; R = I + [v]x + [v]x^2 / (1 + c)
+    k = 1.0 / (1.0 + z)
+    return np.array(
+        [
+            [1.0 - x * x * k, -x * y * k, x],
+            [-x * y * k, 1.0 - y * y * k, y],
+            [-x, -y, z],
+        ]
+    )
 
 
 def capsule_transform(a: np.ndarray, b: np.ndarray) -> coal.Transform3s:
