@@ -58,11 +58,10 @@ class AnalyticIK:
         )
         Q = Q[err <= self.tolerance]
         # drop duplicates (the solver repeats branches at singular wrists)
-        keep: list[int] = []
-        for i in range(len(Q)):
-            if not any(np.abs(Q[i] - Q[j]).max() < 1e-9 for j in keep):
-                keep.append(i)
-        return Q[keep]
+        if len(Q) > 1:
+            _, first = np.unique(np.round(Q, 9), axis=0, return_index=True)
+            Q = Q[np.sort(first)]
+        return Q
 
     @staticmethod
     def _shifts(qi: float, lo: float, hi: float) -> list[float]:
