@@ -35,6 +35,7 @@ COMMAND_MODULES = (
     "takeapart.commands.tasks",
     "takeapart.commands.learn",
     "takeapart.commands.demos",
+    "takeapart.commands.plan",
     "takeapart.commands.bench",
 )
 

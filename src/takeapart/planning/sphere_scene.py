@@ -42,11 +42,17 @@ def box_signed_distance(points: np.ndarray, T_world_box: np.ndarray, size) -> np
     return np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
 
 
-def box_cover_spheres(size, max_radius: float = 0.03) -> tuple[np.ndarray, np.ndarray]:
+def box_cover_spheres(size, max_radius: float = 0.045) -> tuple[np.ndarray, np.ndarray]:
     """Spheres (centres in the box frame, radii) whose union contains the box: the box cut
-    into cells, one sphere per cell with the cell's half diagonal as radius."""
+    into n_x * n_y * n_z equal cells, one sphere per cell with the cell's half diagonal as
+    radius. The cuts go greedily to the longest cell edge until the radius is at most
+    `max_radius`, so a flat part (a leaf-cell module, 35 mm thick) is one layer of 20 spheres,
+    not 126 cubes' worth; the cover bulges past the faces by at most max_radius - half the
+    thinnest edge."""
     size = np.asarray(size, dtype=float)
-    n = np.maximum(1, np.ceil(size / (2 * max_radius / np.sqrt(3)))).astype(int)
+    n = np.ones(3, dtype=int)
+    while 0.5 * float(np.linalg.norm(size / n)) > max_radius:
+        n[int(np.argmax(size / n))] += 1
     cell = size / n
     axes = [(np.arange(k) + 0.5) * cell[i] - size[i] / 2 for i, k in enumerate(n)]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)

@@ -1,0 +1,181 @@
+"""The learned guidance of a query: the TP-GMM of (robot, stage), reproduced for the query's
+task frames, and its region Q.
+
+Frames (`takeapart.learning.frames.task_frames`): the start and goal TCP poses and the
+obstacle, the other robot's TCP position (with several other robots, the one nearest the
+segment from start to goal), all in the planning robot's base frame.
+
+Models come from a `ModelStore` (the packaged store by default). Until the cell's trained
+models ship, or when a store has none for (robot, stage), `fallback_model` trains a small
+TP-GMM on synthetic demonstrations of the cell's own queries (seeded, about 50 ms, cached
+per process): from near the observation TCP to pre-grasp and drop-off poses, with a lift of
+8-14 cm half way and a sideways push of a few centimetres away from the other robot's TCP.
+It is a stand-in with the structure of the real ones, and every result says which model it
+used (`ModelChoice.source`). Loaded models are cached per file version (path and modification
+time), so a query does not parse JSON.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from takeapart.errors import UserError
+from takeapart.learning.demos import Demonstration
+from takeapart.learning.frames import task_frames
+from takeapart.learning.region import DEFAULT_QUANTILE, RegionQ
+from takeapart.learning.store import ModelStore, packaged_store
+from takeapart.learning.synthetic import min_jerk
+from takeapart.learning.tpgmm import TPGMM
+from takeapart.learning.train import train_tpgmm
+from takeapart.world.cell import Cell, CellRobot
+
+
+@dataclass(frozen=True, eq=False)
+class ModelChoice:
+    model: TPGMM
+    source: str  # a path, or "synthetic-corridor (...)"
+
+
+def to_base(robot: CellRobot, T_world: np.ndarray) -> np.ndarray:
+    return np.linalg.inv(robot.T_world_base) @ np.asarray(T_world, dtype=float)
+
+
+def obstacle_position_world(
+    cell: Cell, robot: str, others: dict[str, np.ndarray], p_start: np.ndarray, p_goal: np.ndarray
+) -> np.ndarray:
+    """The other robot's TCP (world) nearest the start-goal segment."""
+    best, best_d = None, np.inf
+    for r in cell.robots:
+        if r.name == robot or r.name not in others:
+            continue
+        p = r.kinematics.fk(others[r.name])[:3, 3]
+        d = p_goal - p_start
+        s = np.clip((p - p_start) @ d / max(float(d @ d), 1e-12), 0.0, 1.0)
+        dist = float(np.linalg.norm(p - (p_start + s * d)))
+        if dist < best_d:
+            best, best_d = p, dist
+    if best is None:  # alone in the cell: an obstacle far above the base
+        return cell.robot(robot).T_world_base[:3, 3] + np.array([0.0, 0.0, 3.0])
+    return best
+
+
+def query_frames(
+    cell: Cell,
+    robot: str,
+    T_world_start: np.ndarray,
+    T_world_goal: np.ndarray,
+    others: dict[str, np.ndarray],
+) -> np.ndarray:
+    """(3, 4, 4) task frames in the base frame of `robot`."""
+    r = cell.robot(robot)
+    p_obs = obstacle_position_world(cell, robot, others, T_world_start[:3, 3], T_world_goal[:3, 3])
+    p_obs_base = (np.linalg.inv(r.T_world_base) @ np.append(p_obs, 1.0))[:3]
+    return task_frames(to_base(r, T_world_start), to_base(r, T_world_goal), p_obs_base)
+
+
+def region_for(model: TPGMM, frames: np.ndarray, quantile: float = DEFAULT_QUANTILE) -> RegionQ:
+    return RegionQ.from_gmm(model.reproduce_poses(frames), quantile)
+
+
+# -- the synthetic stand-in ---------------------------------------------------------------------
+
+
+def corridor_demo(
+    robot: str,
+    stage: str,
+    p_start: np.ndarray,
+    p_goal: np.ndarray,
+    p_obstacle: np.ndarray,
+    rng: np.random.Generator,
+    n_samples: int = 80,
+    name: str = "",
+) -> Demonstration:
+    """One demonstration in the base frame: min-jerk from start to goal, lifted half way and
+    pushed away from the obstacle, resting briefly at both ends."""
+    u = np.linspace(0.0, 1.0, n_samples)
+    dwell = 0.1
+    s = np.clip((u - dwell) / (1.0 - 2 * dwell), 0.0, 1.0)
+    mid = 0.5 * (p_start + p_goal)
+    away = mid - p_obstacle
+    away[2] = 0.0
+    away = away / max(float(np.linalg.norm(away)), 1e-9)
+    via = mid + np.array([0.0, 0.0, rng.uniform(0.08, 0.14)]) + rng.uniform(0.0, 0.05) * away
+    bump = 16 * s**2 * (1 - s) ** 2
+    x = p_start + np.outer(min_jerk(s), p_goal - p_start) + np.outer(bump, via - mid)
+    x = x + rng.normal(0.0, 0.003, x.shape)
+    t = u * rng.uniform(2.0, 4.0)
+    frames = task_frames(
+        np.block([[np.eye(3), p_start[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]]),
+        np.block([[np.eye(3), p_goal[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]]),
+        p_obstacle,
+    )
+    return Demonstration.from_positions(robot, stage, t, x, *frames, name=name)
+
+
+@functools.lru_cache(maxsize=8)
+def _fallback(cell_name: str, robot: str, stage: str, seed: int) -> TPGMM:
+    cell = Cell.load()  # the built-in cell (the only one whose name we cache by)
+    if cell.name != cell_name:
+        raise UserError(f"no synthetic stand-in model for cell '{cell_name}'")
+    r = cell.robot(robot)
+    rng = np.random.default_rng(seed)
+    T_base_world = np.linalg.inv(r.T_world_base)
+    q_obs = r.observation if r.observation is not None else r.home
+    p_obs_tcp = (T_base_world @ r.kinematics.fk(q_obs))[:3, 3]
+    others = [o for o in cell.robots if o.name != robot]
+    o_tcp = [
+        (T_base_world @ o.kinematics.fk(o.observation if o.observation is not None else o.home))[
+            :3, 3
+        ]
+        for o in others
+    ] or [np.array([0.0, 0.0, 3.0])]
+    # goals over the pack (pick) or the drop-off areas (place), in the world
+    if stage == "pick":
+        lo, hi = np.array([-0.40, -0.28, 0.10]), np.array([0.40, 0.28, 0.22])
+    else:
+        pts = np.array([d.center for d in cell.dropoffs.values()])
+        lo, hi = pts.min(axis=0) - [0.1, 0.1, -0.08], pts.max(axis=0) + [0.1, 0.1, 0.2]
+    demos = []
+    for i in range(24):
+        g_world = rng.uniform(lo, hi)
+        p_goal = (T_base_world @ np.append(g_world, 1.0))[:3]
+        if stage == "pick":
+            p_start = p_obs_tcp + rng.normal(0.0, 0.04, 3)
+        else:  # from a lifted grasp over the pack
+            s_world = rng.uniform([-0.35, -0.25, 0.10], [0.35, 0.25, 0.20])
+            p_start = (T_base_world @ np.append(s_world, 1.0))[:3]
+        p_o = o_tcp[i % len(o_tcp)] + rng.normal(0.0, 0.05, 3)
+        demos.append(corridor_demo(robot, stage, p_start, p_goal, p_o, rng, name=f"c{i:03d}"))
+    model, _ = train_tpgmm(demos, rng=np.random.default_rng(seed), components=5)
+    return model
+
+
+def fallback_model(cell: Cell, robot: str, stage: str, seed: int = 0) -> TPGMM:
+    """The synthetic-corridor stand-in model of (robot, stage) (cached per process)."""
+    return _fallback(cell.name, robot, stage, seed)
+
+
+def choose_model(
+    cell: Cell, robot: str, stage: str, store: ModelStore | None = None
+) -> ModelChoice:
+    """The store's model for (robot, stage), else the synthetic stand-in."""
+    store = store if store is not None else packaged_store()
+    path = store.path_for(robot, stage)
+    try:
+        mtime = path.stat().st_mtime_ns if path.is_file() else None
+        return _load(str(store.root), robot, stage, mtime)
+    except UserError as exc:
+        model = fallback_model(cell, robot, stage)
+        return ModelChoice(model, f"synthetic-corridor (no trained model: {exc})")
+
+
+@functools.lru_cache(maxsize=32)
+def _load(root: str, robot: str, stage: str, mtime: int | None) -> ModelChoice:
+    """A store's model, cached per file version (the file's modification time is part of
+    the key, so a retrained model is picked up)."""
+    stored = ModelStore(Path(root)).get(robot, stage)
+    return ModelChoice(stored.model, str(stored.path))

@@ -1,0 +1,344 @@
+"""`plan_motion`: one planning query, default or GMM-informed RRTConnect, end to end.
+
+    problem (start valid, goal by the IK rule)        takeapart.planning.problem
+    guidance (GMM only: TP-GMM -> Q, sampler)         takeapart.planning.guidance, .samplers
+    RRTConnect                                        takeapart.planning.ompl_planner
+    simplification (MoveIt's default)                 takeapart.planning.ompl_planner
+    dense re-check of the accepted path               takeapart.planning.validity
+    time parameterisation (toppra, 125 Hz, verified)  takeapart.planning.timing
+    metrics (+ exact dense re-check, coal)            takeapart.planning.metrics
+
+Timing: `planning_s` is the wall time from the start of the query to RRTConnect's solution:
+problem set-up, the GMM reproduction and region (GMM only), the OMPL set-up and the solve.
+`simplify_s` is `simplifySolution`. `verify_s` (the fast-scene re-check of the simplified path)
+and `timing_s` (toppra) are reported apart, and the exact re-check and the metrics are not
+timed as part of the query (they are for reports and tests).
+
+If the simplified path fails the re-check (OMPL's B-spline smoothing and checkAndRepair are the
+suspects, shared/STACK.md), the raw RRTConnect path is used instead and the result says so. If
+the exact re-check of the final path finds a state closer than d_min minus half the validator's
+resolution (which the conservative fast scene and the certified edges make impossible), the
+query fails with reason `exact_recheck_failed` instead of returning the path.
+
+Reproducibility: from `seed` (numpy Generator for the samplers, OMPL re-seeded per query, see
+`ompl_planner`), identical results as long as no time limit is hit.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from takeapart.learning.region import RegionQ
+from takeapart.learning.store import ModelStore
+from takeapart.learning.tpgmm import TPGMM
+from takeapart.planning.guidance import choose_model, query_frames, region_for
+from takeapart.planning.metrics import PathMetrics, fraction_in_region, path_metrics
+from takeapart.planning.ompl_planner import RRTConnectQuery
+from takeapart.planning.problem import PlanningProblem, ProblemError, make_problem
+from takeapart.planning.queries import QueryScenes
+from takeapart.planning.samplers import (
+    DEFAULT_UNIFORM_SHARE,
+    EfficientSampler,
+    RejectionSampler,
+    UniformSampler,
+)
+from takeapart.planning.timing import TimedTrajectory, TimingError, time_parameterise
+from takeapart.planning.validity import DEFAULT_D_MIN, FastValidity
+from takeapart.world.cell import Cell
+
+PLANNERS = ("gmm", "default")
+SAMPLER_MODES = ("efficient", "rejection")
+Q_DROP_TOLERANCE = 0.02  # in-Q share lost by simplification before it is reported
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    """One query's outcome; `to_dict()` gives the `takeapart plan --json` object."""
+
+    success: bool
+    reason: str | None
+    planner: str
+    sampler: str | None
+    robot: str
+    stage: str
+    seed: int | None
+    planning_s: float
+    simplify_s: float
+    verify_s: float = 0.0
+    timing_s: float = 0.0
+    guidance_s: float = 0.0
+    planning_cpu_s: float | None = None  # process CPU time (steadier than wall on a busy box)
+    simplify_cpu_s: float | None = None
+    problem: PlanningProblem | None = None
+    raw_path: np.ndarray | None = None
+    path: np.ndarray | None = None  # the accepted (simplified) waypoints
+    trajectory: TimedTrajectory | None = None
+    metrics: PathMetrics | None = None
+    in_q_raw: float | None = None
+    in_q_simplified: float | None = None
+    simplification_left_q: bool | None = None
+    simplified_rejected: bool = False
+    model_source: str | None = None
+    region: RegionQ | None = None
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def query_s(self) -> float:
+        return self.planning_s + self.simplify_s
+
+    def to_dict(self) -> dict:
+        m = self.metrics
+        d = {
+            "success": self.success,
+            "reason": self.reason,
+            "planner": self.planner,
+            "sampler": self.sampler,
+            "robot": self.robot,
+            "stage": self.stage,
+            "seed": self.seed,
+            "planning_s": self.planning_s,
+            "simplify_s": self.simplify_s,
+            "verify_s": self.verify_s,
+            "timing_s": self.timing_s,
+            "guidance_s": self.guidance_s,
+            "planning_cpu_s": self.planning_cpu_s,
+            "simplify_cpu_s": self.simplify_cpu_s,
+            "path_length_m": None if m is None else m.path_length_m,
+            "joint_length_rad": None if m is None else m.joint_length_rad,
+            "duration_s": None if m is None else m.duration_s,
+            "min_clearance_m": None if m is None else m.min_clearance_m,
+            "clearance_source": None if m is None else m.clearance_source,
+            "manipulability": None if m is None else m.to_dict()["manipulability"],
+            "n_waypoints_raw": None if self.raw_path is None else int(len(self.raw_path)),
+            "n_waypoints": None if self.path is None else int(len(self.path)),
+            "in_q_raw": self.in_q_raw,
+            "in_q_simplified": self.in_q_simplified,
+            "simplification_left_q": self.simplification_left_q,
+            "simplified_rejected": self.simplified_rejected,
+            "model_source": self.model_source,
+            "trajectory": None if self.trajectory is None else self.trajectory.to_dict(),
+            "stats": self.stats,
+        }
+        p = self.problem
+        if p is not None:
+            d["q_start"] = p.q_start.tolist()
+            d["q_goal"] = p.q_goal.tolist()
+            if p.goal is not None:
+                d["goal"] = {
+                    "ik_branches": p.goal.n_candidates,
+                    "valid_branches": p.goal.n_valid,
+                    "chosen_rank": p.goal.branch_rank,
+                    "distance_rad": p.goal.distance_rad,
+                }
+        if self.path is not None:
+            d["path"] = np.round(self.path, 6).tolist()
+        return json_safe(d)
+
+
+def json_safe(obj):
+    """Non-finite floats (NaN, inf) become None, recursively: results are strict JSON."""
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if np.isfinite(obj) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+def _others(scenes: QueryScenes) -> dict[str, np.ndarray]:
+    return {name: scenes.exact.replica_state(name) for name in scenes.exact.replicas}
+
+
+def plan_motion(
+    cell: Cell,
+    scenes: QueryScenes,
+    robot: str,
+    q_start: np.ndarray,
+    *,
+    stage: str,
+    T_goal: np.ndarray | None = None,
+    q_goal: np.ndarray | None = None,
+    planner: str = "gmm",
+    sampler: str = "efficient",
+    seed: int | None = None,
+    rng: np.random.Generator | None = None,
+    time_limit_s: float = 2.0,
+    simplify_time_s: float = 1.0,
+    d_min: float = DEFAULT_D_MIN,
+    model: TPGMM | None = None,
+    region: RegionQ | None = None,
+    store: ModelStore | None = None,
+    uniform_share: float = DEFAULT_UNIFORM_SHARE,
+    exact_check: bool = True,
+    time_parameterise_path: bool = True,
+) -> PlanResult:
+    """Plan robot `robot` from `q_start` to the TCP pose `T_goal` (or the configuration
+    `q_goal`) in `scenes` (the exact and the fast scene of that robot, kept in step by the
+    caller). `planner` 'default' (uniform sampler) or 'gmm' (`sampler` 'efficient' or
+    'rejection'; the region Q from `region`, else from `model`, else from the store's model
+    for (robot, stage) with the synthetic stand-in as fallback). Never raises for a bad
+    query: the result says why (`reason`)."""
+    if planner not in PLANNERS:
+        raise ValueError(f"planner {planner!r}: expected one of {PLANNERS}")
+    if planner == "gmm" and sampler not in SAMPLER_MODES:
+        raise ValueError(f"sampler {sampler!r}: expected one of {SAMPLER_MODES}")
+    if rng is None:
+        rng = np.random.default_rng(seed)
+    ompl_seed = int(seed) if seed is not None else int(rng.integers(1, 2**31 - 2))
+    mode = sampler if planner == "gmm" else None
+    t0 = time.perf_counter()
+    c0 = time.process_time()
+    validity = FastValidity(scenes.fast, d_min)
+    r = cell.robot(robot)
+
+    def failed(reason: str, problem=None, **kw) -> PlanResult:
+        return PlanResult(
+            False, reason, planner, mode, robot, stage, seed,
+            kw.pop("planning_s", time.perf_counter() - t0), kw.pop("simplify_s", 0.0),
+            problem=problem, stats={"checks": vars(validity.stats).copy()}, **kw,
+        )  # fmt: skip
+
+    try:
+        problem = make_problem(
+            r, validity, q_start, stage=stage, T_world_goal=T_goal, q_goal=q_goal,
+            exact=scenes.exact,
+        )  # fmt: skip
+    except ProblemError as exc:
+        return failed(f"{exc.reason}: {exc.message}")
+
+    # -- guidance and sampler ---------------------------------------------------------------
+    model_source = None
+    tg = time.perf_counter()
+    if planner == "default":
+
+        def make(space):
+            return UniformSampler(space, r.params.lower, r.params.upper, rng)
+
+    else:
+        if region is None:
+            if model is None:
+                choice = choose_model(cell, robot, stage, store)
+                model, model_source = choice.model, choice.source
+            else:
+                model_source = "given model"
+            frames = query_frames(
+                cell, robot, problem.T_world_start, problem.T_world_goal, _others(scenes)
+            )
+            region = region_for(model, frames)
+        else:
+            model_source = "given region"
+        if sampler == "rejection":
+
+            def make(space):
+                return RejectionSampler(space, r, region, rng, uniform_share)
+
+        else:
+
+            def make(space):
+                return EfficientSampler(
+                    space, r, region, validity, problem.q_start, problem.q_goal, rng,
+                    uniform_share,
+                )  # fmt: skip
+
+    guidance_s = time.perf_counter() - tg
+    query = RRTConnectQuery(validity, problem.q_start, problem.q_goal, make, ompl_seed)
+    solved = query.solve(time_limit_s)
+    planning_s = time.perf_counter() - t0
+    planning_cpu_s = time.process_time() - c0
+    stats = {
+        "checks_planning": vars(validity.stats).copy(),
+        "motion_validator_calls_planning": query.motion_validator.calls,
+    }
+    if not solved.solved:
+        res = failed(
+            f"no_solution: RRTConnect found no path within {time_limit_s} s "
+            f"({solved.status})",
+            problem,
+            planning_s=planning_s,
+            guidance_s=guidance_s,
+            planning_cpu_s=planning_cpu_s,
+            model_source=model_source,
+            region=region,
+        )
+        res.stats.update(stats)
+        return res
+
+    c1 = time.process_time()
+    path, simplify_s = query.simplify(simplify_time_s)
+    simplify_cpu_s = time.process_time() - c1
+    tv = time.perf_counter()
+    ok, _ = validity.check_path(path)
+    rejected = False
+    if not ok:
+        rejected = True
+        path = solved.path
+        ok, _ = validity.check_path(path)
+    verify_s = time.perf_counter() - tv
+    stats["checks_total"] = vars(validity.stats).copy()
+    stats["motion_validator_calls"] = query.motion_validator.calls
+    stats["validity_calls"] = query.validity_calls
+    sst = query.sampler_stats()
+    stats["sampler"] = {**vars(sst), "acceptance": sst.acceptance}
+    common = dict(
+        planning_s=planning_s, simplify_s=simplify_s, guidance_s=guidance_s,
+        planning_cpu_s=planning_cpu_s, simplify_cpu_s=simplify_cpu_s,
+        model_source=model_source, region=region,
+    )  # fmt: skip
+    if not ok:
+        res = failed("recheck_failed: neither the simplified nor the raw path re-checks",
+                     problem, **common)  # fmt: skip
+        res.stats.update(stats)
+        return res
+
+    in_q_raw = in_q_simp = left_q = None
+    if region is not None:
+        in_q_raw = fraction_in_region(r, region, solved.path, validity.R)
+        in_q_simp = fraction_in_region(r, region, path, validity.R)
+        left_q = bool(in_q_simp < in_q_raw - Q_DROP_TOLERANCE)
+
+    # -- time parameterisation --------------------------------------------------------------
+    tt = time.perf_counter()
+    traj = None
+    duration = float("nan")
+    if time_parameterise_path:
+        try:
+            traj = time_parameterise(
+                path,
+                r.params.velocity_limits,
+                r.params.acceleration_limits,
+                check=lambda q: validity.check_path(q)[0],
+            )
+            duration = traj.duration_s
+        except TimingError as exc:
+            res = failed(f"timing_failed: {exc}", problem, **common)
+            res.stats.update(stats)
+            return res
+    timing_s = time.perf_counter() - tt
+
+    # -- metrics and the exact re-check -------------------------------------------------------
+    fast_clear = float(validity.d_total(path).min()) if not exact_check else None
+    metrics = path_metrics(
+        r, path, validity.R, duration, exact=scenes.exact if exact_check else None,
+        fast_clearance=fast_clear,
+    )  # fmt: skip
+    base = dict(
+        problem=problem, raw_path=solved.path, path=path, trajectory=traj, metrics=metrics,
+        in_q_raw=in_q_raw, in_q_simplified=in_q_simp, simplification_left_q=left_q,
+        simplified_rejected=rejected, stats=stats, verify_s=verify_s, timing_s=timing_s,
+    )  # fmt: skip
+    if exact_check and metrics.min_clearance_m < d_min - 0.5 * validity.resolution_m - 1e-6:
+        return PlanResult(
+            False,
+            f"exact_recheck_failed: exact clearance {metrics.min_clearance_m:.4f} m "
+            f"below d_min = {d_min} m",
+            planner, mode, robot, stage, seed, **common, **base,
+        )  # fmt: skip
+    return PlanResult(True, None, planner, mode, robot, stage, seed, **common, **base)

@@ -1,0 +1,183 @@
+"""Time parameterisation of a joint path (toppra), sampled at the controller rate, limits
+verified at every sample.
+
+The geometric path. The planner returns waypoints joined by straight joint-space segments
+(each certified collision-free). A C2 cubic spline through the waypoints, over the cumulative
+joint-space arc length (toppra's `SplineInterpolator`, not-a-knot ends) lets the arm pass the
+waypoints without stopping, but bends away from the segments near sharp corners. So the sampled
+trajectory is checked by the caller (`check`, the certified path check of the fast scene); when
+it fails, the polyline is densified (waypoints every `spacing` rad along each segment, which
+pulls the spline onto the segments) and refitted, and as a last resort the exact polyline is
+used (cubic Hermite segments with zero end velocities: stops at every waypoint, always on the
+certified segments).
+
+Limits. UR10e joint velocity limits (120 deg/s base and shoulder, 180 deg/s elbow and wrists)
+and the project's documented acceleration limits (`URParameters.a_max`: 3 rad/s^2 on the big
+joints, 6 on the wrists; UR publishes none). toppra enforces them at its grid points only; its
+default spline parametriser overshoots the acceleration by 4-8 % between them (shared/STACK.md).
+We use toppra's constant-acceleration parametriser and then check velocity and acceleration at
+every controller sample (analytic derivatives of the parameterised trajectory); on any excess the
+limits handed to toppra are scaled down by the worst ratio (times 0.995) and the path retimed, up
+to `max_retimes` times. A trajectory that cannot be brought within the limits is an error, never
+returned silently.
+
+Sampled at `rate_hz` (default 125 Hz, the UR ROS driver's trajectory rate on the CB3/e-series
+interface the paper's ROS stack used); the last sample is the end of the motion.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import toppra as ta
+import toppra.algorithm as algo
+import toppra.constraint as constraint
+
+logging.getLogger("toppra").setLevel(logging.WARNING)
+
+CONTROLLER_RATE_HZ = 125.0
+
+
+class TimingError(Exception):
+    """No trajectory within the limits (reason in the message)."""
+
+
+@dataclass(frozen=True, eq=False)
+class TimedTrajectory:
+    """Samples at the controller rate: t (K,), q, qd, qdd (K, 6)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    rate_hz: float
+    velocity_ratio: float  # max |qd| / v_max over all samples and joints
+    acceleration_ratio: float  # max |qdd| / a_max
+    retimes: int  # how often the limits had to be scaled down
+    geometry: str  # "spline", "spline-densified", "polyline-stops"
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.t[-1])
+
+    def to_dict(self) -> dict:
+        return {
+            "duration_s": self.duration_s,
+            "rate_hz": self.rate_hz,
+            "n_samples": int(len(self.t)),
+            "velocity_ratio": self.velocity_ratio,
+            "acceleration_ratio": self.acceleration_ratio,
+            "retimes": self.retimes,
+            "geometry": self.geometry,
+        }
+
+
+def _arc(path: np.ndarray) -> np.ndarray:
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+
+
+def _dedupe(path: np.ndarray) -> np.ndarray:
+    keep = np.concatenate([[True], np.linalg.norm(np.diff(path, axis=0), axis=1) > 1e-9])
+    return path[keep]
+
+
+def densify_joint(path: np.ndarray, spacing: float) -> np.ndarray:
+    """Waypoints every `spacing` rad (joint-space norm) along each segment."""
+    out = [path[:1]]
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing)))
+        s = (np.arange(1, n + 1) / n)[:, None]
+        out.append(a + s * (b - a))
+    return np.concatenate(out)
+
+
+def _sample(
+    geom,
+    ss_end: float,
+    v_max: np.ndarray,
+    a_max: np.ndarray,
+    rate_hz: float,
+    max_retimes: int,
+    grid: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float, int]:
+    scale_v, scale_a = 1.0, 1.0
+    for attempt in range(max_retimes + 1):
+        vl, al = v_max * scale_v, a_max * scale_a
+        inst = algo.TOPPRA(
+            [
+                constraint.JointVelocityConstraint(np.stack([-vl, vl], axis=1)),
+                constraint.JointAccelerationConstraint(np.stack([-al, al], axis=1)),
+            ],
+            geom,
+            gridpoints=np.linspace(0.0, ss_end, grid),
+            parametrizer="ParametrizeConstAccel",
+        )
+        traj = inst.compute_trajectory(0.0, 0.0)
+        if traj is None:
+            raise TimingError("toppra found no parameterisation (path not traversable)")
+        T = float(traj.duration)
+        n = int(np.floor(T * rate_hz + 1e-9))
+        t = np.arange(n + 1) / rate_hz
+        if t[-1] < T - 1e-12:
+            t = np.append(t, T)
+        q = np.asarray(traj(t))
+        qd = np.asarray(traj(t, 1))
+        qdd = np.asarray(traj(t, 2))
+        rv = float(np.max(np.abs(qd) / v_max))
+        ra = float(np.max(np.abs(qdd) / a_max))
+        if rv <= 1.0 + 1e-9 and ra <= 1.0 + 1e-9:
+            return t, q, qd, qdd, rv, ra, attempt
+        if rv > 1.0:
+            scale_v *= 0.995 / rv
+        if ra > 1.0:
+            scale_a *= 0.995 / ra
+    raise TimingError(
+        f"limits still exceeded after {max_retimes} retimes (velocity x{rv:.4f}, "
+        f"acceleration x{ra:.4f})"
+    )
+
+
+def time_parameterise(
+    path: np.ndarray,
+    v_max: np.ndarray,
+    a_max: np.ndarray,
+    *,
+    check: Callable[[np.ndarray], bool] | None = None,
+    rate_hz: float = CONTROLLER_RATE_HZ,
+    max_retimes: int = 4,
+    spacings: tuple[float, ...] = (0.2, 0.05),
+) -> TimedTrajectory:
+    """The time-optimal trajectory along `path` (n, 6) within the limits, at rest at both
+    ends, sampled at `rate_hz`; `check(q_samples)` (if given) must accept the samples."""
+    path = _dedupe(np.atleast_2d(np.asarray(path, dtype=float)))
+    v_max = np.asarray(v_max, dtype=float)
+    a_max = np.asarray(a_max, dtype=float)
+    if len(path) < 2:
+        z = np.zeros((1, 6))
+        return TimedTrajectory(np.zeros(1), path[:1].copy(), z, z, rate_hz, 0.0, 0.0, 0, "none")
+    candidates: list[tuple[str, np.ndarray, bool]] = [("spline", path, True)]
+    candidates += [("spline-densified", densify_joint(path, s), True) for s in spacings]
+    candidates.append(("polyline-stops", path, False))
+    last_error = ""
+    for name, pts, smooth in candidates:
+        ss = _arc(pts)
+        if smooth:
+            geom = ta.SplineInterpolator(ss, pts)
+        else:
+            geom = ta.SimplePath(ss, pts, np.zeros_like(pts))
+        grid = int(np.clip(20 * (len(pts) - 1) + 1, 101, 801))
+        try:
+            t, q, qd, qdd, rv, ra, k = _sample(
+                geom, float(ss[-1]), v_max, a_max, rate_hz, max_retimes, grid
+            )
+        except TimingError as exc:
+            last_error = str(exc)
+            continue
+        if check is not None and not check(q):
+            last_error = f"{name}: the sampled trajectory leaves the checked path"
+            continue
+        return TimedTrajectory(t, q, qd, qdd, rate_hz, rv, ra, k, name)
+    raise TimingError(last_error or "no trajectory")

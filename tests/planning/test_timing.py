@@ -1,0 +1,72 @@
+"""Time parameterisation: limits hold at every controller sample, the trajectory follows the
+path, the fallbacks work."""
+
+import numpy as np
+import pytest
+
+from takeapart.planning.timing import (
+    CONTROLLER_RATE_HZ,
+    TimingError,
+    densify_joint,
+    time_parameterise,
+)
+from takeapart.robots.ur_params import UR10E
+
+V, A = UR10E.velocity_limits, UR10E.acceleration_limits
+
+
+def _check_limits(tr):
+    assert np.all(np.abs(tr.qd) <= V * (1 + 1e-9))
+    assert np.all(np.abs(tr.qdd) <= A * (1 + 1e-9))
+    dt = np.diff(tr.t)
+    assert np.allclose(dt[:-1], 1.0 / CONTROLLER_RATE_HZ)
+    assert 0 < dt[-1] <= 1.0 / CONTROLLER_RATE_HZ + 1e-12
+    # finite differences agree: the sampled positions do not outrun the limits either
+    fd = np.diff(tr.q, axis=0) / dt[:, None]
+    assert np.all(np.abs(fd) <= V * (1 + 1e-6))
+    np.testing.assert_allclose(tr.qd[0], 0.0, atol=1e-9)
+    np.testing.assert_allclose(tr.qd[-1], 0.0, atol=1e-6)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_limits_at_every_sample(seed):
+    rng = np.random.default_rng(seed)
+    path = np.cumsum(rng.normal(0.0, 0.8, (5, 6)), axis=0)
+    tr = time_parameterise(path, V, A)
+    _check_limits(tr)
+    np.testing.assert_allclose(tr.q[0], path[0], atol=1e-9)
+    np.testing.assert_allclose(tr.q[-1], path[-1], atol=1e-6)
+    # a joint that must travel d at v_max takes at least d / v_max
+    assert tr.duration_s >= np.max(np.abs(np.diff(path, axis=0)).sum(axis=0) / V) - 1e-6
+
+
+def test_straight_segment_and_single_point():
+    path = np.array([[0.0] * 6, [1.0, -0.5, 0.3, 0.0, 0.2, -1.0]])
+    tr = time_parameterise(path, V, A)
+    _check_limits(tr)
+    # a straight joint-space segment stays on the segment
+    u = (tr.q - path[0]) @ (path[1] - path[0]) / np.sum((path[1] - path[0]) ** 2)
+    np.testing.assert_allclose(tr.q, path[0] + u[:, None] * (path[1] - path[0]), atol=1e-9)
+    one = time_parameterise(path[:1], V, A)
+    assert one.duration_s == 0.0
+
+
+def test_fallbacks_when_the_spline_leaves_the_path():
+    path = np.array([[0.0] * 6, [1.5, 0, 0, 0, 0, 0], [1.5, 1.5, 0, 0, 0, 0]])
+
+    def on_polyline(q):  # accept only samples within 1 mrad of the two segments
+        d1 = np.abs(q[:, 1])  # first segment: joint 2 == 0
+        d2 = np.abs(q[:, 0] - 1.5)  # second: joint 1 == 1.5
+        return bool(np.all(np.minimum(d1, d2) < 1e-3))
+
+    tr = time_parameterise(path, V, A, check=on_polyline)
+    assert tr.geometry in ("spline-densified", "polyline-stops")
+    _check_limits(tr)
+    with pytest.raises(TimingError):
+        time_parameterise(path, V, A, check=lambda q: False)
+
+
+def test_densify_joint():
+    path = np.array([[0.0] * 6, [1.0] + [0.0] * 5])
+    d = densify_joint(path, 0.3)
+    assert len(d) == 5 and np.allclose(np.diff(d[:, 0]), 0.25)
