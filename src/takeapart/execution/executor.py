@@ -34,7 +34,14 @@ import numpy as np
 
 from takeapart.execution.avoidance import dls_joint_velocity, steer
 from takeapart.execution.controller import JointController, Mode
-from takeapart.execution.monitor import CONTACT, NEAR, CollisionMonitor, MonitorEvent
+from takeapart.execution.monitor import (
+    CLEAR,
+    CONTACT,
+    NEAR,
+    CollisionMonitor,
+    Decision,
+    MonitorEvent,
+)
 from takeapart.execution.trajectory import JointTrajectory
 from takeapart.perception.workspace import WorkspaceMap
 from takeapart.planning.scene import PlanningScene
@@ -50,6 +57,7 @@ class PlanRequest:
     q_start: np.ndarray
     q_goal: np.ndarray
     replan: bool  # False for the first plan of a motion
+    stage: str = "pick"  # which TP-GMM guides it: pick or place
 
 
 # A planner: (request, fast scene, exact scene) -> (trajectory or None, reason)
@@ -74,6 +82,7 @@ class MotionRecord:
     label: str
     q_goal: np.ndarray
     t_start: float
+    stage: str = "pick"
     t_end: float | None = None
     status: str = "running"  # running, done, failed
     reason: str = ""
@@ -99,7 +108,7 @@ class _Runtime:
     pending_traj: JointTrajectory | None = None
     avoid_since: float = 0.0
     plan_failures: int = 0
-    after_stop: str = ""  # what to do once stopped: "replan"
+    last_d: float = float("inf")  # the near-collision distance of the previous cycle
 
 
 class ReactiveExecutor:
@@ -115,6 +124,9 @@ class ReactiveExecutor:
         contact_check_every: int = 1,
         camera: str | None = None,
         count_planning_time: bool = True,
+        retreat_s: float = 1.0,
+        lookahead_s: float = 0.15,
+        avoid_replan_s: float = 1.0,
     ):
         self.cell, self.sim, self.planner = cell, sim, planner
         self.wmap = wmap if wmap is not None else WorkspaceMap(cell)
@@ -123,6 +135,10 @@ class ReactiveExecutor:
         self.give_up = give_up
         self.contact_check_every = contact_check_every
         self.count_planning_time = count_planning_time
+        self.retreat_s = retreat_s
+        self.lookahead_s = lookahead_s
+        self.avoid_replan_s = avoid_replan_s
+        self.give_up_brake = 2.0  # a stop from avoidance brakes at twice the planned limit
         cams = cell.cameras if camera is None else [c for c in cell.cameras if c.name == camera]
         self.camera = cams[0] if cams else None
         self._next_frame = 0.0
@@ -133,6 +149,7 @@ class ReactiveExecutor:
         self.min_separation = np.inf
         self.records: list[MotionRecord] = []
         self.obstacles: list[ScriptedObstacle] = []
+        self._known: list[str] = []
         self.robots: dict[str, _Runtime] = {}
         for r in cell.robots:
             fast, exact = SphereScene(cell, r.name), PlanningScene(cell, r.name)
@@ -149,16 +166,45 @@ class ReactiveExecutor:
         self._sync_replicas()
 
     # -- commands -----------------------------------------------------------------------------
-    def move(self, robot: str, q_goal: np.ndarray, label: str = "") -> MotionRecord:
-        """Plan and execute a motion of `robot` to `q_goal` (asynchronously: call `step`)."""
+    def move(
+        self,
+        robot: str,
+        q_goal: np.ndarray,
+        label: str = "",
+        stage: str = "pick",
+        allowed_region: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> MotionRecord:
+        """Plan and execute a motion of `robot` to `q_goal` (asynchronously: call `step`).
+        `allowed_region` (lo, hi): a world box whose map voxels this robot ignores for this
+        motion (the target's approach volume: the part it is about to take is in the map)."""
         rt = self.robots[robot]
+        lo, hi = allowed_region if allowed_region is not None else (None, None)
+        rt.monitor.set_allowed_region(lo, hi)
         if rt.motion is not None and rt.motion.status == "running":
             raise RuntimeError(f"robot {robot} is still executing {rt.motion.label}")
-        rec = MotionRecord(robot, label, np.asarray(q_goal, float).copy(), self.t)
+        rec = MotionRecord(robot, label, np.asarray(q_goal, float).copy(), self.t, stage=stage)
         rt.motion, rt.plan_failures = rec, 0
         self.records.append(rec)
         self._plan(rt, replan=False)
         return rec
+
+    def set_known_objects(self, boxes) -> None:
+        """Localised objects (e.g. the pack's components) as boxes in every planning scene and
+        out of the occupancy map; replaces the previous set."""
+        for rt in self.robots.values():
+            for name in self._known:
+                rt.fast.remove_box(name)
+                rt.exact.remove_box(name)
+            for b in boxes:
+                rt.fast.add_box(b)
+                rt.exact.add_box(b)
+        self._known = [b.name for b in boxes]
+        self.wmap.set_known_objects(boxes)
+
+    def scan(self) -> None:
+        """Integrate a fixed-camera frame now (the monitors' next map)."""
+        self._next_frame = self.t
+        self._camera_due()
 
     def add_obstacle(self, obstacle: ScriptedObstacle) -> None:
         """A scripted body that moves through the cell on the executor's clock; the robots
@@ -218,7 +264,7 @@ class ReactiveExecutor:
     def _plan(self, rt: _Runtime, replan: bool) -> None:
         rec = rt.motion
         assert rec is not None
-        req = PlanRequest(rt.name, rt.controller.q.copy(), rec.q_goal, replan)
+        req = PlanRequest(rt.name, rt.controller.q.copy(), rec.q_goal, replan, rec.stage)
         self._sync_replicas()
         w0 = time.perf_counter()
         traj, reason = self.planner(req, rt.fast, rt.exact)
@@ -231,7 +277,10 @@ class ReactiveExecutor:
             if rt.plan_failures >= self.give_up.max_plan_failures:
                 self._fail(rt, f"no path after {rt.plan_failures} attempts: {reason}")
                 return
-            rt.state, rt.pending_traj = "waiting", None
+            rt.pending_traj = None
+            if reason.startswith("start_invalid") and self._retreat(rt):
+                return
+            rt.state = "waiting"
             rt.busy_until += self.give_up.retry_wait_s
             return
         rt.plan_failures = 0
@@ -316,6 +365,10 @@ class ReactiveExecutor:
             ctl.follow(traj)
             rt.pending_traj, rt.state = None, "executing"
             return
+        if rt.state == "retreating":
+            if not ctl.moving:
+                self._plan(rt, replan=True)
+            return
         if rt.state == "stopping":
             if not ctl.moving:
                 rec.replans += 1
@@ -325,6 +378,9 @@ class ReactiveExecutor:
                 self._plan(rt, replan=True)
             return
         decision = rt.monitor.check(ctl.q)
+        last_d, rt.last_d = rt.last_d, decision.d_min
+        if decision.kind == NEAR and not self._threatening(decision, last_d):
+            decision = Decision(CLEAR, decision.d_min, decision.d_self)
         if decision.kind == CONTACT:
             rec.contacts_predicted += 1
             self._publish(rt, decision)
@@ -341,9 +397,27 @@ class ReactiveExecutor:
             if decision.kind == NEAR:
                 rec.near_collisions += 1
                 self._publish(rt, decision)
-                rt.state, rt.avoid_since = "avoiding", self.t
                 self._note(rt.name, "near_collision", f"d={decision.d_min:.3f}")
+                other = self._yield_to(rt, decision)
+                if other is not None:
+                    ctl.stop(self.give_up_brake)
+                    rt.state, rt.avoid_since = "yielding", self.t
+                    self._note(rt.name, "yield", f"waits for {other}")
+                    return
+                rt.state, rt.avoid_since = "avoiding", self.t
                 self._avoid(rt, decision)
+            return
+        if rt.state == "yielding":
+            blocker = self._yield_to(rt, decision)
+            if blocker is None or decision.kind != NEAR:
+                if not ctl.moving:
+                    rec.replans += 1
+                    if rec.replans > self.give_up.max_replans:
+                        self._fail(rt, f"gave up after {self.give_up.max_replans} replans")
+                        return
+                    self._plan(rt, replan=True)
+            elif self.t - rt.avoid_since > self.give_up.timeout_s / 2:
+                self._fail(rt, f"waited {self.t - rt.avoid_since:.0f} s for {blocker}")
             return
         if rt.state == "avoiding":
             if decision.kind != NEAR:
@@ -353,8 +427,69 @@ class ReactiveExecutor:
             if self.t - rt.avoid_since > self.give_up.max_avoid_s:
                 self._fail(rt, f"avoidance did not clear within {self.give_up.max_avoid_s} s")
                 return
+            if self.t - rt.avoid_since > self.avoid_replan_s:
+                # still near after a while (the other robot parked there): replan around it
+                ctl.stop()
+                rt.state = "stopping"
+                self._note(rt.name, "avoid_timeout", f"replanning after {self.avoid_replan_s} s")
+                return
             self._publish(rt, decision)
             self._avoid(rt, decision)
+
+    def _threatening(self, decision, last_d: float) -> bool:
+        """A near-collision calls for avoidance only while the gap is closing, and only with
+        something the plan did not know about: a robot that is moving (a standing one was in
+        the scene, as a replica, when the path was planned with its d_min) or the map."""
+        if decision.d_min >= last_d - 1e-5:
+            return False
+        for p in decision.pairs:
+            if p.b == "octomap":
+                return True
+            if p.kind == "robot":
+                other = self.robots.get(p.b.split("/")[0])
+                if other is not None and other.controller.moving:
+                    return True
+        return False
+
+    def _yield_to(self, rt: _Runtime, decision) -> str | None:
+        """Right of way between robots: when the near-collision is with another robot that is
+        itself moving, the robot listed later in the cell yields (stops and waits until the
+        other has passed or stopped), so that two arms never steer around each other at once
+        (which only repeats the near-collision on both sides)."""
+        order = [r.name for r in self.cell.robots]
+        for p in decision.pairs:
+            if p.kind != "robot":
+                continue
+            other = p.b.split("/")[0]
+            ort = self.robots.get(other)
+            if ort is None or not ort.controller.moving:
+                continue
+            if order.index(rt.name) > order.index(other):
+                return other
+        return None
+
+    def _retreat(self, rt: _Runtime) -> bool:
+        """Back off along the path the arm came by (known to have been clear when it was
+        driven) over the last `retreat_s` seconds, at a moderate speed; used when the arm is
+        too close to something to plan from where it stands (an obstacle ran into it)."""
+        rec = rt.motion
+        if rec is None or len(rec.q_path) < 2:
+            return False
+        n = max(2, int(self.retreat_s / self.dt))
+        back = np.array(rec.q_path[-n:][::-1])
+        keep = [0]
+        for i in range(1, len(back)):  # drop standstill samples
+            if np.max(np.abs(back[i] - back[keep[-1]])) > 1e-4:
+                keep.append(i)
+        back = back[keep]
+        if len(back) < 2 or np.max(np.abs(back[0] - rt.controller.q)) > 1e-3:
+            return False
+        step = np.max(np.abs(np.diff(back, axis=0)) / rt.controller.v_max, axis=1)
+        t = np.concatenate([[0.0], np.cumsum(np.maximum(step / 0.3, 1e-3))])  # 30 % speed
+        rt.controller.follow(JointTrajectory.from_positions(t, back))
+        rt.state = "retreating"
+        self._note(rt.name, "retreat", f"{t[-1]:.2f} s back along its path")
+        return True
 
     def _avoid(self, rt: _Runtime, decision) -> None:
         robot = self.cell.robot(rt.name)
@@ -366,10 +501,23 @@ class ReactiveExecutor:
             )
             return
         v = (J @ rt.controller.qd)[:3]
-        s = steer(v, decision.vectors, retreat_speed=0.1)
+        s = steer(v, decision.vectors, retreat_speed=0.2)
         twist = np.concatenate([s.v_out, np.zeros(3)])
         qd = dls_joint_velocity(J, twist, damping=0.05, v_max=robot.params.velocity_limits)
-        rt.controller.command_velocity(qd)
+        # look ahead: where this velocity takes the arm in `lookahead_s` must stay clear of
+        # everything (the steering only knows the near pairs); otherwise slow down, then stop
+        # (the arm keeps part of its current velocity while it turns: both are looked at)
+        ctl = rt.controller
+        coast = ctl.q + ctl.qd * self.lookahead_s
+        for scale in (1.0, 0.5, 0.25, 0.0):
+            q_next = ctl.q + scale * qd * self.lookahead_s
+            Q = np.stack([q_next, 0.5 * (q_next + coast)])
+            if scale == 0.0 or float(rt.fast.distances_batch(Q).d_total.min()) > 0.02:
+                break
+        if scale == 0.0:
+            ctl.stop(self.give_up_brake)
+            return
+        ctl.command_velocity(scale * qd)
 
     def _publish(self, rt: _Runtime, decision) -> None:
         pairs = tuple(

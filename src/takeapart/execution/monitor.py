@@ -4,7 +4,7 @@ Every cycle: update the planning scene from the sensors (the other robots' joint
 cycle; the occupancy map's distance field whenever the fixed camera delivers a frame), query
 the collision state and the minimum distance, and decide:
 
-    contact (d_total <= contact_margin)  -> stop
+    contact (d_total <= contact_margin, 1 cm: brake before touching)  -> stop
     d_min <= epsilon (0.15 m)            -> avoid_collision, then replan
     otherwise                            -> clear
 
@@ -63,7 +63,7 @@ class CollisionMonitor:
         fast: SphereScene,
         exact: PlanningScene,
         epsilon: float = 0.15,
-        contact_margin: float = 0.0,
+        contact_margin: float = 0.01,
     ):
         self.robot = robot
         self.fast = fast
@@ -107,7 +107,11 @@ class CollisionMonitor:
                 return Decision(CONTACT, min(e.d_env, e.d_robot), e.d_self, pairs=pairs)
             d_self = e.d_self
         if d_near <= self.epsilon:
-            pairs = tuple(self._exact().pairs_within(q, self.epsilon, include_static=False))
+            # the trigger ignores the static cell, the steering does not: turning away from
+            # the other robot must not turn the tool into the tray
+            pairs = tuple(self._exact().pairs_within(q, self.epsilon, include_static=True))
+            if not any(p.kind == "robot" or p.b == "octomap" for p in pairs):
+                return Decision(CLEAR, d_near, d_self)
             if not pairs:  # the fast scene's margin: exactly, nothing is within epsilon
                 return Decision(CLEAR, d_near, d_self)
             vec = []

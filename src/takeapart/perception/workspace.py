@@ -53,6 +53,17 @@ class WorkspaceMap:
         # paddings are folded into the sizes (one ExcludedBodies has a single padding)
         self._static_T = np.array([b.T_world_box for b in cell.static]).reshape(-1, 4, 4)
         self._static_h = np.array([0.5 * b.size + static_padding for b in cell.static])
+        self.static_padding = static_padding
+        self._known_T = np.zeros((0, 4, 4))
+        self._known_h = np.zeros((0, 3))
+
+    def set_known_objects(self, boxes) -> None:
+        """Objects the planning scenes hold as boxes (components perception has localised, as
+        MoveIt adds detected objects to its planning scene): filtered out of the map like the
+        static cell, so the map keeps only what nobody knows about."""
+        self._known_T = np.array([b.T_world_box for b in boxes]).reshape(-1, 4, 4)
+        self._known_h = np.array([0.5 * np.asarray(b.size) + self.static_padding for b in boxes])
+        self._known_h = self._known_h.reshape(-1, 3)
 
     def exclusions(
         self,
@@ -81,8 +92,12 @@ class WorkspaceMap:
             capsule_a=np.concatenate(a) if a else np.zeros((0, 3)),
             capsule_b=np.concatenate(b) if b else np.zeros((0, 3)),
             capsule_radius=(np.concatenate(r) + self.robot_padding) if r else np.zeros(0),
-            box_T_world_box=np.concatenate([np.array(boxes_T).reshape(-1, 4, 4), self._static_T]),
-            box_half_extents=np.concatenate([np.array(boxes_h).reshape(-1, 3), self._static_h]),
+            box_T_world_box=np.concatenate(
+                [np.array(boxes_T).reshape(-1, 4, 4), self._static_T, self._known_T]
+            ),
+            box_half_extents=np.concatenate(
+                [np.array(boxes_h).reshape(-1, 3), self._static_h, self._known_h]
+            ),
             padding=0.0,
         )
 

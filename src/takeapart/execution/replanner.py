@@ -1,0 +1,56 @@
+"""The executor's planner: `plan_motion` (OMPL RRTConnect, uniform or GMM-informed) on the
+robot's own scenes, its time-parameterised result as the controller's trajectory.
+
+Each call draws its seed from one generator, so a run with the same seed asks OMPL the same
+questions in the same order; what differs between runs is only what the wall clock decides
+(planning time counted into simulated time).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from takeapart.execution.executor import PlannerFn, PlanRequest
+from takeapart.execution.trajectory import JointTrajectory
+from takeapart.learning.store import ModelStore, packaged_store
+from takeapart.planning.planner import plan_motion
+from takeapart.planning.queries import QueryScenes
+from takeapart.planning.scene import PlanningScene
+from takeapart.planning.sphere_scene import SphereScene
+from takeapart.world.cell import Cell
+
+
+def make_planner(
+    cell: Cell,
+    planner: str = "gmm",
+    seed: int = 0,
+    store: ModelStore | None = None,
+    time_limit_s: float = 2.0,
+    exact_check: bool = False,
+) -> PlannerFn:
+    """A `PlannerFn` for `ReactiveExecutor`. `exact_check=False` skips the dense exact coal
+    re-check of each path (the fast scene is conservative, and the monitor watches the
+    execution); turn it on to certify paths against the exact scene as well."""
+    rng = np.random.default_rng(seed)
+    store = store if store is not None else packaged_store()
+
+    def plan(req: PlanRequest, fast: SphereScene, exact: PlanningScene):
+        res = plan_motion(
+            cell,
+            QueryScenes(exact, fast),
+            req.robot,
+            req.q_start,
+            stage=req.stage,
+            q_goal=req.q_goal,
+            planner=planner,
+            seed=int(rng.integers(2**31 - 1)),
+            time_limit_s=time_limit_s,
+            store=store,
+            exact_check=exact_check,
+        )
+        if not res.success or res.trajectory is None:
+            return None, res.reason or "planning failed"
+        tr = res.trajectory
+        return JointTrajectory(tr.t - tr.t[0], tr.q, tr.qd), ""
+
+    return plan

@@ -1,0 +1,90 @@
+"""Reactive execution of both robots on one clock, with the real planner and monitors."""
+
+import numpy as np
+import pytest
+
+from takeapart.execution.controller import Mode
+from takeapart.execution.executor import GiveUp, ReactiveExecutor
+from takeapart.execution.replanner import make_planner
+from takeapart.planning.queries import pick_goal
+from takeapart.world.cell import Box, Cell
+from takeapart.world.sim import SimulatedCell
+from takeapart.world.transforms import pose
+
+
+@pytest.fixture(scope="module")
+def cell():
+    return Cell.load()
+
+
+def _executor(cell, planner="default", **kw):
+    sim = SimulatedCell(cell)
+    for r in cell.robots:
+        sim.set_joint_positions(r.name, r.observation)
+    ex = ReactiveExecutor(cell, sim, make_planner(cell, planner, seed=1), **kw)
+    ex.set_known_objects([c.as_box() for c in cell.components])
+    ex.scan()
+    return ex, sim
+
+
+def _pregrasp(cell, robot, cid):
+    r = cell.robot(robot)
+    return r.ik.solve_nearest(pick_goal(cell.component(cid)), r.observation)
+
+
+def test_two_robots_on_crossing_paths_never_touch(cell):
+    ex, sim = _executor(cell)
+    # r1 reaches across to the service plug on r2's side, r2 to the module on r1's side
+    recs = {
+        "r1": ex.move("r1", _pregrasp(cell, "r1", "service_plug_1"), "service_plug_1"),
+        "r2": ex.move("r2", _pregrasp(cell, "r2", "leaf_cell_1"), "leaf_cell_1"),
+    }
+    ex.run(max_time=40.0)
+    sim.close()
+    assert ex.real_contacts == []
+    assert ex.min_separation > 0.0
+    assert sum(r.near_collisions for r in recs.values()) >= 1  # the paths do cross
+    for name, rec in recs.items():
+        assert rec.status == "done", (name, rec.reason, ex.log)
+        np.testing.assert_allclose(rec.q_path[-1], rec.q_goal, atol=1e-3)
+
+
+def test_predicted_contact_stops_within_one_cycle(cell):
+    ex, sim = _executor(cell)
+    q_goal = _pregrasp(cell, "r2", "leaf_cell_1")
+    rec = ex.move("r2", q_goal, "leaf_cell_1")
+    # after planning, a box appears on the way in the robot's twin (not in the world)
+    while ex.robots["r2"].state != "executing":
+        ex.step()
+    for _ in range(40):
+        ex.step()
+    rt = ex.robots["r2"]
+    tcp = cell.robot("r2").kinematics.fk(rt.controller.q)[:3, 3]
+    goal = pick_goal(cell.component("leaf_cell_1"))[:3, 3]
+    ahead = tcp + 0.06 * (goal - tcp)  # just ahead on the way to the goal
+    box = Box("ghost", pose(ahead), np.array([0.08, 0.08, 0.08]))
+    rt.fast.add_box(box)
+    rt.exact.add_box(box)
+    stopped_at = None
+    for _ in range(400):
+        ex.step()
+        if rec.contacts_predicted and stopped_at is None:
+            stopped_at = ex.t
+            assert rt.controller.mode == Mode.STOPPING  # the stop began in the same cycle
+            break
+    sim.close()
+    assert stopped_at is not None, ex.log
+    assert any(e.kind == "contact" and e.robot == "r2" for e in ex.events)
+
+
+def test_give_up_rule_ends_an_impossible_motion(cell):
+    ex, sim = _executor(cell, give_up=GiveUp(max_plan_failures=3, retry_wait_s=0.2))
+    # a goal inside the tray floor: never plannable
+    r2 = cell.robot("r2")
+    q_bad = r2.ik.solve_nearest(pose((0.1, 0.1, 0.0), (np.pi, 0.0, 0.0)), r2.observation)
+    rec = ex.move("r2", q_bad, "impossible")
+    ex.run(max_time=20.0)
+    sim.close()
+    assert rec.status == "failed"
+    assert "no path after 3 attempts" in rec.reason
+    assert ex.t < 5.0
