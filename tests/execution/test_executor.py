@@ -21,7 +21,10 @@ def _executor(cell, planner="default", **kw):
     sim = SimulatedCell(cell)
     for r in cell.robots:
         sim.set_joint_positions(r.name, r.observation)
-    ex = ReactiveExecutor(cell, sim, make_planner(cell, planner, seed=1), **kw)
+    # planning time is not charged to the clock here, so that runs are reproducible
+    ex = ReactiveExecutor(
+        cell, sim, make_planner(cell, planner, seed=1), count_planning_time=False, **kw
+    )
     ex.set_known_objects([c.as_box() for c in cell.components])
     ex.scan()
     return ex, sim

@@ -205,6 +205,50 @@ def test_moved_obstacle_is_cleared_after_the_next_frame(depths):
     assert s.shape[0] > 20 and m.is_occupied(s).all()
 
 
+@pytest.mark.parametrize(
+    ("eye", "behind"), [((0.0, -1.5, 1.2), "nothing"), ((0.0, -0.3, 2.0), "box")], ids=str
+)
+def test_obstacle_hovering_above_a_box_is_cleared_when_it_leaves(eye, behind):
+    """An obstacle hovers above a box (no floor, no table) and then leaves. Seen from
+    above, the rays through its old voxels now end on the box top, voxels already occupied;
+    seen obliquely they return nothing (depth 0: the open room behind), and only clearing
+    along the no-return rays (up to the far plane) frees its voxels. Either way they are
+    free after the next frame and the box top stays occupied."""
+    box = Box.aabb((-0.31, -0.31, 0.0), (0.31, 0.31, 0.16))
+    hover = Box.aabb((-0.065, -0.065, 0.56), (0.065, 0.065, 0.68))
+    T = look_at_optical(eye, (0.0, 0.0, 0.3))
+    depth1 = raycast_depth(K, T, boxes=[box, hover])
+    depth2 = raycast_depth(K, T, boxes=[box])
+    m = OccupancyMap(resolution=H)
+    m.integrate_depth(depth1, K, T)
+    c = m.occupied_centers()
+    old = c[box_distance(c, hover) <= HALF_DIAG]
+    assert old.shape[0] >= 10
+    top = surface_samples(box)
+    top = top[well_inside_voxel(top) & m.is_occupied(top)]  # the top seen in frame 1
+    assert top.shape[0] > 50
+    # precondition: what the pixels that saw the obstacle see now
+    uv, _ = project_points(transform_points(np.linalg.inv(T), old), K)
+    px = np.round(uv).astype(int)
+    d2 = depth2[px[:, 1], px[:, 0]]
+    if behind == "nothing":
+        assert np.all(d2 == 0.0)
+    else:
+        assert np.all(d2 > 0.0)
+        ends = transform_points(T, depth_to_points(np.where(depth2 > 0, depth2, 0.0), K))
+        assert m.is_occupied(ends[box_distance(ends, box) < 1e-6]).mean() > 0.9
+    # without clearing along no-return rays, an obstacle seen against nothing would stay
+    other = OccupancyMap(resolution=H)
+    other.integrate_depth(depth1, K, T)
+    other.integrate_depth(depth2, K, T, clear_no_return=False)
+    assert other.is_occupied(old).all() == (behind == "nothing")
+    stats = m.integrate_depth(depth2, K, T)
+    assert stats.n_removed >= old.shape[0]
+    assert not m.is_occupied(old).any()
+    assert m.is_occupied(top).all()
+    assert np.all(box_distance(m.occupied_centers(), box) <= HALF_DIAG)
+
+
 def test_rays_to_the_robot_clear_the_space_in_front_of_it():
     """A floating obstacle leaves while the arm moves in under it: the pack behind is hidden
     by the arm, so only the rays to the (filtered) arm can clear the obstacle's voxels."""

@@ -5,7 +5,11 @@ from the fixed depth camera by MoveIt's occupancy map updater, with the robots' 
 filtered out. ``OccupancyMap.integrate`` does what that updater does, in this order:
 
 1. **Range.** Points farther than ``max_range`` from the sensor are no hit; their rays
-   clear free space up to ``max_range`` (MoveIt's "clip" cells).
+   clear free space up to ``max_range`` (MoveIt's "clip" cells). Depth pixels with no
+   return (0 or beyond the far plane: nothing within range) are clip cells too:
+   ``integrate_depth`` clears their rays up to the far plane (or ``max_range``, if nearer),
+   so an obstacle with empty space behind it (seen against the open room) is cleared once
+   it leaves; without that no ray would ever pass through its old voxels again.
 2. **Voxel-grid downsample** of the cloud at the map resolution: every raw point is reduced
    to the key of the voxel it falls in, and each distinct voxel becomes one ray to its
    centre. MoveIt's updater does the same (it collects keys in a KeySet and casts rays to
@@ -376,10 +380,37 @@ class OccupancyMap:
         stride: int = 1,
         edge_threshold: float | None = None,
         mask: np.ndarray | None = None,
+        clear_no_return: bool = True,
     ) -> IntegrationStats:
         """Back-project a depth image (see ``camera.depth_to_points``) and ``integrate`` it;
-        the sensor origin is the camera's optical centre."""
+        the sensor origin is the camera's optical centre.
+
+        With ``clear_no_return`` the pixels (inside ``mask``, on the ``stride`` grid) whose
+        depth is 0, +inf or beyond ``intrinsics.far`` (no return: nothing within range) clear
+        free space along their rays up to the far plane (MoveIt's far-clip cells). NaN depth
+        is unknown and clears nothing. Turn it off for a sensor that also reports 0 for
+        surfaces it cannot see (dark, specular, too near)."""
         T = np.asarray(T_world_optical, dtype=float)
+        free_rays = None
+        if clear_no_return:
+            z = np.asarray(depth_m, dtype=np.float64)
+            K = intrinsics
+            if z.shape == (K.height, K.width):
+                # every s-th pixel: rays at most half a voxel apart on the far plane
+                # (``integrate`` then keeps one ray per end voxel)
+                s = max(int(stride), int(0.5 * self.resolution * min(K.fx, K.fy) / K.far), 1)
+                zs = z[::s, ::s]
+                none = (zs == 0) | (zs > K.far)  # NaN compares False: unknown, not cleared
+                if mask is not None:
+                    none &= np.asarray(mask, dtype=bool)[::s, ::s]
+                vs, us = np.nonzero(none)
+                if vs.size:
+                    # the rays to the far plane (depth far), in the world frame
+                    d = np.empty((vs.size, 3))
+                    d[:, 0] = (us * s - K.cx) * (K.far / K.fx)
+                    d[:, 1] = (vs * s - K.cy) * (K.far / K.fy)
+                    d[:, 2] = K.far
+                    free_rays = d @ T[:3, :3].T + T[:3, 3]
         rows = depth_to_points(
             depth_m,
             intrinsics,
@@ -389,16 +420,21 @@ class OccupancyMap:
             T=T,
             rows=True,
         )
-        return self.integrate(rows.T, T[:3, 3], exclude=exclude)
+        return self.integrate(rows.T, T[:3, 3], exclude=exclude, free_rays=free_rays)
 
     def integrate(
         self,
         points_world: np.ndarray,
         sensor_origin_world: Sequence[float] | np.ndarray,
         exclude: ExcludedBodies | None = None,
+        free_rays: np.ndarray | None = None,
     ) -> IntegrationStats:
         """Insert one point cloud (N,3, world frame) seen from ``sensor_origin_world``:
-        range limit, voxel downsample, self filter, bounds, ray casting (module docstring)."""
+        range limit, voxel downsample, self filter, bounds, ray casting (module docstring).
+
+        ``free_rays`` (M,3, world frame) are the far ends of rays that returned nothing: the
+        space from the origin towards each (up to it, or ``max_range`` if nearer) is cleared
+        and nothing is marked occupied."""
         t0 = time.perf_counter()
         o = np.asarray(sensor_origin_world, dtype=np.float64).reshape(3)
         # work on (3,N) rows: per-coordinate operations on contiguous memory
@@ -427,6 +463,23 @@ class OccupancyMap:
                 clear_lengths.append(np.full(end_idx.shape[0], self.max_range))
                 P = P[:, ~far]
         n_in_range = P.shape[1]
+        if free_rays is not None:
+            F = np.asarray(free_rays, dtype=np.float64).reshape(-1, 3)
+            F = F[np.isfinite(F).all(axis=1)]
+            if F.shape[0]:
+                rel = F - o
+                ln = np.linalg.norm(rel, axis=1)
+                ok = ln > 0
+                rel, ln = rel[ok], ln[ok]
+                if self.max_range > 0:
+                    ln = np.minimum(ln, self.max_range)
+                # one ray per distinct end voxel (as for the far points above)
+                ends = o + rel * (ln / np.linalg.norm(rel, axis=1))[:, None]
+                ei = self._voxel_index(ends)
+                ok = np.all(np.abs(ei) < _KEY_OFFSET - 1, axis=1)
+                _, first = np.unique(self._pack(ei[ok]), return_index=True)
+                clear_targets.append(ends[ok][first])
+                clear_lengths.append(ln[ok][first])
 
         # 2. voxel downsample
         idx = np.floor(P * self._inv_h).astype(np.int64)
