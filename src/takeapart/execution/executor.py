@@ -69,8 +69,8 @@ class GiveUp:
     max_replans: int = 8
     max_avoid_s: float = 4.0
     singular_condition: float = 1e4
-    max_plan_failures: int = 6
-    retry_wait_s: float = 0.5
+    max_plan_failures: int = 10
+    retry_wait_s: float = 1.0
     timeout_s: float = 120.0
 
 
@@ -109,6 +109,7 @@ class _Runtime:
     avoid_since: float = 0.0
     plan_failures: int = 0
     last_d: float = float("inf")  # the near-collision distance of the previous cycle
+    prev_d: float = float("inf")
 
 
 class ReactiveExecutor:
@@ -138,6 +139,7 @@ class ReactiveExecutor:
         self.retreat_s = retreat_s
         self.lookahead_s = lookahead_s
         self.avoid_replan_s = avoid_replan_s
+        self.flee_speed = 0.25  # m/s, the tool's speed when it gets out of an obstacle's way
         self.give_up_brake = 2.0  # a stop from avoidance brakes at twice the planned limit
         cams = cell.cameras if camera is None else [c for c in cell.cameras if c.name == camera]
         self.camera = cams[0] if cams else None
@@ -379,6 +381,7 @@ class ReactiveExecutor:
             return
         decision = rt.monitor.check(ctl.q)
         last_d, rt.last_d = rt.last_d, decision.d_min
+        rt.prev_d = last_d
         if decision.kind == NEAR and not self._threatening(decision, last_d):
             decision = Decision(CLEAR, decision.d_min, decision.d_self)
         if decision.kind == CONTACT:
@@ -435,6 +438,18 @@ class ReactiveExecutor:
                 return
             self._publish(rt, decision)
             self._avoid(rt, decision)
+
+    def _obstacle_closing(self, rt: _Runtime, decision) -> bool:
+        """Whether the gap to a map obstacle shrinks faster than the arm's own motion explains."""
+        if not any(p.b == "octomap" for p in decision.pairs) or not np.isfinite(rt.prev_d):
+            return False
+        closing = (rt.prev_d - decision.d_min) / self.dt
+        robot = self.cell.robot(rt.name)
+        J = robot.kinematics.jacobian(rt.controller.q)
+        v = (J @ rt.controller.qd)[:3]
+        c = decision.vectors.sum(axis=0)
+        own = float(np.dot(v, c / np.linalg.norm(c))) if np.linalg.norm(c) > 1e-9 else 0.0
+        return closing > max(own, 0.0) + 0.02
 
     def _threatening(self, decision, last_d: float) -> bool:
         """A near-collision calls for avoidance only while the gap is closing, and only with
@@ -502,7 +517,14 @@ class ReactiveExecutor:
             return
         v = (J @ rt.controller.qd)[:3]
         s = steer(v, decision.vectors, retreat_speed=0.2)
-        twist = np.concatenate([s.v_out, np.zeros(3)])
+        v_out = s.v_out
+        if self._obstacle_closing(rt, decision):
+            # the obstacle itself comes at the arm (it is not the arm's own motion that closes
+            # the gap): turning v cannot help, the tool gets out of its way along -c
+            c = decision.vectors.sum(axis=0)
+            if np.linalg.norm(c) > 1e-9:
+                v_out = -self.flee_speed * c / np.linalg.norm(c)
+        twist = np.concatenate([v_out, np.zeros(3)])
         qd = dls_joint_velocity(J, twist, damping=0.05, v_max=robot.params.velocity_limits)
         # look ahead: where this velocity takes the arm in `lookahead_s` must stay clear of
         # everything (the steering only knows the near pairs); otherwise slow down, then stop

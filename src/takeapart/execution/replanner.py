@@ -27,6 +27,7 @@ def make_planner(
     store: ModelStore | None = None,
     time_limit_s: float = 2.0,
     exact_check: bool = False,
+    map_margin: float = 0.10,
 ) -> PlannerFn:
     """A `PlannerFn` for `ReactiveExecutor`. `exact_check=False` skips the dense exact coal
     re-check of each path (the fast scene is conservative, and the monitor watches the
@@ -35,7 +36,21 @@ def make_planner(
     store = store if store is not None else packaged_store()
 
     def plan(req: PlanRequest, fast: SphereScene, exact: PlanningScene):
-        res = plan_motion(
+        # keep new paths `map_margin` clear of what the map holds (things that move), as far
+        # as the start and the goal allow: an arm already close to something may still leave
+        d_ends = fast.distances_batch(np.stack([req.q_start, req.q_goal])).d_map
+        fast.map_margin = float(np.clip(d_ends.min() - 0.02, 0.0, map_margin))
+        try:
+            res = _plan(req, fast, exact)
+        finally:
+            fast.map_margin = 0.0
+        if not res.success or res.trajectory is None:
+            return None, res.reason or "planning failed"
+        tr = res.trajectory
+        return JointTrajectory(tr.t - tr.t[0], tr.q, tr.qd), ""
+
+    def _plan(req: PlanRequest, fast: SphereScene, exact: PlanningScene):
+        return plan_motion(
             cell,
             QueryScenes(exact, fast),
             req.robot,
@@ -48,9 +63,5 @@ def make_planner(
             store=store,
             exact_check=exact_check,
         )
-        if not res.success or res.trajectory is None:
-            return None, res.reason or "planning failed"
-        tr = res.trajectory
-        return JointTrajectory(tr.t - tr.t[0], tr.q, tr.qd), ""
 
     return plan

@@ -146,6 +146,9 @@ class SphereScene:
         self._held_vs_caps = np.flatnonzero(~np.isin(g.link_index, hang))
         self._box_cache: tuple | None = None
         self._allow: tuple[np.ndarray, np.ndarray] | None = None
+        # extra clearance demanded from the occupancy map (a replanner keeps paths away from
+        # things that move); 0 for the monitor, which must see true distances
+        self.map_margin = 0.0
 
     # -- updates ----------------------------------------------------------------------------
     def set_joint_state(self, robot: str, q: np.ndarray) -> None:
@@ -222,6 +225,8 @@ class SphereScene:
                 )
                 if y["h"].shape[1] > 0:
                     kernels.spheres_spheres_min(x["h"], x["hr"], y["h"], y["hr"], d_robot)
+        if self.map_margin:
+            d_map = d_map - self.map_margin
         d_env = np.minimum(d_static, d_map)
         return BatchDistances(d_env, d_self, d_robot, d_static, d_map)
 
