@@ -36,6 +36,7 @@ COMMAND_MODULES = (
     "takeapart.commands.learn",
     "takeapart.commands.demos",
     "takeapart.commands.plan",
+    "takeapart.commands.detector",
     "takeapart.commands.bench",
 )
 

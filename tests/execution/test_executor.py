@@ -91,3 +91,27 @@ def test_give_up_rule_ends_an_impossible_motion(cell):
     assert rec.status == "failed"
     assert "no path after 3 attempts" in rec.reason
     assert ex.t < 5.0
+
+
+def test_moving_obstacle_across_the_path_triggers_avoidance_and_replan(cell):
+    from takeapart.world.obstacles import ScriptedObstacle
+
+    ex, sim = _executor(cell, planner="gmm")
+    r2 = cell.robot("r2")
+    goal = pick_goal(cell.component("leaf_cell_1"))
+    start_tcp = r2.kinematics.fk(r2.observation)[:3, 3]
+    mid = 0.5 * (start_tcp + goal[:3, 3])
+    # a crate, unknown to the robots (seen only by the fixed camera), crosses the straight
+    # path at 0.3 m/s: it is at the path's midpoint 1 s after the robot sets off
+    crate = Box("crate", pose((0.0, 0.0, 3.0)), np.array([0.12, 0.12, 0.12]), (0.9, 0.2, 0.1, 1))
+    path = np.array([mid - [0, 0.3, 0], mid, mid + [0, 0.8, 0]])
+    ex.add_obstacle(ScriptedObstacle(crate, np.array([0.0, 1.0, 4.0]), path))
+    ex.scan()
+    rec = ex.move("r2", r2.ik.solve_nearest(goal, r2.observation), "leaf_cell_1")
+    ex.run(max_time=30.0)
+    sim.close()
+    assert rec.near_collisions >= 1 and rec.replans >= 1, ex.log
+    assert any(e.kind == "near" and any(p[1] == "octomap" for p in e.pairs) for e in ex.events)
+    assert rec.status == "done", (rec.reason, ex.log)
+    np.testing.assert_allclose(rec.q_path[-1], rec.q_goal, atol=1e-3)
+    assert ex.real_contacts == []

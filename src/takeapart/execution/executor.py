@@ -377,6 +377,10 @@ class ReactiveExecutor:
                 if rec.replans > self.give_up.max_replans:
                     self._fail(rt, f"gave up after {self.give_up.max_replans} replans")
                     return
+                # still (nearly) touching something: back off first, a plan from here would
+                # be stopped again at once
+                if rt.monitor.check(ctl.q).kind == CONTACT and self._retreat(rt):
+                    return
                 self._plan(rt, replan=True)
             return
         decision = rt.monitor.check(ctl.q)

@@ -21,7 +21,9 @@ the planner keeps every path d_min clear of it, and the arms work within 0.15 m 
 all the time. Self distances, likewise, enter only the contact test (the arm's own links are
 always within epsilon of each other at the joints). While a robot works at its target, the
 map inside the target's approach volume is ignored (`set_allowed_region`), as MoveIt allows
-the gripper to touch the object it picks.
+the gripper to touch the object it picks. Map voxels count `map_margin` (5 cm) nearer than they
+are: one fixed camera sees only the faces of a moving obstacle that point at it, and the arm
+may meet the others first.
 """
 
 from __future__ import annotations
@@ -64,6 +66,7 @@ class CollisionMonitor:
         exact: PlanningScene,
         epsilon: float = 0.15,
         contact_margin: float = 0.01,
+        map_margin: float = 0.05,
     ):
         self.robot = robot
         self.fast = fast
@@ -71,6 +74,7 @@ class CollisionMonitor:
         self.epsilon = epsilon
         self.contact_margin = contact_margin
         self._pending: dict[str, np.ndarray] = {}
+        self.map_margin = map_margin
 
     def update_joint_states(self, joint_states: dict[str, np.ndarray]) -> None:
         """The other robots' joint states into the replicas (the exact scene's lazily: it is
@@ -96,32 +100,39 @@ class CollisionMonitor:
         self.exact.set_allowed_region(lo, hi)
 
     def check(self, q: np.ndarray) -> Decision:
+        m = self.map_margin
         d = self.fast.distances_batch(q)
-        d_near = float(min(d.d_map[0], d.d_robot[0]))
+        d_map = float(d.d_map[0]) - m
+        d_near = min(d_map, float(d.d_robot[0]))
         d_self = float(d.d_self[0])
-        if float(d.d_total[0]) <= self.contact_margin:
-            # confirm in the exact scene before stopping (the fast one errs early)
+        d_tot = min(float(d.d_static[0]), d_map, float(d.d_robot[0]), d_self)
+        if d_tot <= self.contact_margin:
+            # confirm in the exact scene before stopping (the fast one errs early); the map's
+            # margin stands for the faces of an obstacle the camera cannot see
             e = self._exact().distances(q)
-            if e.d_total <= self.contact_margin:
+            if e.d_total <= self.contact_margin or d_map <= self.contact_margin:
                 pairs = (e.nearest,) if e.nearest is not None else ()
-                return Decision(CONTACT, min(e.d_env, e.d_robot), e.d_self, pairs=pairs)
+                return Decision(CONTACT, min(e.d_env, e.d_robot, d_map), e.d_self, pairs=pairs)
             d_self = e.d_self
         if d_near <= self.epsilon:
             # the trigger ignores the static cell, the steering does not: turning away from
             # the other robot must not turn the tool into the tray
-            pairs = tuple(self._exact().pairs_within(q, self.epsilon, include_static=True))
+            pairs = self._exact().pairs_within(q, self.epsilon + m, include_static=True)
+            pairs = tuple(
+                p
+                for p in pairs
+                if (p.distance - (m if p.b == "octomap" else 0.0)) < self.epsilon
+            )
             if not any(p.kind == "robot" or p.b == "octomap" for p in pairs):
                 return Decision(CLEAR, d_near, d_self)
-            if not pairs:  # the fast scene's margin: exactly, nothing is within epsilon
-                return Decision(CLEAR, d_near, d_self)
-            vec = []
+            vec, dists = [], []
             for p in pairs:
                 u = p.point_b - p.point_a
                 n = np.linalg.norm(u)
+                dist = p.distance - (m if p.b == "octomap" else 0.0)
+                dists.append(dist)
                 if n < 1e-9:
                     continue
-                vec.append(u / n * (self.epsilon - p.distance) / self.epsilon)
-            return Decision(
-                NEAR, min(p.distance for p in pairs), d_self, np.array(vec).reshape(-1, 3), pairs
-            )
+                vec.append(u / n * max(self.epsilon - dist, 0.0) / self.epsilon)
+            return Decision(NEAR, min(dists), d_self, np.array(vec).reshape(-1, 3), pairs)
         return Decision(CLEAR, d_near, d_self)

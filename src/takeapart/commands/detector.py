@@ -1,0 +1,157 @@
+"""`takeapart detector dataset|train|export|eval`: the perception model's life cycle.
+
+    takeapart detector dataset --out DIR --count N [--seed N] [--width W --height H]
+                               [--jobs J] [--json]
+    takeapart detector train   --data DIR/data.yaml --out DIR [--epochs E] [--imgsz 320|640]
+                               [--seed N] [--batch B] [--json]          (needs the [train] extra)
+    takeapart detector export  --weights best.pt --out model.onnx [--imgsz 320] [--opset 17]
+                               [--static]                               (needs the [train] extra)
+    takeapart detector eval    [--data DIR] [--model FILE] [--imgsz N] [--json]
+
+The data set, training and export are in `takeapart.perception.dataset` and
+`takeapart.perception.training`; the evaluation in `takeapart.perception.evaluate`. With
+--json stdout holds one JSON object and nothing else; progress goes to stderr.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from takeapart.errors import UserError
+from takeapart.fileio import to_json
+
+detector_app = typer.Typer(
+    name="detector",
+    help="The perception model: synthetic data set, training, ONNX export, evaluation.",
+    no_args_is_help=True,
+    add_completion=False,
+)
+
+
+def _emit(obj: dict, as_json: bool, human: str) -> None:
+    if as_json:
+        print(to_json(obj))
+    else:
+        print(human)
+
+
+@detector_app.command("dataset")
+def dataset(
+    out: Annotated[Path | None, typer.Option("--out", help="Folder to write into.")] = None,
+    count: Annotated[int, typer.Option("--count", help="Number of images.")] = 400,
+    seed: Annotated[int, typer.Option("--seed", help="Random seed.")] = 0,
+    width: Annotated[int, typer.Option("--width", help="Image width (px).")] = 640,
+    height: Annotated[int, typer.Option("--height", help="Image height (px).")] = 480,
+    jobs: Annotated[int, typer.Option("--jobs", help="Worker processes.")] = 1,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """Render a synthetic YOLO-seg data set (train/val/test) from the simulated cell."""
+    from takeapart.perception.dataset import DatasetConfig, _stderr_progress, write_dataset
+
+    if out is None:
+        raise UserError("detector dataset: give the output folder with --out DIR")
+    if jobs < 1:
+        raise UserError(f"detector dataset: --jobs {jobs}: expected a positive integer")
+    cfg = DatasetConfig(count=count, seed=seed, width=width, height=height)
+    summary = write_dataset(out, cfg, jobs=jobs, progress=_stderr_progress)
+    s = summary["splits"]
+    _emit(
+        summary,
+        as_json,
+        f"wrote {count} images to {out} (train {s['train']}, val {s['val']}, "
+        f"test {s['test']}); data file {summary['data_yaml']}",
+    )
+
+
+@detector_app.command("train")
+def train(
+    data: Annotated[Path | None, typer.Option("--data", help="ultralytics data.yaml.")] = None,
+    out: Annotated[Path | None, typer.Option("--out", help="Run folder.")] = None,
+    epochs: Annotated[int, typer.Option("--epochs", help="Training epochs.")] = 30,
+    imgsz: Annotated[int, typer.Option("--imgsz", help="Input size (320 or 640).")] = 320,
+    seed: Annotated[int, typer.Option("--seed", help="Random seed.")] = 0,
+    batch: Annotated[int, typer.Option("--batch", help="Batch size.")] = 16,
+    workers: Annotated[int, typer.Option("--workers", help="Data-loader workers.")] = 2,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """Train YOLOv8n-seg from its yaml (no pretrained weights) on the CPU."""
+    from takeapart.perception.training import train_detector
+
+    if data is None or out is None:
+        raise UserError("detector train: give --data DIR/data.yaml and --out DIR")
+    summary = train_detector(
+        data, out, epochs=epochs, imgsz=imgsz, seed=seed, batch=batch, workers=workers
+    )
+    _emit(
+        summary,
+        as_json,
+        f"trained {epochs} epochs in {summary['train_wall_s']} s; weights {summary['weights']}",
+    )
+
+
+@detector_app.command("export")
+def export(
+    weights: Annotated[Path | None, typer.Option("--weights", help="Trained .pt file.")] = None,
+    out: Annotated[Path | None, typer.Option("--out", help="ONNX file to write.")] = None,
+    imgsz: Annotated[int, typer.Option("--imgsz", help="Export input size.")] = 320,
+    opset: Annotated[int, typer.Option("--opset", help="ONNX opset.")] = 17,
+    static: Annotated[
+        bool, typer.Option("--static", help="Fixed input size instead of dynamic H, W.")
+    ] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """Export trained weights to ONNX (dynamic height and width unless --static)."""
+    from takeapart.perception.training import export_onnx
+
+    if weights is None or out is None:
+        raise UserError("detector export: give --weights FILE.pt and --out FILE.onnx")
+    path = export_onnx(weights, out, imgsz=imgsz, opset=opset, dynamic=not static)
+    size = path.stat().st_size
+    _emit(
+        {"onnx": str(path), "bytes": size, "opset": opset, "dynamic": not static},
+        as_json,
+        f"wrote {path} ({size / 1e6:.1f} MB, opset {opset})",
+    )
+
+
+@detector_app.command("eval")
+def evaluate(
+    data: Annotated[
+        Path | None, typer.Option("--data", help="Data set folder (or its data.yaml).")
+    ] = None,
+    model: Annotated[
+        Path | None, typer.Option("--model", help="ONNX model (default: the shipped one).")
+    ] = None,
+    imgsz: Annotated[
+        int | None, typer.Option("--imgsz", help="Input size (default: the model's).")
+    ] = None,
+    split: Annotated[str, typer.Option("--split", help="Which split to score.")] = "test",
+    count: Annotated[
+        int, typer.Option("--count", help="Images generated when --data is not given.")
+    ] = 20,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the generated test set.")] = 12345,
+    repeats: Annotated[int, typer.Option("--repeats", help="Timing repeats per size.")] = 10,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """mAP (box, mask), 3-D localisation error and CPU inference time on a test split."""
+    from takeapart.perception.evaluate import evaluate_detector, format_report
+
+    report = evaluate_detector(
+        data=data,
+        model=model,
+        imgsz=imgsz,
+        split=split,
+        count=count,
+        seed=seed,
+        repeats=repeats,
+        progress=lambda msg: print(msg, file=sys.stderr, flush=True),
+    )
+    _emit(report, as_json, format_report(report))
+
+
+def register(app: typer.Typer) -> None:
+    app.add_typer(detector_app, name="detector")

@@ -1,0 +1,258 @@
+"""`takeapart detector eval`: the paper's detection, segmentation and 3-D localisation
+figures, for the ONNX model as the system runs it.
+
+* **mAP**: box and mask mAP50 and mAP50-95 (`takeapart.perception.metrics`, COCO's
+  definition) of `YoloSegDetector` on the test split. Ground truth is the renderer's own
+  instance masks (and their tight boxes), not the label polygons.
+* **3-D localisation**: each ground-truth instance is paired with the same-class prediction
+  of highest mask IoU (>= 0.5); the predicted mask is fused with the depth image
+  (`fuse_mask`) and its centre compared with the simulator's true body centre (mm), its
+  orientation with the true one up to the box's symmetries (`orientation_error_deg`). The
+  same fusion run on the *true* masks is reported beside it, to separate the detector's share
+  of the error from the fusion's.
+* **CPU time per frame**: median over ``repeats`` runs (after two warm-up runs) of the whole
+  `detect` call (letterbox, network, decoding, masks) on a 640x480 frame, with the input at
+  320 and at 640 px; the network alone is reported too. The shipped model has dynamic input
+  height and width and was trained at 320 (its ``imgsz`` metadata); 640 is the paper's size.
+
+Without ``--data`` a small test set is rendered in memory from a fixed seed (different
+from the training set's).
+"""
+
+from __future__ import annotations
+
+import platform
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from takeapart.perception.dataset import (
+    CLASS_ID,
+    CLASSES,
+    DatasetConfig,
+    GroundTruthImage,
+    SceneRandomizer,
+    load_split,
+)
+from takeapart.perception.detector import YoloSegDetector
+from takeapart.perception.fusion import fuse_mask, orientation_error_deg
+from takeapart.perception.metrics import (
+    GroundTruth,
+    Prediction,
+    evaluate_map,
+    mask_iou,
+    mask_to_box,
+)
+
+__all__ = ["evaluate_detector", "generate_test_images", "format_report", "time_inference"]
+
+
+def generate_test_images(count: int, seed: int) -> list[GroundTruthImage]:
+    """``count`` images rendered in memory (as the data-set writer would draw them)."""
+    cfg = DatasetConfig(count=max(count, 1), seed=seed)
+    out = []
+    with SceneRandomizer(cfg) as scene:
+        for i in range(count):
+            s = scene.sample(seed, i)
+            f = s.frame
+            K = f.intrinsics
+            meta = {
+                "index": i,
+                "camera": f.camera,
+                "T_world_camera": np.asarray(f.T_world_camera).tolist(),
+                "intrinsics": {
+                    "width": K.width,
+                    "height": K.height,
+                    "fx": K.fx,
+                    "fy": K.fy,
+                    "cx": K.cx,
+                    "cy": K.cy,
+                    "near": K.near,
+                    "far": K.far,
+                },
+                "instances": [
+                    {
+                        "body": x.body,
+                        "label": x.label,
+                        "class_id": x.class_id,
+                        "area_px": x.area_px,
+                        "T_world_obj": x.T_world_obj.tolist(),
+                        "size": list(x.size),
+                    }
+                    for x in s.instances
+                ],
+            }
+            out.append(GroundTruthImage(f"{i:05d}", Path(), f.rgb, f.depth, s.masks, meta))
+    return out
+
+
+def time_inference(
+    detector: YoloSegDetector, rgb: np.ndarray, imgsz: int, repeats: int
+) -> dict[str, float]:
+    for _ in range(2):
+        detector.detect(rgb, imgsz=imgsz)
+    total, net = [], []
+    for _ in range(max(repeats, 1)):
+        t = time.perf_counter()
+        detector.detect(rgb, imgsz=imgsz)
+        total.append(1e3 * (time.perf_counter() - t))
+        net.append(detector.last_timing["inference_ms"])
+    return {"frame_ms": float(np.median(total)), "network_ms": float(np.median(net))}
+
+
+def _median(v: list[float]) -> float | None:
+    return float(np.median(v)) if v else None
+
+
+def evaluate_detector(
+    data: str | Path | None = None,
+    model: str | Path | None = None,
+    imgsz: int | None = None,
+    split: str = "test",
+    count: int = 20,
+    seed: int = 12345,
+    repeats: int = 10,
+    progress: Callable[[str], None] | None = None,
+) -> dict:
+    say = progress or (lambda _msg: None)
+    det = YoloSegDetector(model, imgsz=imgsz)
+    if data is not None:
+        images = load_split(data, split)
+        source = {"data": str(data), "split": split}
+    else:
+        say(f"rendering {count} test images (seed {seed}) ...")
+        images = generate_test_images(count, seed)
+        source = {"data": None, "generated": count, "seed": seed}
+    if not images:
+        from takeapart.errors import UserError
+
+        raise UserError(f"detector eval: the '{split}' split has no images")
+    say(f"evaluating {det.path.name} at {det.imgsz} px on {len(images)} images ...")
+    pairs_box, pairs_mask = [], []
+    cen_err: list[float] = []
+    ori_err: list[float] = []
+    cen_err_gt: list[float] = []
+    ori_err_gt: list[float] = []
+    per_class_loc: dict[str, list[float]] = {c: [] for c in CLASSES}
+    matched = missed = 0
+    for g in images:
+        preds = det.detect(g.rgb)
+        gms = g.instance_masks()
+        insts = g.meta["instances"]
+        gts = [
+            GroundTruth(CLASS_ID[i["label"]], mask_to_box(m), m)
+            for i, m in zip(insts, gms, strict=True)
+        ]
+        P = [Prediction(p.class_id, p.score, p.box, p.mask) for p in preds]
+        pairs_box.append((P, gts))
+        pairs_mask.append((P, gts))
+        # 3-D localisation
+        K, T = g.intrinsics, g.T_world_camera
+        ious = mask_iou([p.mask for p in preds], gms) if preds and gms else None
+        for j, inst in enumerate(insts):
+            Tg = np.asarray(inst["T_world_obj"], dtype=float)
+            fg = fuse_mask(gms[j], g.depth, K, T)
+            if fg is not None:
+                cen_err_gt.append(1e3 * float(np.linalg.norm(fg.centroid - Tg[:3, 3])))
+                ori_err_gt.append(orientation_error_deg(fg.T_world_obj, Tg, inst["size"]))
+            if ious is None:
+                missed += 1
+                continue
+            same = np.array([p.label == inst["label"] for p in preds])
+            col = np.where(same, ious[:, j], -1.0)
+            k = int(np.argmax(col))
+            if col[k] < 0.5:
+                missed += 1
+                continue
+            f = fuse_mask(preds[k].mask, g.depth, K, T)
+            if f is None:
+                missed += 1
+                continue
+            matched += 1
+            e = 1e3 * float(np.linalg.norm(f.centroid - Tg[:3, 3]))
+            cen_err.append(e)
+            per_class_loc[inst["label"]].append(e)
+            ori_err.append(orientation_error_deg(f.T_world_obj, Tg, inst["size"]))
+    box = evaluate_map(pairs_box, "box", CLASSES)
+    mask = evaluate_map(pairs_mask, "mask", CLASSES)
+    frame = images[0].rgb
+    say(f"timing ({repeats} repeats per size) ...")
+    t320 = time_inference(det, frame, 320, repeats)
+    t640 = time_inference(det, frame, 640, repeats)
+    import onnxruntime as ort
+
+    return {
+        "model": str(det.path),
+        "model_input": "dynamic height and width (batch 1)"
+        if det.fixed_size is None
+        else f"fixed {det.fixed_size}x{det.fixed_size}",
+        "trained_imgsz": det.trained_imgsz,
+        "imgsz": det.imgsz,
+        **source,
+        "images": len(images),
+        "instances": int(sum(len(g.meta["instances"]) for g in images)),
+        "box_map50": box["map50"],
+        "box_map50_95": box["map50_95"],
+        "mask_map50": mask["map50"],
+        "mask_map50_95": mask["map50_95"],
+        "per_class": {
+            c: {
+                "box_ap50": box["per_class"].get(c, {}).get("ap50"),
+                "box_ap50_95": box["per_class"].get(c, {}).get("ap50_95"),
+                "mask_ap50": mask["per_class"].get(c, {}).get("ap50"),
+                "mask_ap50_95": mask["per_class"].get(c, {}).get("ap50_95"),
+                "instances": box["per_class"].get(c, {}).get("instances", 0),
+                "centroid_error_mm_median": _median(per_class_loc[c]),
+            }
+            for c in CLASSES
+        },
+        "localised": matched,
+        "not_localised": missed,
+        "centroid_error_mm_median": _median(cen_err),
+        "centroid_error_mm_mean": float(np.mean(cen_err)) if cen_err else None,
+        "centroid_error_mm_p90": float(np.percentile(cen_err, 90)) if cen_err else None,
+        "orientation_error_deg_median": _median(ori_err),
+        "orientation_error_deg_p90": float(np.percentile(ori_err, 90)) if ori_err else None,
+        "true_mask_centroid_error_mm_median": _median(cen_err_gt),
+        "true_mask_orientation_error_deg_median": _median(ori_err_gt),
+        "inference_ms_320": t320["frame_ms"],
+        "inference_ms_640": t640["frame_ms"],
+        "network_ms_320": t320["network_ms"],
+        "network_ms_640": t640["network_ms"],
+        "timing_frame": f"{frame.shape[1]}x{frame.shape[0]}",
+        "timing_repeats": repeats,
+        "onnxruntime": ort.__version__,
+        "cpu": platform.processor() or platform.machine(),
+    }
+
+
+def format_report(r: dict) -> str:
+    def f(v: float | None, nd: int = 3) -> str:
+        return "-" if v is None or v != v else f"{v:.{nd}f}"
+
+    lines = [
+        f"model {r['model']} ({r['model_input']}; trained at {r['trained_imgsz']} px, "
+        f"run at {r['imgsz']} px)",
+        f"{r['images']} images, {r['instances']} instances",
+        f"box  mAP50 {f(r['box_map50'])}  mAP50-95 {f(r['box_map50_95'])}",
+        f"mask mAP50 {f(r['mask_map50'])}  mAP50-95 {f(r['mask_map50_95'])}",
+        "per class (box AP50 / mask AP50 / centroid error mm):",
+    ]
+    for c, v in r["per_class"].items():
+        lines.append(
+            f"  {c:13s} {f(v['box_ap50'])} / {f(v['mask_ap50'])} / "
+            f"{f(v['centroid_error_mm_median'], 1)}  ({v['instances']} instances)"
+        )
+    lines += [
+        f"3-D: centroid error median {f(r['centroid_error_mm_median'], 1)} mm, orientation "
+        f"error median {f(r['orientation_error_deg_median'], 1)} deg "
+        f"({r['localised']} localised, {r['not_localised']} not); with the true masks "
+        f"{f(r['true_mask_centroid_error_mm_median'], 1)} mm, "
+        f"{f(r['true_mask_orientation_error_deg_median'], 1)} deg",
+        f"CPU per {r['timing_frame']} frame (median of {r['timing_repeats']}): "
+        f"{f(r['inference_ms_320'], 1)} ms at 320, {f(r['inference_ms_640'], 1)} ms at 640 "
+        f"(network alone {f(r['network_ms_320'], 1)} / {f(r['network_ms_640'], 1)} ms)",
+    ]
+    return "\n".join(lines)

@@ -1,0 +1,247 @@
+"""The detection service: what the task layer asks "what is on the table now?".
+
+The paper's "YOLOv8-based detection server": at the start of each cycle and after each
+completed or aborted action, each robot's eye-in-hand camera takes a frame at its
+observation pose and the server returns the set of detected objects with their 3-D poses.
+Here `DetectionService.query(frames)` takes those frames (anything with ``camera``, ``rgb``,
+``depth``, ``intrinsics`` and ``T_world_camera``, e.g. `takeapart.world.sim.Frame`) and
+returns a `ServiceResult`:
+
+* every frame goes through the detector (`YoloSegDetector`, ONNX) and every mask through
+  depth fusion (`fuse_mask`), giving a `Detection` with label, world pose, score, camera and
+  an extent estimate;
+* an object seen by both cameras is reported once: detections of the same class whose
+  centres lie within ``merge_distance`` (4 cm; the closest same-class neighbours in the pack,
+  two screws, are 10 cm apart) are merged, keeping the pose of the best-scored one, the
+  score-weighted mean centre and both camera names;
+* **a camera that gives no usable frame is an outage, never "no objects"**: None, an empty or
+  mis-shaped image, a non-finite pose, or a depth image with no valid return is listed in
+  ``result.outages`` with the reason, and ``result.complete`` is False. The task layer must
+  not mark components as removed from a scan with outages.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from takeapart.perception.detection import Detection
+from takeapart.perception.fusion import FusedObject, FusionConfig, fuse_mask
+
+__all__ = ["Outage", "ServiceResult", "DetectionService", "check_frame"]
+
+
+@dataclass(frozen=True)
+class Outage:
+    """A camera that gave no usable frame in this query."""
+
+    camera: str
+    reason: str
+
+
+@dataclass(frozen=True)
+class ServiceResult:
+    detections: list[Detection]
+    outages: list[Outage]
+    cameras_ok: list[str]
+    per_camera: dict[str, int]  # detections (before merging) per camera that worked
+    timing_ms: dict[str, float] = field(default_factory=dict)
+    fused: dict[int, FusedObject] = field(default_factory=dict)  # index -> fusion details
+
+    @property
+    def complete(self) -> bool:
+        """True when every camera delivered a usable frame."""
+        return not self.outages
+
+    @property
+    def any_camera(self) -> bool:
+        return bool(self.cameras_ok)
+
+    def in_frame(self, T_world_frame: np.ndarray) -> list[np.ndarray]:
+        """Each detection's pose in another frame (a robot's base: ``robot.T_world_base``)."""
+        T = np.asarray(T_world_frame, dtype=float)
+        return [np.linalg.solve(T, np.asarray(d.T_world_obj, dtype=float)) for d in self.detections]
+
+    def summary(self) -> dict:
+        return {
+            "complete": self.complete,
+            "cameras_ok": list(self.cameras_ok),
+            "outages": [{"camera": o.camera, "reason": o.reason} for o in self.outages],
+            "per_camera": dict(self.per_camera),
+            "detections": [
+                {
+                    "label": d.label,
+                    "score": round(float(d.score), 4),
+                    "camera": d.camera,
+                    "position": np.round(d.position, 4).tolist(),
+                    "extent": None if d.extent is None else [round(e, 4) for e in d.extent],
+                }
+                for d in self.detections
+            ],
+            "timing_ms": {k: round(v, 2) for k, v in self.timing_ms.items()},
+        }
+
+
+def check_frame(frame: object) -> str | None:
+    """Why a frame is unusable, or None when it is fine."""
+    if frame is None:
+        return "no frame"
+    try:
+        rgb = np.asarray(frame.rgb)
+        depth = np.asarray(frame.depth, dtype=np.float64)
+        K = frame.intrinsics
+        T = np.asarray(frame.T_world_camera, dtype=np.float64)
+    except (AttributeError, TypeError, ValueError) as exc:
+        return f"malformed frame ({exc})"
+    if rgb.size == 0 or depth.size == 0:
+        return "empty image"
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        return f"RGB image of shape {rgb.shape}, expected (H, W, 3)"
+    if rgb.dtype != np.uint8:
+        return f"RGB image of type {rgb.dtype}, expected uint8"
+    if depth.shape != rgb.shape[:2]:
+        return f"depth {depth.shape} and RGB {rgb.shape[:2]} differ in size"
+    if K is None or (K.height, K.width) != depth.shape:
+        return "intrinsics do not match the image size"
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        return "camera pose missing or not finite"
+    valid = np.isfinite(depth) & (depth > 0)
+    if not valid.any():
+        return "depth image has no valid return (all zero or NaN)"
+    if rgb.max() == rgb.min():
+        return "RGB image is constant (blank or saturated)"
+    return None
+
+
+def _camera_name(frame: object, fallback: str) -> str:
+    name = getattr(frame, "camera", None) if frame is not None else None
+    return str(name) if name else fallback
+
+
+class DetectionService:
+    """Detector + depth fusion + cross-camera merging; see the module docstring."""
+
+    def __init__(
+        self,
+        detector: object | None = None,
+        fusion: FusionConfig | None = None,
+        min_score: float = 0.25,
+        merge_distance: float = 0.04,
+        min_mask_px: int = 8,
+    ):
+        self._detector = detector
+        self.fusion = fusion or FusionConfig()
+        self.min_score = float(min_score)
+        self.merge_distance = float(merge_distance)
+        self.min_mask_px = int(min_mask_px)
+
+    @property
+    def detector(self):
+        if self._detector is None:
+            from takeapart.perception.detector import YoloSegDetector
+
+            self._detector = YoloSegDetector()
+        return self._detector
+
+    def query(self, frames: Sequence[object | None] | Mapping[str, object | None]) -> ServiceResult:
+        """Detections in the given frames. A mapping names each camera (so that a missing
+        frame, None, still names its camera); a sequence takes the name from the frame or,
+        for None, "camera_<i>"."""
+        t0 = time.perf_counter()
+        if isinstance(frames, Mapping):
+            items = [(str(k), v) for k, v in frames.items()]
+        else:
+            items = [(_camera_name(f, f"camera_{i}"), f) for i, f in enumerate(frames)]
+        outages: list[Outage] = []
+        ok: list[str] = []
+        per_camera: dict[str, int] = {}
+        found: list[tuple[Detection, FusedObject]] = []
+        t_det = t_fuse = 0.0
+        for name, frame in items:
+            reason = check_frame(frame)
+            if reason is None:
+                try:
+                    ta = time.perf_counter()
+                    instances = self.detector.detect(np.asarray(frame.rgb))
+                    tb = time.perf_counter()
+                except (ValueError, RuntimeError) as exc:
+                    reason = f"detector failed on the frame ({exc})"
+            if reason is not None:
+                outages.append(Outage(name, reason))
+                continue
+            ok.append(name)
+            depth = np.asarray(frame.depth, dtype=np.float64)
+            T = np.asarray(frame.T_world_camera, dtype=np.float64)
+            n = 0
+            for inst in instances:
+                if inst.score < self.min_score or inst.mask.sum() < self.min_mask_px:
+                    continue
+                fused = fuse_mask(inst.mask, depth, frame.intrinsics, T, self.fusion)
+                if fused is None:
+                    continue
+                found.append(
+                    (
+                        Detection(
+                            label=inst.label,
+                            T_world_obj=fused.T_world_obj,
+                            score=float(inst.score),
+                            camera=name,
+                            extent=fused.extent,
+                        ),
+                        fused,
+                    )
+                )
+                n += 1
+            tc = time.perf_counter()
+            t_det += tb - ta
+            t_fuse += tc - tb
+            per_camera[name] = n
+        merged, fused_by_index = self._merge(found)
+        timing = {
+            "detect_ms": 1e3 * t_det,
+            "fuse_ms": 1e3 * t_fuse,
+            "total_ms": 1e3 * (time.perf_counter() - t0),
+        }
+        return ServiceResult(merged, outages, ok, per_camera, timing, fused_by_index)
+
+    def _merge(
+        self, found: list[tuple[Detection, FusedObject]]
+    ) -> tuple[list[Detection], dict[int, FusedObject]]:
+        """Greedy clustering by class and distance, best score first."""
+        order = sorted(range(len(found)), key=lambda i: -found[i][0].score)
+        used = np.zeros(len(found), dtype=bool)
+        out: list[Detection] = []
+        fused_out: dict[int, FusedObject] = {}
+        for i in order:
+            if used[i]:
+                continue
+            di, fi = found[i]
+            group = [i]
+            for j in order:
+                if used[j] or j == i:
+                    continue
+                dj = found[j][0]
+                if dj.label == di.label and (
+                    np.linalg.norm(dj.position - di.position) < self.merge_distance
+                ):
+                    group.append(j)
+            used[group] = True
+            w = np.array([found[k][0].score for k in group])
+            centre = (np.stack([found[k][0].position for k in group]) * w[:, None]).sum(0) / w.sum()
+            T = np.array(di.T_world_obj, dtype=float, copy=True)
+            T[:3, 3] = centre
+            cams = sorted({found[k][0].camera for k in group})
+            fused_out[len(out)] = fi
+            out.append(
+                Detection(
+                    label=di.label,
+                    T_world_obj=T,
+                    score=float(w.max()),
+                    camera="+".join(cams),
+                    extent=di.extent,
+                )
+            )
+        return out, fused_out

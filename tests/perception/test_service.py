@@ -1,0 +1,112 @@
+"""The detection service: outages are reported as outages, duplicates seen by both cameras
+are merged, and the shipped model finds the pack's parts in the observation frames."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from takeapart.perception.detector import InstanceMask, default_model_path
+from takeapart.perception.service import DetectionService, check_frame
+
+LABEL_OF = {
+    "leaf_cell_1": "leaf_cell",
+    "leaf_cell_2": "leaf_cell",
+    "leaf_cell_3": "leaf_cell",
+    "busbar_1": "busbar",
+    "cable_1": "cable",
+    "service_plug_1": "service_plug",
+}
+
+
+class TruthDetector:
+    """Stands in for the network: the renderer's own masks of the frame it was built with."""
+
+    def __init__(self, frames):
+        self.by_id = {id(f.rgb): f for f in frames}
+
+    def detect(self, rgb):
+        f = self.by_id[id(rgb)]
+        out = []
+        for i, name in enumerate(f.labels):
+            if name in LABEL_OF:
+                m = f.segmentation == i
+                if m.sum() > 20:
+                    out.append(InstanceMask(LABEL_OF[name], 0, 0.9, np.zeros(4), m))
+        return out
+
+
+@pytest.fixture(scope="module")
+def frames():
+    from takeapart.world.cell import Cell
+    from takeapart.world.sim import SimulatedCell
+
+    cell = Cell.load()
+    out = []
+    with SimulatedCell(cell) as sim:
+        for r in cell.robots:
+            sim.set_joint_positions(r.name, r.observation)
+            K = r.camera.intrinsics.scaled(320, 240)
+            out.append(sim.render(sim.robot_camera_pose(r.name), K, r.camera.name))
+    return cell, out
+
+
+def test_both_cameras_merge_to_one_detection_per_part(frames):
+    cell, fr = frames
+    service = DetectionService(detector=TruthDetector(fr))
+    res = service.query(fr)
+    assert res.complete and not res.outages
+    assert res.per_camera == {"r1_wrist_camera": 6, "r2_wrist_camera": 6}
+    assert len(res.detections) == 6  # each part once, though both cameras saw it
+    for d in res.detections:
+        assert d.camera == "r1_wrist_camera+r2_wrist_camera"
+        truth = [c for c in cell.components if c.label == d.label]
+        err = min(np.linalg.norm(d.position - c.T_world_part[:3, 3]) for c in truth)
+        assert err < 0.01
+    # and in each robot's base frame
+    r2 = cell.robot("r2")
+    for T_base, d in zip(res.in_frame(r2.T_world_base), res.detections, strict=True):
+        np.testing.assert_allclose(r2.T_world_base @ T_base, d.T_world_obj, atol=1e-9)
+
+
+def test_missing_and_corrupt_frames_are_outages(frames):
+    _, fr = frames
+    good = fr[0]
+    service = DetectionService(detector=TruthDetector(fr))
+    bad = {
+        "none": None,
+        "empty": replace(good, rgb=np.zeros((0, 0, 3), np.uint8), camera="empty"),
+        "zero_depth": replace(good, depth=np.zeros_like(good.depth), camera="zero_depth"),
+        "nan_depth": replace(good, depth=np.full_like(good.depth, np.nan), camera="nan_depth"),
+        "wrong_shape": replace(good, rgb=good.rgb[:, :, 0], camera="wrong_shape"),
+        "blank": replace(good, rgb=np.zeros_like(good.rgb), camera="blank"),
+        "bad_pose": replace(good, T_world_camera=np.full((4, 4), np.nan), camera="bad_pose"),
+        "float_rgb": replace(good, rgb=good.rgb.astype(float), camera="float_rgb"),
+    }
+    for name, frame in bad.items():
+        assert check_frame(frame) is not None, name
+        res = service.query({name: frame, good.camera: good})
+        assert not res.complete
+        assert [o.camera for o in res.outages] == [name]
+        assert res.cameras_ok == [good.camera]
+        assert len(res.detections) == 6  # the working camera still reports
+    # no camera at all: outages, and no claim that the table is empty
+    res = service.query([None, None])
+    assert [o.camera for o in res.outages] == ["camera_0", "camera_1"]
+    assert res.detections == [] and not res.any_camera and not res.complete
+    assert res.summary()["complete"] is False
+
+
+@pytest.mark.skipif(not default_model_path().exists(), reason="no shipped detector model")
+def test_shipped_model_finds_the_leaf_cells(frames):
+    cell, fr = frames
+    res = DetectionService().query(fr)
+    assert res.complete
+    cells = [d for d in res.detections if d.label == "leaf_cell"]
+    assert len(cells) == 3
+    for c in cell.components:
+        if c.label == "leaf_cell":
+            err = min(np.linalg.norm(d.position - c.T_world_part[:3, 3]) for d in cells)
+            assert err < 0.02
