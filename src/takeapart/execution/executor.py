@@ -152,6 +152,7 @@ class ReactiveExecutor:
         self.records: list[MotionRecord] = []
         self.obstacles: list[ScriptedObstacle] = []
         self._known: list[str] = []
+        self._known_boxes: list = []
         self.robots: dict[str, _Runtime] = {}
         for r in cell.robots:
             fast, exact = SphereScene(cell, r.name), PlanningScene(cell, r.name)
@@ -190,6 +191,32 @@ class ReactiveExecutor:
         self._plan(rt, replan=False)
         return rec
 
+    def execute(
+        self,
+        robot: str,
+        traj: JointTrajectory,
+        label: str = "",
+        allowed_region: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> MotionRecord:
+        """Execute a given trajectory (a short straight approach, say) under the monitor,
+        without planning it; a near-collision replans to its last configuration.
+        `allowed_region` as for `move`."""
+        rt = self.robots[robot]
+        if rt.motion is not None and rt.motion.status == "running":
+            raise RuntimeError(f"robot {robot} is still executing {rt.motion.label}")
+        rec = MotionRecord(robot, label, traj.q[-1].copy(), self.t)
+        rt.motion, rt.plan_failures = rec, 0
+        self.records.append(rec)
+        lo, hi = allowed_region if allowed_region is not None else (None, None)
+        rt.monitor.set_allowed_region(lo, hi)
+        rec.planned_paths.append(traj.q.copy())
+        rt.pending_traj, rt.state, rt.busy_until = traj, "planning", self.t
+        return rec
+
+    @property
+    def known_boxes(self) -> list:
+        return list(self._known_boxes)
+
     def set_known_objects(self, boxes) -> None:
         """Localised objects (e.g. the pack's components) as boxes in every planning scene and
         out of the occupancy map; replaces the previous set."""
@@ -201,7 +228,9 @@ class ReactiveExecutor:
                 rt.fast.add_box(b)
                 rt.exact.add_box(b)
         self._known = [b.name for b in boxes]
+        self._known_boxes = list(boxes)
         self.wmap.set_known_objects(boxes)
+        self.scan()  # the map again, at once, without them
 
     def scan(self) -> None:
         """Integrate a fixed-camera frame now (the monitors' next map)."""

@@ -64,6 +64,9 @@ class WorkspaceMap:
         self._known_T = np.array([b.T_world_box for b in boxes]).reshape(-1, 4, 4)
         self._known_h = np.array([0.5 * np.asarray(b.size) + self.static_padding for b in boxes])
         self._known_h = self._known_h.reshape(-1, 3)
+        # voxels seen on them before are forgotten (the next frame rebuilds the map without
+        # them: rays ending on a filtered surface never clear the voxel of that surface)
+        self.map.clear()
 
     def exclusions(
         self,

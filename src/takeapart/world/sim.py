@@ -220,10 +220,13 @@ class SimulatedCell:
             self._unknown_attached.add(part)
         self._allowed.add(frozenset((f"{robot}/tool_link", part)))
 
-    def detach(self, part: str) -> None:
+    def detach(self, part: str, keep_contact: bool = True) -> None:
+        """Release: the part stays where it is. The tool still touches it as it lets go; that
+        contact stays allowed (`keep_contact`) until `allow_contact(..., allowed=False)`."""
         robot, _ = self._attached.pop(part)
         self._unknown_attached.discard(part)
-        self._allowed.discard(frozenset((f"{robot}/tool_link", part)))
+        if not keep_contact:
+            self._allowed.discard(frozenset((f"{robot}/tool_link", part)))
 
     def attached(self) -> dict[str, str]:
         return {p: r for p, (r, _) in self._attached.items()}

@@ -1,0 +1,368 @@
+"""The closed loop of the paper's "Framework Overview and Information Flow", for the robots of
+a cell, on the simulated world: the place where the world and the planner meet.
+
+    1. perception update: each robot's eye-in-hand camera at its observation pose, the
+       detection service (YOLOv8-seg on ONNX, depth fusion) -> the task book's states;
+    2. task decomposition and allocation: the lookup table, tools, distance cost, the release
+       rule -> the next task and its robot;
+    3. predictive planning (the robot's planner, GMM-informed or default) and reactive
+       execution (monitor, avoid_collision, replanning) of pick -> carry -> place: pre-grasp,
+       a straight descent, grasp (the part attached in the world and in every planning scene),
+       lift, transfer above the class's drop-off slot, set down, release, back to the
+       observation pose;
+    4. re-scan: completion is confirmed at the destination by the fixed depth camera's map
+       (the drop-off slot occupied) and at the source by the eye-in-hand scan (the part gone);
+       repeat until every goal is achieved or reported failed with its reason.
+
+Perception is the real pipeline; the simulated world is used only to render the cameras, to
+carry out the grasp (the gripper closes on the body under it) and to judge real contacts.
+Tasks run one at a time in the lookup table's order by default (the paper's behaviour; its
+makespan is the sum of the per-object times).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from takeapart.cell_checks import top_down_grasp
+from takeapart.execution.executor import ReactiveExecutor
+from takeapart.execution.replanner import make_planner
+from takeapart.execution.trajectory import JointTrajectory
+from takeapart.perception.detection import Detection
+from takeapart.perception.service import DetectionService
+from takeapart.tasks.allocation import RobotCapability
+from takeapart.tasks.lookup import LookupTable
+from takeapart.tasks.objects import TaskState
+from takeapart.tasks.planner import plan_tasks
+from takeapart.tasks.state import TaskBook
+from takeapart.world.cell import Box, Cell
+from takeapart.world.sim import SimulatedCell
+
+APPROACH_M = 0.10  # pre-grasp height above the part's top face
+LIFT_M = 0.15
+GRASP_CLEARANCE_M = 0.015  # the grasp lifts the part this far off its support (> 1 cm margin)
+
+
+@dataclass
+class ObjectRecord:
+    id: str
+    label: str
+    robot: str
+    t_start: float
+    t_end: float | None = None
+    status: str = "running"
+    reason: str = ""
+    replans: int = 0
+    near_collisions: int = 0
+    path_length_m: float = 0.0
+    motions: list = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        return {
+            "id": self.id,
+            "label": self.label,
+            "robot": self.robot,
+            "time_s": None if self.t_end is None else self.t_end - self.t_start,
+            "path_length_m": self.path_length_m,
+            "replans": self.replans,
+            "near_collisions": self.near_collisions,
+            "status": self.status,
+            "reason": self.reason,
+        }
+
+
+def tcp_path_length(cell: Cell, robot: str, qs: list[np.ndarray]) -> float:
+    """Cumulative Euclidean distance of TCP positions (the paper's path length)."""
+    if len(qs) < 2:
+        return 0.0
+    r = cell.robot(robot)
+    Q = np.asarray(qs)
+    P = r.kinematics._batch.link_poses(Q)[:, 7] @ r.tool.T_flange_tcp
+    return float(np.linalg.norm(np.diff(P[:, :3, 3], axis=0), axis=1).sum())
+
+
+class DisassemblyLoop:
+    def __init__(
+        self,
+        cell: Cell,
+        planner: str = "gmm",
+        seed: int = 0,
+        service: DetectionService | None = None,
+        table: LookupTable | None = None,
+        count_planning_time: bool = True,
+        progress: Callable[[str], None] | None = None,
+    ):
+        self.cell = cell
+        self.planner = planner
+        self.seed = seed
+        self.sim = SimulatedCell(cell)
+        for r in cell.robots:
+            self.sim.set_joint_positions(r.name, r.observation)
+        self.ex = ReactiveExecutor(
+            cell,
+            self.sim,
+            make_planner(cell, planner, seed),
+            count_planning_time=count_planning_time,
+        )
+        self.service = service if service is not None else DetectionService()
+        tools = {r.tool.name for r in cell.robots}
+        self.table = table if table is not None else LookupTable.default(known_tools=tools)
+        self.book = TaskBook.empty(self.table)
+        self.progress = progress or (lambda msg: None)
+        self.objects: list[ObjectRecord] = []
+        self.failed: list[dict] = []
+        self.placed: dict[str, int] = {}
+        self.placed_boxes: list[Box] = []
+        self.scans = 0
+        self.outages: list[dict] = []
+        self.extents: dict[str, np.ndarray] = {}
+
+    # -- perception ---------------------------------------------------------------------------
+    def scan(self, at_destination: tuple[str, ...] = ()) -> list[Detection]:
+        frames = {r.camera.name: self.sim.render_robot_camera(r.name) for r in self.cell.robots}
+        res = self.service.query(frames)
+        self.scans += 1
+        for o in res.outages:
+            self.outages.append({"t": self.ex.t, "camera": o.camera, "reason": o.reason})
+        # parts already set down are known and are not the pack's anymore
+        dets = [d for d in res.detections if not self._at_dropoff(d.position)]
+        self.book = self.book.update(dets, at_destination=at_destination)
+        for o in self.book.objects:  # the size of each instance, from its latest detection
+            near = [d for d in dets if d.label == o.label and d.extent is not None]
+            if near:
+                d = min(near, key=lambda d: float(np.linalg.norm(d.position - o.position)))
+                if np.linalg.norm(d.position - o.position) < 0.05:
+                    self.extents[o.id] = np.asarray(d.extent, float)
+        boxes = [
+            Box(f"seen_{o.id}", o.T_world_obj, self.extents.get(o.id, np.full(3, 0.05)))
+            for o in self.book.objects
+            if o.state != TaskState.COMPLETED
+        ]
+        self.ex.set_known_objects(boxes + self.placed_boxes)
+        return dets
+
+    def _at_dropoff(self, p: np.ndarray) -> bool:
+        for d in self.cell.dropoffs.values():
+            if np.all(np.abs(p[:2] - d.center[:2]) <= d.size / 2 + 0.03):
+                return True
+        return False
+
+    # -- one task -----------------------------------------------------------------------------
+    def _capabilities(self) -> list[RobotCapability]:
+        return [
+            RobotCapability.from_pose(
+                r.name, {r.tool.name}, r.kinematics.fk(self.ex.robots[r.name].controller.q)
+            )
+            for r in self.cell.robots
+        ]
+
+    def _move(self, robot: str, q_goal: np.ndarray, label: str, stage: str, rec: ObjectRecord):
+        m = self.ex.move(robot, q_goal, label, stage=stage)
+        self.ex.run(max_time=180.0)
+        rec.motions.append(m)
+        rec.replans += m.replans
+        rec.near_collisions += m.near_collisions
+        rec.path_length_m += tcp_path_length(self.cell, robot, m.q_path)
+        if m.status != "done":
+            raise RuntimeError(f"{label}: {m.reason}")
+
+    def _straight(
+        self,
+        robot: str,
+        T_to: np.ndarray,
+        rec: ObjectRecord,
+        region: tuple[np.ndarray, np.ndarray] | None = None,
+        speed: float = 0.05,
+    ):
+        """A short straight TCP motion (descent, lift), by IK at every centimetre and executed
+        under the monitor like any other trajectory."""
+        r = self.cell.robot(robot)
+        q0 = self.ex.robots[robot].controller.q.copy()
+        T0 = r.kinematics.fk(q0)
+        n = max(2, int(np.ceil(np.linalg.norm(T_to[:3, 3] - T0[:3, 3]) / 0.01)) + 1)
+        qs = [q0]
+        for s in np.linspace(0, 1, n)[1:]:
+            T = T_to.copy()
+            T[:3, 3] = (1 - s) * T0[:3, 3] + s * T_to[:3, 3]
+            q = r.ik.solve_nearest(T, qs[-1])
+            if q is None or np.max(np.abs(q - qs[-1])) > 0.2:
+                raise RuntimeError("straight motion leaves the arm's reach")
+            qs.append(q)
+        dist = np.linalg.norm(T_to[:3, 3] - T0[:3, 3])
+        t = np.linspace(0.0, max(dist / speed, 0.2), n)
+        traj = JointTrajectory.from_positions(t, np.asarray(qs))
+        m = self.ex.execute(robot, traj, "straight", allowed_region=region)
+        self.ex.run(max_time=60.0)
+        rec.motions.append(m)
+        rec.path_length_m += tcp_path_length(self.cell, robot, m.q_path)
+        if m.status != "done":
+            raise RuntimeError(f"straight motion: {m.reason}")
+
+    def _body_under(self, p: np.ndarray) -> str | None:
+        """What the gripper closes on in the world: the component whose top face is under p."""
+        best, best_d = None, 0.03
+        for c in self.cell.components:
+            if c.id in self.sim.attached():
+                continue
+            T = self.sim.body_pose(c.id)
+            top = T[:3, 3] + [0, 0, c.size[2] / 2]
+            d = float(np.linalg.norm(top - p))
+            if d < best_d:
+                best, best_d = c.id, d
+        return best
+
+    def do_task(self, task_id: str, robot: str) -> ObjectRecord:
+        obj = self.book.get(task_id)
+        r = self.cell.robot(robot)
+        rec = ObjectRecord(task_id, obj.label, robot, self.ex.t)
+        self.objects.append(rec)
+        size = self.extents.get(task_id, np.full(3, 0.05))
+        dropoff = self.cell.dropoffs[obj.label]
+        slot = dropoff.slot(self.placed.get(obj.label, 0), size)
+        T_dest = np.eye(4)
+        T_dest[:3, 3] = slot
+        self.book = self.book.start(task_id, robot, T_dest)
+        T_grasp = top_down_grasp(obj.T_world_obj, size)
+        T_pre = T_grasp.copy()
+        T_pre[2, 3] += APPROACH_M
+        try:
+            q_pre = r.ik.solve_nearest(T_pre, r.observation)
+            if q_pre is None:
+                raise RuntimeError("pre-grasp out of reach")
+            self._move(robot, q_pre, f"{task_id}: to pre-grasp", "pick", rec)
+            # the target leaves the known objects: the tool is meant to meet it now
+            self.ex.set_known_objects(
+                [b for b in self.ex.known_boxes if b.name != f"seen_{task_id}"]
+            )
+            # where the tool meets the part: its footprint and the column above it
+            c = np.asarray(obj.T_world_obj)[:3, 3]
+            h = 0.5 * np.max(size[:2]) + 0.04
+            region = (c - [h, h, size[2]], c + [h, h, APPROACH_M + LIFT_M + 0.2])
+            # the tool meets the part it is about to take: a contact by design in the world
+            # (for the part whose top the tool reaches; which one that is, the world decides)
+            part = self._body_under(T_grasp[:3, 3])
+            if part is None:
+                raise RuntimeError("nothing to grasp under the pre-grasp")
+            self.sim.allow_contact(f"{robot}/tool_link", part)
+            self._straight(robot, T_grasp, rec, region)
+            true_size = next(c.size for c in self.cell.components if c.id == part)
+            # closing the gripper (or the suction) draws the part GRASP_CLEARANCE_M off its
+            # support and onto the tool, so that the lift starts clear of the tray
+            T_part = self.sim.body_pose(part)
+            T_part[2, 3] += GRASP_CLEARANCE_M
+            self.sim.set_body_pose(part, T_part)
+            self.ex.attach(robot, part, true_size)
+            self._straight(robot, _up(T_grasp, LIFT_M), rec, region)
+            T_place = top_down_grasp(T_dest, size)
+            T_place[2, 3] = slot[2] + size[2] / 2 + GRASP_CLEARANCE_M
+            T_above = _up(T_place, APPROACH_M)
+            q_above = r.ik.solve_nearest(T_above, self.ex.robots[robot].controller.q)
+            if q_above is None:
+                raise RuntimeError("drop-off out of reach")
+            self._move(robot, q_above, f"{task_id}: to drop-off", "place", rec)
+            hs = 0.5 * np.max(true_size[:2]) + 0.04
+            slot_region = (slot - [hs, hs, 0.05], slot + [hs, hs, APPROACH_M + 0.25])
+            self._straight(robot, T_place, rec, slot_region)
+            self.ex.detach(robot, part)
+            self.placed[obj.label] = self.placed.get(obj.label, 0) + 1
+            placed = Box(f"placed_{task_id}", self.sim.body_pose(part), true_size)
+            self._straight(robot, T_above, rec, slot_region)
+            self.sim.allow_contact(f"{robot}/tool_link", part, allowed=False)
+            # once the tool is clear, the part set down is a known object like the others
+            self.placed_boxes.append(placed)
+            self.ex.set_known_objects(self.ex.known_boxes + [placed])
+            self._move(robot, r.observation, f"{task_id}: back to observation", "pick", rec)
+            self.book = self.book.finish(task_id)
+            rec.status = "done"
+        except RuntimeError as exc:
+            rec.status, rec.reason = "failed", str(exc)
+            self.book = self.book.fail(task_id, str(exc))
+            self.failed.append({"id": task_id, "reason": str(exc)})
+            # get the arm home so that the other robot's work goes on
+            held = [p for p, rb in self.sim.attached().items() if rb == robot]
+            for p in held:
+                self.ex.detach(robot, p)
+            m = self.ex.move(robot, r.observation, "recover", stage="pick")
+            self.ex.run(max_time=120.0)
+            rec.motions.append(m)
+        rec.t_end = self.ex.t
+        return rec
+
+    def _confirmed_at_destination(self) -> tuple[str, ...]:
+        """In-progress (finished) tasks whose drop-off slot the fixed camera sees occupied."""
+        self.ex.scan()
+        out = []
+        for o in self.book.objects:
+            if o.state != TaskState.IN_PROGRESS or o.T_world_dest is None:
+                continue
+            p = np.asarray(o.T_world_dest)[:3, 3]
+            grid = (-0.02, 0.0, 0.02)
+            probe = np.array([p + [dx, dy, 0.0] for dx in grid for dy in grid])
+            placed = self.ex.wmap.map.is_occupied(probe).any() or any(
+                np.linalg.norm(b.T_world_box[:3, 3][:2] - p[:2]) < 0.05 for b in self.placed_boxes
+            )
+            if placed:
+                out.append(o.id)
+        return tuple(out)
+
+    # -- the loop -----------------------------------------------------------------------------
+    def run(self, max_tasks: int = 30) -> dict:
+        wall0 = time.perf_counter()
+        self.ex.scan()
+        self.scan()
+        attempts: dict[str, int] = {}
+        for _ in range(max_tasks):
+            plan = plan_tasks(self.book, self._capabilities(), self.table)
+            release = plan.release(self.book.states())
+            chosen = None
+            for robot in (r.name for r in self.cell.robots):
+                dec = release.get(robot)
+                if dec is not None and dec.task_id is not None:
+                    if attempts.get(dec.task_id, 0) < 2:
+                        chosen = (dec.task_id, robot)
+                        break
+            if chosen is None:
+                break
+            task_id, robot = chosen
+            attempts[task_id] = attempts.get(task_id, 0) + 1
+            self.progress(f"{robot}: {task_id} (t = {self.ex.t:.1f} s)")
+            self.do_task(task_id, robot)
+            self.scan(at_destination=self._confirmed_at_destination())
+        wall = time.perf_counter() - wall0
+        return self.results(wall)
+
+    def results(self, wall_s: float) -> dict:
+        done = [o for o in self.objects if o.status == "done"]
+        states = self.book.states()
+        completed = sorted(i for i, s in states.items() if s == TaskState.COMPLETED)
+        failed = list(self.failed)
+        for i, s in states.items():
+            if s != TaskState.COMPLETED and not any(f["id"] == i for f in failed):
+                failed.append({"id": i, "reason": f"left {s.value}"})
+        return {
+            "planner": self.planner,
+            "seed": self.seed,
+            "completed": completed,
+            "failed": failed,
+            "objects": [o.to_dict() for o in self.objects],
+            "makespan_s": self.ex.t,
+            "path_length_m": float(sum(o.path_length_m for o in done)),
+            "collisions": len(self.ex.real_contacts),
+            "min_separation_m": float(self.ex.min_separation),
+            "scans": self.scans,
+            "outages": self.outages,
+            "wall_s": wall_s,
+        }
+
+    def close(self) -> None:
+        self.sim.close()
+
+
+def _up(T: np.ndarray, dz: float) -> np.ndarray:
+    out = T.copy()
+    out[2, 3] += dz
+    return out
