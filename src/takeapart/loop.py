@@ -222,7 +222,9 @@ class DisassemblyLoop:
         self.objects.append(rec)
         size = self.extents.get(task_id, np.full(3, 0.05))
         dropoff = self.cell.dropoffs[obj.label]
-        slot = dropoff.slot(self.placed.get(obj.label, 0), size)
+        # the part keeps the yaw it was picked with: its footprint in the world decides the slot
+        footprint = np.abs(np.asarray(obj.T_world_obj)[:3, :3]) @ size
+        slot = dropoff.slot(self.placed.get(obj.label, 0), footprint)
         T_dest = np.eye(4)
         T_dest[:3, 3] = slot
         self.book = self.book.start(task_id, robot, T_dest)
@@ -257,8 +259,8 @@ class DisassemblyLoop:
             self.sim.set_body_pose(part, T_part)
             self.ex.attach(robot, part, true_size)
             self._straight(robot, _up(T_grasp, LIFT_M), rec, region)
-            T_place = top_down_grasp(T_dest, size)
-            T_place[2, 3] = slot[2] + size[2] / 2 + GRASP_CLEARANCE_M
+            T_place = T_grasp.copy()  # the grasp's orientation: the part lands as it lay
+            T_place[:3, 3] = slot + [0.0, 0.0, size[2] / 2 + GRASP_CLEARANCE_M]
             T_above = _up(T_place, APPROACH_M)
             q_above = r.ik.solve_nearest(T_above, self.ex.robots[robot].controller.q)
             if q_above is None:

@@ -5,7 +5,7 @@ name: dual_ur10e_ev_pack
 
 static:
   # boxes: centre and full size; the table top is the plane z = 0
-  - {name: table, center: [0.0, 0.0, -0.40], size: [1.30, 1.60, 0.80], color: [0.55, 0.45, 0.35]}
+  - {name: table, center: [0.0, 0.0, -0.40], size: [1.40, 1.60, 0.80], color: [0.55, 0.45, 0.35]}
   - {name: pedestal_r1, center: [-0.85, 0.0, -0.40], size: [0.30, 0.30, 0.80], color: [0.3, 0.3, 0.32], mount_for: [r1]}
   - {name: pedestal_r2, center: [0.85, 0.0, -0.40], size: [0.30, 0.30, 0.80], color: [0.3, 0.3, 0.32], mount_for: [r2]}
   - {name: floor, center: [0.0, 0.0, -0.825], size: [4.0, 4.0, 0.05], color: [0.75, 0.75, 0.75]}
@@ -66,7 +66,7 @@ pack:
 
 dropoffs:
   # one place per component class: parts are set down in slots inside the area
-  - {label: leaf_cell, center: [0.32, -0.62, 0.0], size: [0.50, 0.30]}
+  - {label: leaf_cell, center: [0.31, -0.575, 0.0], size: [0.74, 0.45]}
   - {label: busbar, center: [-0.50, -0.55, 0.0], size: [0.20, 0.20]}
   - {label: cable, center: [-0.50, 0.55, 0.0], size: [0.20, 0.30]}
   - {label: service_plug, center: [-0.25, -0.62, 0.0], size: [0.20, 0.20]}

@@ -66,7 +66,7 @@ PlannerFn = Callable[[PlanRequest, SphereScene, PlanningScene], tuple[JointTraje
 
 @dataclass(frozen=True)
 class GiveUp:
-    max_replans: int = 8
+    max_replans: int = 15
     max_avoid_s: float = 4.0
     singular_condition: float = 1e4
     max_plan_failures: int = 10
