@@ -18,64 +18,15 @@ import math
 import numba as nb
 import numpy as np
 
+from takeapart.planning import kernels
+
 _EPS = 1e-12
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 
 
-@nb.njit(**_JIT)
-def _clamp01(x: float) -> float:
-    return min(max(x, 0.0), 1.0)
-
-
-@nb.njit(**_JIT)
-def seg_seg(p1x, p1y, p1z, q1x, q1y, q1z, p2x, p2y, p2z, q2x, q2y, q2z) -> float:
-    """Distance between segments p1-q1 and p2-q2 (coordinates as scalars)."""
-    d1x, d1y, d1z = q1x - p1x, q1y - p1y, q1z - p1z
-    d2x, d2y, d2z = q2x - p2x, q2y - p2y, q2z - p2z
-    rx, ry, rz = p1x - p2x, p1y - p2y, p1z - p2z
-    a = d1x * d1x + d1y * d1y + d1z * d1z
-    e = d2x * d2x + d2y * d2y + d2z * d2z
-    f = d2x * rx + d2y * ry + d2z * rz
-    if a <= _EPS and e <= _EPS:
-        s = 0.0
-        t = 0.0
-    elif a <= _EPS:
-        s = 0.0
-        t = _clamp01(f / e)
-    else:
-        c = d1x * rx + d1y * ry + d1z * rz
-        if e <= _EPS:
-            t = 0.0
-            s = _clamp01(-c / a)
-        else:
-            b = d1x * d2x + d1y * d2y + d1z * d2z
-            denom = a * e - b * b
-            s = 0.0
-            if denom > _EPS * max(a * e, _EPS):
-                s = _clamp01((b * f - c * e) / denom)
-            t = (b * s + f) / e
-            if t < 0.0:
-                t = 0.0
-                s = _clamp01(-c / a)
-            elif t > 1.0:
-                t = 1.0
-                s = _clamp01((b - c) / a)
-    dx = rx + s * d1x - t * d2x
-    dy = ry + s * d1y - t * d2y
-    dz = rz + s * d1z - t * d2z
-    return math.sqrt(dx * dx + dy * dy + dz * dz)
-
-
-@nb.njit(**_JIT)
-def _pt_seg(px, py, pz, ax, ay, az, bx, by, bz) -> float:
-    abx, aby, abz = bx - ax, by - ay, bz - az
-    apx, apy, apz = px - ax, py - ay, pz - az
-    den = abx * abx + aby * aby + abz * abz
-    t = 0.0
-    if den > _EPS:
-        t = _clamp01((apx * abx + apy * aby + apz * abz) / den)
-    dx, dy, dz = apx - t * abx, apy - t * aby, apz - t * abz
-    return math.sqrt(dx * dx + dy * dy + dz * dz)
+# the closed-form distances and the DH chain are the fast scene's own kernels
+seg_seg = kernels._seg_seg
+_pt_seg = kernels._pt_seg
 
 
 @nb.njit(**_JIT)
@@ -145,33 +96,7 @@ def adjacent_splits(t, M, Rl, adq, W, mask, L0, resolution, split):
     return fallback
 
 
-@nb.njit(**_JIT)
-def _fk(q, T_base, d, a, alpha, poses, T, tmp):
-    """The 8 link poses (base, six links, flange) of one configuration (as `BatchFK`)."""
-    T[:, :] = T_base
-    poses[0] = T_base
-    for i in range(6):
-        c = math.cos(q[i])
-        s = math.sin(q[i])
-        for r in range(4):
-            x0 = T[r, 0]
-            x1 = T[r, 1]
-            T[r, 0] = x0 * c + x1 * s
-            T[r, 1] = -x0 * s + x1 * c
-        poses[i + 1] = T
-        ca = math.cos(alpha[i])
-        sa = math.sin(alpha[i])
-        for r in range(4):
-            x0 = T[r, 0]
-            x1 = T[r, 1]
-            x2 = T[r, 2]
-            x3 = T[r, 3]
-            tmp[r, 0] = x0
-            tmp[r, 1] = x1 * ca + x2 * sa
-            tmp[r, 2] = -x1 * sa + x2 * ca
-            tmp[r, 3] = x0 * a[i] + x2 * d[i] + x3
-        T[:, :] = tmp
-    poses[7] = T
+_fk = kernels.fk_one
 
 
 @nb.njit(**_JIT)

@@ -21,6 +21,38 @@ _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 
 
 @nb.njit(**_JIT)
+def fk_one(q, T_base, d, a, alpha, poses, T, tmp):
+    """The 8 link poses (base, six links, flange) of one configuration into `poses` (8,4,4):
+    link i+1 = DH frame i turned by joint i+1 (as `BatchFK`). T, tmp: (4,4) work arrays."""
+    T[:, :] = T_base
+    poses[0] = T_base
+    for i in range(6):
+        c = math.cos(q[i])
+        s = math.sin(q[i])
+        # T <- T @ Rz(q_i)
+        for r in range(4):
+            x0 = T[r, 0]
+            x1 = T[r, 1]
+            T[r, 0] = x0 * c + x1 * s
+            T[r, 1] = -x0 * s + x1 * c
+        poses[i + 1] = T
+        # T <- T @ Tz(d) Tx(a) Rx(alpha)
+        ca = math.cos(alpha[i])
+        sa = math.sin(alpha[i])
+        for r in range(4):
+            x0 = T[r, 0]
+            x1 = T[r, 1]
+            x2 = T[r, 2]
+            x3 = T[r, 3]
+            tmp[r, 0] = x0
+            tmp[r, 1] = x1 * ca + x2 * sa
+            tmp[r, 2] = -x1 * sa + x2 * ca
+            tmp[r, 3] = x0 * a[i] + x2 * d[i] + x3
+        T[:, :] = tmp
+    poses[7] = T
+
+
+@nb.njit(**_JIT)
 def arm_geometry(
     Q,
     T_base,
@@ -46,32 +78,7 @@ def arm_geometry(
     T = np.empty((4, 4))
     tmp = np.empty((4, 4))
     for k in range(n):
-        T[:, :] = T_base
-        poses[0] = T_base
-        for i in range(6):
-            c = math.cos(Q[k, i])
-            s = math.sin(Q[k, i])
-            # T <- T @ Rz(q_i)
-            for r in range(4):
-                x0 = T[r, 0]
-                x1 = T[r, 1]
-                T[r, 0] = x0 * c + x1 * s
-                T[r, 1] = -x0 * s + x1 * c
-            poses[i + 1] = T
-            # T <- T @ Tz(d) Tx(a) Rx(alpha)
-            ca = math.cos(alpha[i])
-            sa = math.sin(alpha[i])
-            for r in range(4):
-                x0 = T[r, 0]
-                x1 = T[r, 1]
-                x2 = T[r, 2]
-                x3 = T[r, 3]
-                tmp[r, 0] = x0
-                tmp[r, 1] = x1 * ca + x2 * sa
-                tmp[r, 2] = -x1 * sa + x2 * ca
-                tmp[r, 3] = x0 * a[i] + x2 * d[i] + x3
-            T[:, :] = tmp
-        poses[7] = T
+        fk_one(Q[k], T_base, d, a, alpha, poses, T, tmp)
         for j in range(link_of_cap.shape[0]):
             P = poses[link_of_cap[j]]
             for r in range(3):
