@@ -44,6 +44,7 @@ from takeapart.world.sim import SimulatedCell
 
 APPROACH_M = 0.10  # pre-grasp height above the part's top face
 LIFT_M = 0.15
+FINGER_STANDOFF_M = 0.012  # a finger gripper's TCP above the part's top face when it closes
 GRASP_CLEARANCE_M = 0.015  # the grasp lifts the part this far off its support (> 1 cm margin)
 
 
@@ -222,13 +223,19 @@ class DisassemblyLoop:
         self.objects.append(rec)
         size = self.extents.get(task_id, np.full(3, 0.05))
         dropoff = self.cell.dropoffs[obj.label]
-        # the part keeps the yaw it was picked with: its footprint in the world decides the slot
-        footprint = np.abs(np.asarray(obj.T_world_obj)[:3, :3]) @ size
+        # the part keeps the yaw it was picked with (the grasp's x axis along its long side):
+        # that footprint in the world decides the slot
+        T_grasp = top_down_grasp(obj.T_world_obj, size)
+        long_short = np.array([np.max(size[:2]), np.min(size[:2]), size[2]])
+        footprint = np.abs(T_grasp[:3, :3]) @ long_short
         slot = dropoff.slot(self.placed.get(obj.label, 0), footprint)
         T_dest = np.eye(4)
         T_dest[:3, 3] = slot
         self.book = self.book.start(task_id, robot, T_dest)
-        T_grasp = top_down_grasp(obj.T_world_obj, size)
+        # the fingers close on the part from just above it: on a thin part lying on the tray
+        # floor (a busbar, 8 mm) the finger tips would otherwise reach the floor
+        standoff = FINGER_STANDOFF_M if r.tool.grasp == "fingers" else 0.0
+        T_grasp[2, 3] += standoff
         T_pre = T_grasp.copy()
         T_pre[2, 3] += APPROACH_M
         try:
@@ -246,7 +253,7 @@ class DisassemblyLoop:
             region = (c - [h, h, size[2]], c + [h, h, APPROACH_M + LIFT_M + 0.2])
             # the tool meets the part it is about to take: a contact by design in the world
             # (for the part whose top the tool reaches; which one that is, the world decides)
-            part = self._body_under(T_grasp[:3, 3])
+            part = self._body_under(T_grasp[:3, 3] - [0.0, 0.0, standoff])
             if part is None:
                 raise RuntimeError("nothing to grasp under the pre-grasp")
             self.sim.allow_contact(f"{robot}/tool_link", part)

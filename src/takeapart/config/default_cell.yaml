@@ -66,7 +66,7 @@ pack:
 
 dropoffs:
   # one place per component class: parts are set down in slots inside the area
-  - {label: leaf_cell, center: [0.31, -0.575, 0.0], size: [0.74, 0.45]}
+  - {label: leaf_cell, center: [0.31, -0.575, 0.0], size: [0.76, 0.45]}
   - {label: busbar, center: [-0.50, -0.55, 0.0], size: [0.20, 0.20]}
   - {label: cable, center: [-0.50, 0.55, 0.0], size: [0.20, 0.30]}
   - {label: service_plug, center: [-0.25, -0.62, 0.0], size: [0.20, 0.20]}

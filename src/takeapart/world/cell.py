@@ -80,8 +80,8 @@ class Dropoff:
         """Centre of the `index`-th place in the area for a part of `part_size`: a grid row by
         row, then a new layer on top when the area is full."""
         part_size = np.asarray(part_size, dtype=float)
-        nx = max(1, int(self.size[0] // (part_size[0] + 0.02)))
-        ny = max(1, int(self.size[1] // (part_size[1] + 0.02)))
+        nx = max(1, int(self.size[0] // (part_size[0] + 0.01)))
+        ny = max(1, int(self.size[1] // (part_size[1] + 0.01)))
         layer, k = divmod(index, nx * ny)
         iy, ix = divmod(k, nx)
         dx = self.size[0] / nx
