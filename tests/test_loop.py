@@ -1,6 +1,10 @@
 """The closed loop end to end on the built-in cell: perception (YOLOv8-seg on ONNX, depth
 fusion), the task book, planning and reactive execution of one pick-carry-place."""
 
+import json
+
+import pytest
+
 from takeapart.loop import DisassemblyLoop
 from takeapart.world.cell import Cell
 
@@ -20,3 +24,24 @@ def test_first_object_is_picked_placed_and_confirmed():
     assert res["collisions"] == 0
     assert res["objects"][0]["path_length_m"] > 0.5
     assert res["makespan_s"] > 0
+
+
+@pytest.mark.slow
+def test_case_study_three_completes_all_six_objects(tmp_path):
+    from takeapart.cli import run
+
+    code = run(["run", "--reproducible", "--out", str(tmp_path), "--json"])
+    res = json.loads((tmp_path / "results.json").read_text())
+    assert code == 0, res["failed"]
+    assert sorted(res["completed"]) == [
+        "busbar_1",
+        "cable_1",
+        "leaf_cell_1",
+        "leaf_cell_2",
+        "leaf_cell_3",
+        "service_plug_1",
+    ]
+    assert res["collisions"] == 0
+    assert res["failed"] == []
+    assert {o["robot"] for o in res["objects"] if o["label"] == "leaf_cell"} == {"r2"}
+    assert {o["robot"] for o in res["objects"] if o["label"] != "leaf_cell"} == {"r1"}
