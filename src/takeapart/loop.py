@@ -34,6 +34,8 @@ from takeapart.execution.replanner import make_planner
 from takeapart.execution.trajectory import JointTrajectory
 from takeapart.perception.detection import Detection
 from takeapart.perception.service import DetectionService
+from takeapart.planning.queries import lifted
+from takeapart.robots.batch_fk import BatchFK
 from takeapart.tasks.allocation import RobotCapability
 from takeapart.tasks.lookup import LookupTable
 from takeapart.tasks.objects import TaskState
@@ -82,7 +84,7 @@ def tcp_path_length(cell: Cell, robot: str, qs: list[np.ndarray]) -> float:
         return 0.0
     r = cell.robot(robot)
     Q = np.asarray(qs)
-    P = r.kinematics._batch.link_poses(Q)[:, 7] @ r.tool.T_flange_tcp
+    P = BatchFK(r.params, r.T_world_base).link_poses(Q)[:, 7] @ r.tool.T_flange_tcp
     return float(np.linalg.norm(np.diff(P[:, :3, 3], axis=0), axis=1).sum())
 
 
@@ -265,10 +267,10 @@ class DisassemblyLoop:
             T_part[2, 3] += GRASP_CLEARANCE_M
             self.sim.set_body_pose(part, T_part)
             self.ex.attach(robot, part, true_size)
-            self._straight(robot, _up(T_grasp, LIFT_M), rec, region)
+            self._straight(robot, lifted(T_grasp, LIFT_M), rec, region)
             T_place = T_grasp.copy()  # the grasp's orientation: the part lands as it lay
             T_place[:3, 3] = slot + [0.0, 0.0, size[2] / 2 + GRASP_CLEARANCE_M]
-            T_above = _up(T_place, APPROACH_M)
+            T_above = lifted(T_place, APPROACH_M)
             q_above = r.ik.solve_nearest(T_above, self.ex.robots[robot].controller.q)
             if q_above is None:
                 raise RuntimeError("drop-off out of reach")
@@ -370,8 +372,3 @@ class DisassemblyLoop:
     def close(self) -> None:
         self.sim.close()
 
-
-def _up(T: np.ndarray, dz: float) -> np.ndarray:
-    out = T.copy()
-    out[2, 3] += dz
-    return out

@@ -23,6 +23,12 @@ KNOWN_TOOLS = ("three_finger_gripper", "vacuum_gripper")
 KNOWN_MODELS = ("ur10e",)
 
 
+def _positive_size(cls, v: list[float]) -> list[float]:
+    if any(x <= 0 for x in v):
+        raise ValueError("every size must be > 0 (metres)")
+    return v
+
+
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -40,12 +46,7 @@ class BoxSpec(_Strict):
     # robots standing on this box: their base and shoulder links may touch it by design
     mount_for: list[str] = []
 
-    @field_validator("size")
-    @classmethod
-    def _positive(cls, v: list[float]) -> list[float]:
-        if any(x <= 0 for x in v):
-            raise ValueError("every size must be > 0 (metres)")
-        return v
+    _positive = field_validator("size")(_positive_size)
 
 
 class EyeInHandSpec(_Strict):
@@ -114,12 +115,7 @@ class ComponentSpec(_Strict):
     enabled: bool = True
     color: Color = [0.7, 0.7, 0.7]
 
-    @field_validator("size")
-    @classmethod
-    def _positive(cls, v: list[float]) -> list[float]:
-        if any(x <= 0 for x in v):
-            raise ValueError("every size must be > 0 (metres)")
-        return v
+    _positive = field_validator("size")(_positive_size)
 
 
 class PackSpec(_Strict):

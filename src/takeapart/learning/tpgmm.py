@@ -44,6 +44,7 @@ from takeapart.learning.gmm import (
     _component_log_prob,
     _em,
     _Params,
+    _readonly,
     bic,
     n_parameters,
 )
@@ -92,12 +93,6 @@ def to_frame_local(data: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndarray
     A_inv = np.linalg.inv(np.asarray(A, dtype=np.float64))  # (P, D, D)
     diff = data[:, None, :] - np.asarray(b, dtype=np.float64)[None, :, :]  # (N, P, D)
     return np.einsum("pij,npj->npi", A_inv, diff)
-
-
-def _readonly(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=np.float64, copy=True)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True, eq=False)

@@ -572,7 +572,8 @@ def _png(arr: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
-def _intrinsics_dict(K: CameraIntrinsics) -> dict:
+def intrinsics_dict(K: CameraIntrinsics) -> dict:
+    """The intrinsics as a plain mapping (for JSON side files)."""
     return {
         "width": K.width,
         "height": K.height,
@@ -613,7 +614,7 @@ def write_sample(out: Path, split: str, sample: Sample) -> None:
         "robot": sample.robot,
         "camera": f.camera,
         "T_world_camera": np.asarray(f.T_world_camera).tolist(),
-        "intrinsics": _intrinsics_dict(f.intrinsics),
+        "intrinsics": intrinsics_dict(f.intrinsics),
         "light_direction": list(sample.light_direction),
         "shadow": sample.shadow,
         "present": list(sample.present),

@@ -34,6 +34,7 @@ from takeapart.perception.dataset import (
     DatasetConfig,
     GroundTruthImage,
     SceneRandomizer,
+    intrinsics_dict,
     load_split,
 )
 from takeapart.perception.detector import YoloSegDetector
@@ -62,16 +63,7 @@ def generate_test_images(count: int, seed: int) -> list[GroundTruthImage]:
                 "index": i,
                 "camera": f.camera,
                 "T_world_camera": np.asarray(f.T_world_camera).tolist(),
-                "intrinsics": {
-                    "width": K.width,
-                    "height": K.height,
-                    "fx": K.fx,
-                    "fy": K.fy,
-                    "cx": K.cx,
-                    "cy": K.cy,
-                    "near": K.near,
-                    "far": K.far,
-                },
+                "intrinsics": intrinsics_dict(K),
                 "instances": [
                     {
                         "body": x.body,
