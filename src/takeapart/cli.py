@@ -32,6 +32,7 @@ def _root() -> None:
 # Sub-command modules, each with `register(app)`.
 COMMAND_MODULES = (
     "takeapart.commands.run",
+    "takeapart.commands.compare",
     "takeapart.commands.cell",
     "takeapart.commands.tasks",
     "takeapart.commands.learn",

@@ -32,6 +32,7 @@ from takeapart.cell_checks import top_down_grasp
 from takeapart.execution.executor import ReactiveExecutor
 from takeapart.execution.replanner import make_planner
 from takeapart.execution.trajectory import JointTrajectory
+from takeapart.experiments.recording import Recorder
 from takeapart.perception.detection import Detection
 from takeapart.perception.service import DetectionService
 from takeapart.planning.queries import lifted
@@ -98,6 +99,7 @@ class DisassemblyLoop:
         table: LookupTable | None = None,
         count_planning_time: bool = True,
         progress: Callable[[str], None] | None = None,
+        record: bool = True,
     ):
         self.cell = cell
         self.planner = planner
@@ -123,6 +125,9 @@ class DisassemblyLoop:
         self.scans = 0
         self.outages: list[dict] = []
         self.extents: dict[str, np.ndarray] = {}
+        self.recorder = (
+            Recorder(self.ex, meta={"planner": planner, "seed": seed}) if record else None
+        )
 
     # -- perception ---------------------------------------------------------------------------
     def scan(self, at_destination: tuple[str, ...] = ()) -> list[Detection]:
@@ -146,6 +151,9 @@ class DisassemblyLoop:
             if o.state != TaskState.COMPLETED
         ]
         self.ex.set_known_objects(boxes + self.placed_boxes)
+        if self.recorder is not None:
+            self.recorder.add_detections(res.detections)
+            self.recorder.add_task_states(self.book.states())
         return dets
 
     def _at_dropoff(self, p: np.ndarray) -> bool:
@@ -165,13 +173,19 @@ class DisassemblyLoop:
 
     def _move(self, robot: str, q_goal: np.ndarray, label: str, stage: str, rec: ObjectRecord):
         m = self.ex.move(robot, q_goal, label, stage=stage)
-        self.ex.run(max_time=180.0)
+        self._wait(robot, 180.0)
         rec.motions.append(m)
         rec.replans += m.replans
         rec.near_collisions += m.near_collisions
         rec.path_length_m += tcp_path_length(self.cell, robot, m.q_path)
         if m.status != "done":
             raise RuntimeError(f"{label}: {m.reason}")
+
+    def _wait(self, robot: str, max_time: float) -> None:
+        """Step the cell until `robot`'s motion has ended (the others go on meanwhile)."""
+        self.ex.run(until=lambda: not self.ex.busy(robot), max_time=max_time)
+        if self.ex.busy(robot):
+            self.ex.abort(robot, f"not done after {max_time:.0f} s")
 
     def _straight(
         self,
@@ -199,7 +213,7 @@ class DisassemblyLoop:
         t = np.linspace(0.0, max(dist / speed, 0.2), n)
         traj = JointTrajectory.from_positions(t, np.asarray(qs))
         m = self.ex.execute(robot, traj, "straight", allowed_region=region)
-        self.ex.run(max_time=60.0)
+        self._wait(robot, 60.0)
         rec.motions.append(m)
         rec.path_length_m += tcp_path_length(self.cell, robot, m.q_path)
         if m.status != "done":
@@ -234,6 +248,7 @@ class DisassemblyLoop:
         T_dest = np.eye(4)
         T_dest[:3, 3] = slot
         self.book = self.book.start(task_id, robot, T_dest)
+        self._event(robot, "task_start", task_id)
         # the fingers close on the part from just above it: on a thin part lying on the tray
         # floor (a busbar, 8 mm) the finger tips would otherwise reach the floor
         standoff = FINGER_STANDOFF_M if r.tool.grasp == "fingers" else 0.0
@@ -289,19 +304,30 @@ class DisassemblyLoop:
             self._move(robot, r.observation, f"{task_id}: back to observation", "pick", rec)
             self.book = self.book.finish(task_id)
             rec.status = "done"
+            self._event(robot, "task_end", task_id)
         except RuntimeError as exc:
             rec.status, rec.reason = "failed", str(exc)
             self.book = self.book.fail(task_id, str(exc))
             self.failed.append({"id": task_id, "reason": str(exc)})
+            self._event(robot, "task_failed", f"{task_id}: {exc}")
             # get the arm home so that the other robot's work goes on
             held = [p for p, rb in self.sim.attached().items() if rb == robot]
             for p in held:
                 self.ex.detach(robot, p)
             m = self.ex.move(robot, r.observation, "recover", stage="pick")
-            self.ex.run(max_time=120.0)
+            self._wait(robot, 120.0)
             rec.motions.append(m)
         rec.t_end = self.ex.t
         return rec
+
+    def _event(self, robot: str, kind: str, detail: str) -> None:
+        if self.recorder is not None:
+            self.recorder.event(robot, kind, detail)
+            self.recorder.add_task_states(self.book.states())
+
+    def recording(self) -> dict | None:
+        """The run's recording (experiments.recording), for replays and swept volumes."""
+        return None if self.recorder is None else self.recorder.to_dict()
 
     def _confirmed_at_destination(self) -> tuple[str, ...]:
         """In-progress (finished) tasks whose drop-off slot the fixed camera sees occupied."""

@@ -1,5 +1,11 @@
 """`takeapart run`: the main job, closed-loop dual-arm disassembly of the default pack
-(case study III) in the simulated cell."""
+(case study III) in the simulated cell.
+
+With `--out DIR` it writes `results.json` (the keys of DESIGN.md), `objects.csv`,
+`report.html` with its figures, the replay `replay.html` (3-D, self-contained), and the run
+as MCAP: `run.mcap` (Foxglove's JSON schemas) and `run.ros2.mcap` (ROS 2 CDR joint states
+and TF). results.json is written last, so a folder with a results.json holds a whole run.
+"""
 
 from __future__ import annotations
 
@@ -13,12 +19,42 @@ from takeapart.errors import UserError
 from takeapart.fileio import atomic_write_json, to_json
 
 
+def check_out_dir(out: Path) -> None:
+    """Fail before the run (not after minutes of it) when --out cannot be a folder."""
+    for p in (out, *out.parents):
+        if p.exists() and not p.is_dir():
+            raise UserError(f"--out {out}: {p} is a file, not a folder")
+
+
+def write_run_outputs(out: Path, res: dict, recording: dict | None, swept: dict) -> None:
+    from takeapart.experiments.replay_html import write_replay_html
+    from takeapart.experiments.replay_mcap import write_mcap, write_ros2_mcap
+    from takeapart.experiments.report import write_run_report
+    from takeapart.experiments.tables import write_run_csv
+
+    out.mkdir(parents=True, exist_ok=True)
+    replay = mcap = None
+    if recording is not None:
+        replay = write_replay_html(out / "replay.html", recording).name
+        mcap = "run.mcap"
+        write_mcap(out / mcap, recording)
+        write_ros2_mcap(out / "run.ros2.mcap", recording)
+    write_run_csv(out, res)
+    write_run_report(
+        out, res, recording=recording, swept={n: s.centers for n, s in swept.items()},
+        replay=replay, mcap=mcap,
+    )
+    atomic_write_json(out / "results.json", res)
+
+
 def register(app: typer.Typer) -> None:
     @app.command("run")
     def run_cmd(
         planner: Annotated[str, typer.Option("--planner", help="gmm or default")] = "gmm",
         seed: Annotated[int, typer.Option("--seed")] = 0,
-        out: Annotated[Path | None, typer.Option("--out", help="folder for results.json")] = None,
+        out: Annotated[
+            Path | None, typer.Option("--out", help="folder for results, report and replay")
+        ] = None,
         config: Annotated[Path | None, typer.Option("--config", help="cell YAML")] = None,
         reproducible: Annotated[
             bool,
@@ -33,7 +69,9 @@ def register(app: typer.Typer) -> None:
         """Closed-loop disassembly of the pack: perception, tasks, planning, reactive execution."""
         if planner not in ("gmm", "default"):
             raise UserError(f"--planner: expected 'gmm' or 'default', got '{planner}'")
-        from takeapart.loop import DisassemblyLoop
+        if out is not None:
+            check_out_dir(out)
+        from takeapart.experiments.case3 import run_case3
         from takeapart.world.cell import Cell
 
         cell = Cell.load(config)
@@ -41,42 +79,24 @@ def register(app: typer.Typer) -> None:
         def progress(msg: str) -> None:
             print(f"takeapart run: {msg}", file=sys.stderr, flush=True)
 
-        loop = DisassemblyLoop(
-            cell, planner, seed, count_planning_time=not reproducible, progress=progress
+        res, recording, swept = run_case3(
+            cell, planner, seed, count_planning_time=not reproducible,
+            record=out is not None, progress=progress,
         )
-        try:
-            res = loop.run()
-        finally:
-            loop.close()
-        res["count_planning_time"] = not reproducible
         if out is not None:
-            atomic_write_json(out / "results.json", res)
+            progress(f"writing {out}/ (results.json, report.html, replay.html, run.mcap)")
+            write_run_outputs(out, res, recording, swept)
         if json_out:
             sys.stdout.write(to_json(res) + "\n")
-            return
-        from rich.console import Console
-        from rich.table import Table
+        else:
+            from rich.console import Console
 
-        t = Table("robot", "object", "time (s)", "path length (m)", "replans", "near", "status")
-        for o in res["objects"]:
-            t.add_row(
-                o["robot"],
-                o["id"],
-                "-" if o["time_s"] is None else f"{o['time_s']:.1f}",
-                f"{o['path_length_m']:.2f}",
-                str(o["replans"]),
-                str(o["near_collisions"]),
-                o["status"] if not o["reason"] else f"{o['status']}: {o['reason'][:60]}",
-            )
-        con = Console()
-        con.print(t)
-        con.print(
-            f"makespan {res['makespan_s']:.1f} s (simulated), path length "
-            f"{res['path_length_m']:.2f} m, collisions {res['collisions']}, "
-            f"completed {len(res['completed'])}, failed {len(res['failed'])}, "
-            f"wall {res['wall_s']:.1f} s"
-        )
-        if out is not None:
-            con.print(f"results in {out / 'results.json'}")
-        if res["failed"]:
+            from takeapart.experiments.tables import run_summary, run_table
+
+            con = Console()
+            con.print(run_table(res))
+            con.print(run_summary(res))
+            if out is not None:
+                con.print(f"results in {out / 'results.json'}, report in {out / 'report.html'}")
+        if res["failed"] or res["collisions"]:
             raise typer.Exit(1)

@@ -87,12 +87,14 @@ class MotionRecord:
     status: str = "running"  # running, done, failed
     reason: str = ""
     replans: int = 0
+    yield_replans: int = 0  # replans after yielding to another robot
     near_collisions: int = 0
     contacts_predicted: int = 0
     planning_wall_s: float = 0.0
     q_path: list[np.ndarray] = field(default_factory=list)
     t_path: list[float] = field(default_factory=list)
     planned_paths: list[np.ndarray] = field(default_factory=list)
+    straight: JointTrajectory | None = None  # a given (not planned) trajectory: `execute`
 
 
 @dataclass
@@ -110,6 +112,10 @@ class _Runtime:
     plan_failures: int = 0
     last_d: float = float("inf")  # the near-collision distance of the previous cycle
     prev_d: float = float("inf")
+    # the other robots' joint states when this robot's current trajectory was made
+    plan_others: dict = field(default_factory=dict)
+    yield_to: str = ""  # the robot this one yields to, while yielding
+    last_moving_t: float = 0.0  # when its controller last moved
 
 
 class ReactiveExecutor:
@@ -128,6 +134,7 @@ class ReactiveExecutor:
         retreat_s: float = 1.0,
         lookahead_s: float = 0.15,
         avoid_replan_s: float = 1.0,
+        map_blind: tuple[str, ...] = (),
     ):
         self.cell, self.sim, self.planner = cell, sim, planner
         self.wmap = wmap if wmap is not None else WorkspaceMap(cell)
@@ -139,7 +146,12 @@ class ReactiveExecutor:
         self.retreat_s = retreat_s
         self.lookahead_s = lookahead_s
         self.avoid_replan_s = avoid_replan_s
+        # robots whose monitors and planners never get the occupancy map (case study II's
+        # disturbance: r1 carries an object that the others know only from the camera)
+        self.map_blind = frozenset(map_blind)
         self.flee_speed = 0.25  # m/s, the tool's speed when it gets out of an obstacle's way
+        self.yield_patience_s = 1.0  # a robot yielded to that stands this long is passed by
+        self.hold_s = 1.0  # a held straight motion goes on after this long without closing in
         self.give_up_brake = 2.0  # a stop from avoidance brakes at twice the planned limit
         cams = cell.cameras if camera is None else [c for c in cell.cameras if c.name == camera]
         self.camera = cams[0] if cams else None
@@ -151,6 +163,8 @@ class ReactiveExecutor:
         self.min_separation = np.inf
         self.records: list[MotionRecord] = []
         self.obstacles: list[ScriptedObstacle] = []
+        # called with the executor after every cycle (recorders for replays and metrics)
+        self.step_hooks: list[Callable[[ReactiveExecutor], None]] = []
         self._known: list[str] = []
         self._known_boxes: list = []
         self.robots: dict[str, _Runtime] = {}
@@ -204,13 +218,14 @@ class ReactiveExecutor:
         rt = self.robots[robot]
         if rt.motion is not None and rt.motion.status == "running":
             raise RuntimeError(f"robot {robot} is still executing {rt.motion.label}")
-        rec = MotionRecord(robot, label, traj.q[-1].copy(), self.t)
+        rec = MotionRecord(robot, label, traj.q[-1].copy(), self.t, straight=traj)
         rt.motion, rt.plan_failures = rec, 0
         self.records.append(rec)
         lo, hi = allowed_region if allowed_region is not None else (None, None)
         rt.monitor.set_allowed_region(lo, hi)
         rec.planned_paths.append(traj.q.copy())
         rt.pending_traj, rt.state, rt.busy_until = traj, "planning", self.t
+        self._remember_others(rt)
         return rec
 
     @property
@@ -266,6 +281,12 @@ class ReactiveExecutor:
                 rt.fast.set_replica_attachment(robot, None)
                 rt.exact.set_replica_attachment(robot, None)
 
+    def abort(self, robot: str, reason: str) -> None:
+        """End `robot`'s running motion as failed (a controlled stop)."""
+        rt = self.robots[robot]
+        if rt.motion is not None and rt.motion.status == "running":
+            self._fail(rt, reason)
+
     def busy(self, robot: str | None = None) -> bool:
         rts = self.robots.values() if robot is None else [self.robots[robot]]
         return any(rt.motion is not None and rt.motion.status == "running" for rt in rts)
@@ -297,6 +318,7 @@ class ReactiveExecutor:
         assert rec is not None
         req = PlanRequest(rt.name, rt.controller.q.copy(), rec.q_goal, replan, rec.stage)
         self._sync_replicas()
+        self._remember_others(rt)
         w0 = time.perf_counter()
         traj, reason = self.planner(req, rt.fast, rt.exact)
         wall = time.perf_counter() - w0
@@ -318,6 +340,11 @@ class ReactiveExecutor:
         rec.planned_paths.append(traj.q.copy())
         self._note(rt.name, "replan" if replan else "plan", f"{traj.duration:.2f} s")
         rt.pending_traj, rt.state = traj, "planning"
+
+    def _remember_others(self, rt: _Runtime) -> None:
+        rt.plan_others = {
+            n: o.controller.q.copy() for n, o in self.robots.items() if n != rt.name
+        }
 
     def _fail(self, rt: _Runtime, reason: str) -> None:
         rec = rt.motion
@@ -342,7 +369,8 @@ class ReactiveExecutor:
         )
         centers = self.wmap.occupied_centers()
         for rt in self.robots.values():
-            rt.monitor.update_map(self.wmap.field, centers, self.wmap.resolution)
+            if rt.name not in self.map_blind:
+                rt.monitor.update_map(self.wmap.field, centers, self.wmap.resolution)
 
     def step(self) -> None:
         for ob in self.obstacles:
@@ -352,6 +380,8 @@ class ReactiveExecutor:
         for rt in self.robots.values():
             self._decide(rt)
         for name, rt in self.robots.items():
+            if rt.controller.moving:
+                rt.last_moving_t = self.t
             st = rt.controller.step()
             self.sim.set_joint_positions(name, st.q)
             rec = rt.motion
@@ -362,6 +392,8 @@ class ReactiveExecutor:
         self._cycle += 1
         if self._cycle % self.contact_check_every == 0:
             self._judge()
+        for hook in self.step_hooks:
+            hook(self)
 
     def _judge(self) -> None:
         for c in self.sim.collisions():
@@ -403,7 +435,7 @@ class ReactiveExecutor:
         if rt.state == "stopping":
             if not ctl.moving:
                 rec.replans += 1
-                if rec.replans > self.give_up.max_replans:
+                if rec.replans - rec.yield_replans > self.give_up.max_replans:
                     self._fail(rt, f"gave up after {self.give_up.max_replans} replans")
                     return
                 # still (nearly) touching something: back off first, a plan from here would
@@ -415,13 +447,25 @@ class ReactiveExecutor:
         decision = rt.monitor.check(ctl.q)
         last_d, rt.last_d = rt.last_d, decision.d_min
         rt.prev_d = last_d
-        if decision.kind == NEAR and not self._threatening(decision, last_d):
+        raw, raw_kind = decision, decision.kind
+        if decision.kind == NEAR and not self._threatening(rt, decision, last_d):
             decision = Decision(CLEAR, decision.d_min, decision.d_self)
+        if rt.state == "holding":
+            # on again once nothing is within epsilon, or after a second without closing in
+            held_s = self.t - rt.avoid_since
+            clear = raw_kind == CLEAR or (decision.kind == CLEAR and held_s > self.hold_s)
+            if clear and not ctl.moving:
+                self._resume_straight(rt)
+            elif self.t - rt.avoid_since > self.give_up.timeout_s / 2:
+                self._fail(rt, f"held {self.t - rt.avoid_since:.0f} s for a near-collision")
+            return
         if decision.kind == CONTACT:
             rec.contacts_predicted += 1
             self._publish(rt, decision)
             ctl.halt()
-            rt.state = "stopping"
+            # a given straight motion holds (see below) instead of replanning
+            rt.state = "stopping" if rec.straight is None else "holding"
+            rt.avoid_since = self.t
             self._note(rt.name, "stop", f"predicted contact d={decision.d_min:.3f}")
             return
         if rt.state == "executing":
@@ -434,23 +478,44 @@ class ReactiveExecutor:
                 rec.near_collisions += 1
                 self._publish(rt, decision)
                 self._note(rt.name, "near_collision", f"d={decision.d_min:.3f}")
+                if rec.straight is not None:
+                    # a short given motion (a descent, a lift) inside the part's approach
+                    # volume: replanning from there starts in contact with the part or its
+                    # support; it holds still until the way is clear, then goes on
+                    ctl.stop(self.give_up_brake)
+                    rt.state, rt.avoid_since = "holding", self.t
+                    self._note(rt.name, "hold", "until the near-collision clears")
+                    return
                 other = self._yield_to(rt, decision)
                 if other is not None:
                     ctl.stop(self.give_up_brake)
-                    rt.state, rt.avoid_since = "yielding", self.t
+                    rt.state, rt.avoid_since, rt.yield_to = "yielding", self.t, other
                     self._note(rt.name, "yield", f"waits for {other}")
                     return
                 rt.state, rt.avoid_since = "avoiding", self.t
                 self._avoid(rt, decision)
             return
         if rt.state == "yielding":
-            blocker = self._yield_to(rt, decision)
-            if blocker is None or decision.kind != NEAR:
+            # wait until the robot given way to is out of reach (nothing within epsilon), has
+            # ended its motion, or has stood still for `yield_patience_s` (a robot that
+            # stops only to replan is still on its way through)
+            other = self.robots.get(rt.yield_to)
+            blocker = rt.yield_to
+            in_reach = raw_kind != CLEAR and any(
+                p.kind == "robot" and p.b.split("/")[0] == blocker for p in raw.pairs
+            )
+            if (
+                not in_reach
+                or other is None
+                or other.motion is None
+                or other.motion.status != "running"
+                or self.t - other.last_moving_t > self.yield_patience_s
+            ):
                 if not ctl.moving:
+                    # a replan after waiting for another robot to pass counts as a replan
+                    # but not towards giving up (the wait is bounded by `timeout_s`)
                     rec.replans += 1
-                    if rec.replans > self.give_up.max_replans:
-                        self._fail(rt, f"gave up after {self.give_up.max_replans} replans")
-                        return
+                    rec.yield_replans += 1
                     self._plan(rt, replan=True)
             elif self.t - rt.avoid_since > self.give_up.timeout_s / 2:
                 self._fail(rt, f"waited {self.t - rt.avoid_since:.0f} s for {blocker}")
@@ -484,18 +549,26 @@ class ReactiveExecutor:
         own = float(np.dot(v, c / np.linalg.norm(c))) if np.linalg.norm(c) > 1e-9 else 0.0
         return closing > max(own, 0.0) + 0.02
 
-    def _threatening(self, decision, last_d: float) -> bool:
+    def _threatening(self, rt: _Runtime, decision, last_d: float) -> bool:
         """A near-collision calls for avoidance only while the gap is closing, and only with
-        something the plan did not know about: a robot that is moving (a standing one was in
-        the scene, as a replica, when the path was planned with its d_min) or the map."""
+        something the plan did not know about: a robot that is moving or that has moved since
+        this trajectory was made (one standing where it stood then was in the scene, as a
+        replica, when the path was planned with its d_min), or the map."""
         if decision.d_min >= last_d - 1e-5:
             return False
         for p in decision.pairs:
             if p.b == "octomap":
                 return True
             if p.kind == "robot":
-                other = self.robots.get(p.b.split("/")[0])
-                if other is not None and other.controller.moving:
+                name = p.b.split("/")[0]
+                other = self.robots.get(name)
+                if other is None:
+                    continue
+                if other.controller.moving:
+                    return True
+                # standing now, but not where it stood when this trajectory was made
+                then = rt.plan_others.get(name)
+                if then is None or np.max(np.abs(then - other.controller.q)) > 1e-3:
                     return True
         return False
 
@@ -515,6 +588,24 @@ class ReactiveExecutor:
             if order.index(rt.name) > order.index(other):
                 return other
         return None
+
+    def _resume_straight(self, rt: _Runtime) -> None:
+        """Go on with a held straight motion from where the arm stands: the rest of the
+        given trajectory from its sample nearest to the current configuration, retimed at
+        the original pace."""
+        rec = rt.motion
+        assert rec is not None and rec.straight is not None
+        traj, q = rec.straight, rt.controller.q
+        i = int(np.argmin(np.max(np.abs(traj.q - q), axis=1)))
+        rest_q = np.vstack([q, traj.q[i + 1 :]]) if i + 1 < len(traj.q) else np.vstack([q, q])
+        rest_t = np.concatenate([[0.0], traj.t[i + 1 :] - traj.t[i]])
+        if len(rest_t) < 2 or np.any(np.diff(rest_t) <= 0):
+            rest_t = np.array([0.0, 0.2])
+        rest = JointTrajectory.from_positions(rest_t, rest_q)
+        rec.replans += 1
+        rt.controller.follow(rest)
+        rt.state = "executing"
+        self._note(rt.name, "resume", f"{rest.duration:.2f} s left")
 
     def _retreat(self, rt: _Runtime) -> bool:
         """Back off along the path the arm came by (known to have been clear when it was

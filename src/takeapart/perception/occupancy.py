@@ -86,6 +86,7 @@ from takeapart.perception.camera import (
     Sphere,
     depth_to_points,
 )
+from takeapart.perception.ray_kernels import clear_ray_ends, crossed_voxels
 
 __all__ = ["ExcludedBodies", "IntegrationStats", "OccupancyMap"]
 
@@ -290,6 +291,7 @@ class OccupancyMap:
         self._tree.setClampingThresMax(clamp_max)
         self._tree.setOccupancyThres(occupancy_threshold)
         self._occ_log = _logit(occupancy_threshold)
+        self._miss_log = _logit(prob_miss)
         self._free_update = _logit(clamp_min) - _logit(clamp_max) - 1.0
         # With these parameters does one hit always leave a voxel occupied?
         self._hit_decides = (
@@ -588,24 +590,24 @@ class OccupancyMap:
 
     def _clear_rays(self, targets: np.ndarray, lengths: np.ndarray, o: np.ndarray) -> int:
         """Clear free space from ``o`` towards each target, for ``lengths`` metres (rounded
-        down to a whole voxel) without marking an end voxel: pyoctomap's max-range
-        measurements, one insertion per distinct length."""
+        down to a whole voxel) without marking an end voxel: what pyoctomap's max-range
+        measurements do, but only where it matters, at the voxels occupied now
+        (``ray_kernels``: one miss for each occupied voxel that some ray crosses)."""
         h = self.resolution
         steps = np.floor(lengths * self._inv_h + 1e-9).astype(np.int64)
         keep = steps >= 1
         if not keep.any():
             return 0
-        targets, steps = targets[keep], steps[keep]
-        dirs = targets - o
-        dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-        order = np.argsort(steps, kind="stable")
-        steps, dirs = steps[order], dirs[order]
-        cuts = np.flatnonzero(np.diff(steps)) + 1
-        for lo, hi in zip(np.r_[0, cuts], np.r_[cuts, steps.size], strict=True):
-            rng = float(steps[lo]) * h
-            pts = np.ascontiguousarray(o + dirs[lo:hi] * (rng + h))
-            self._tree.insertPointCloud(pts, o, rng, True, False)
-        return int(steps.size)
+        n = int(np.count_nonzero(keep))
+        if self._occ.size == 0:
+            return n
+        ends = clear_ray_ends(o, targets[keep], steps[keep] * h)
+        occ_keys = self._unpack(self._occ)
+        crossed = crossed_voxels(np.ascontiguousarray(o, dtype=np.float64), ends, occ_keys, h)
+        tree = self._tree
+        for c in self._centres(occ_keys[crossed]):
+            tree.updateNode(c, self._miss_log, True)
+        return n
 
 
 # ------------------------------------------------------------------ helpers

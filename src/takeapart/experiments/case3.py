@@ -1,0 +1,68 @@
+"""Case study III, the EV-battery disassembly (the paper's Table II): the closed loop on the
+default pack, with the swept volume of each robot and their overlap on the 0.03 m grid.
+
+`run_case3` is what `takeapart run` does and what each trial of `takeapart compare --case 3`
+does: the loop's results (see `DisassemblyLoop.results`) plus `swept_volume_m3` (robot ->
+m^3), `overlap_m3`, `speedup` (simulated makespan / wall time) and `planning_wall_s`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+from takeapart.experiments.swept import SweptSet, overlap_m3, run_swept_sets
+from takeapart.loop import DisassemblyLoop
+from takeapart.world.cell import Cell
+
+
+def run_case3(
+    cell: Cell,
+    planner: str,
+    seed: int,
+    count_planning_time: bool = True,
+    record: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> tuple[dict, dict | None, dict[str, SweptSet]]:
+    """(results, recording or None, swept sets per robot)."""
+    wall0 = time.perf_counter()
+    loop = DisassemblyLoop(
+        cell, planner, seed, count_planning_time=count_planning_time, progress=progress,
+        record=record,
+    )
+    try:
+        initial = {r.name: r.observation for r in cell.robots}
+        res = loop.run()
+        swept = run_swept_sets(cell, loop.ex.records, initial)
+        names = [r.name for r in cell.robots]
+        res["swept_volume_m3"] = {n: swept[n].volume_m3 for n in names}
+        res["overlap_m3"] = (
+            overlap_m3(swept[names[0]], swept[names[1]]) if len(names) >= 2 else 0.0
+        )
+        res["planning_wall_s"] = float(sum(m.planning_wall_s for m in loop.ex.records))
+        res["count_planning_time"] = count_planning_time
+        recording = loop.recording() if record else None
+    finally:
+        loop.close()
+    res["wall_s"] = time.perf_counter() - wall0
+    res["speedup"] = res["makespan_s"] / res["wall_s"] if res["wall_s"] > 0 else None
+    return res, recording, swept
+
+
+def trial_metrics(res: dict) -> dict:
+    """The per-trial figures `compare --case 3` aggregates (Table II)."""
+    out = {
+        "makespan_s": res["makespan_s"],
+        "path_length_m": res["path_length_m"],
+        "overlap_m3": res["overlap_m3"],
+        "collisions": res["collisions"],
+        "min_separation_m": res["min_separation_m"],
+        "completed": len(res["completed"]),
+        "planning_wall_s": res["planning_wall_s"],
+        "wall_s": res["wall_s"],
+        "objects": res["objects"],
+        "failed": res["failed"],
+    }
+    for robot, v in res["swept_volume_m3"].items():
+        out[f"swept_volume_{robot}_m3"] = v
+    return out

@@ -1,0 +1,235 @@
+"""`takeapart compare`: both planners, N trials each, side by side (the paper's tables).
+
+Trial i of either planner uses the seed `seed * 1000 + i`, so the two planners meet the same
+seeds (and, in case study II, the same disturbance). Every trial runs in a process of its own
+(`experiments.trial`), `jobs` at a time. The aggregate holds, per planner and metric, the mean,
+the sample standard deviation and every trial's value; Welch's two-sided t-test per metric
+(default against GMM-informed); the profiles' bands (case I deviation, case II condition
+number); per-object aggregates (case III); every failure with its reason; and the paper's own
+figures beside ours.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from pathlib import Path
+
+from takeapart.experiments.metrics import band
+from takeapart.experiments.stats import summary, welch
+
+PLANNERS = ("default", "gmm")
+
+METRICS = {
+    1: ("time_s", "r1_path_length_m", "r2_path_length_m", "r1_peak_deviation_m",
+        "r2_peak_deviation_m", "replans", "near_collisions", "collisions",
+        "min_separation_m", "planning_wall_s"),
+    2: ("time_s", "path_length_m", "condition_peak", "condition_mean", "replans",
+        "near_collisions", "collisions", "min_separation_m", "planning_wall_s"),
+    3: ("makespan_s", "path_length_m", "swept_volume_r1_m3", "swept_volume_r2_m3",
+        "overlap_m3", "collisions", "min_separation_m", "completed", "planning_wall_s",
+        "wall_s"),
+}
+
+UNITS = {
+    "time_s": "s", "makespan_s": "s", "wall_s": "s", "planning_wall_s": "s",
+    "path_length_m": "m", "r1_path_length_m": "m", "r2_path_length_m": "m",
+    "r1_peak_deviation_m": "m", "r2_peak_deviation_m": "m", "min_separation_m": "m",
+    "swept_volume_r1_m3": "m³", "swept_volume_r2_m3": "m³", "overlap_m3": "m³",
+    "condition_peak": "", "condition_mean": "", "replans": "", "near_collisions": "",
+    "collisions": "", "completed": "",
+}
+
+# The paper's figures (Table II, Fig. 7), for the table beside ours
+PAPER = {
+    1: {
+        "r1_peak_deviation_m": {"default": "0.7 (std 0.3)", "gmm": "0.4 (std ≤ 0.1)"},
+        "r2_peak_deviation_m": {"default": "> 0.8 (std 0.25)", "gmm": "< 0.6 (std ≤ 0.1)"},
+    },
+    3: {
+        "path_length_m": {"default": "48.8 ± 2.7", "gmm": "17.9 ± 0.9"},
+        "makespan_s": {"default": "467.9 ± 16.4", "gmm": "429.8 ± 37.1"},
+        "swept_volume_r1_m3": {"default": "0.583", "gmm": "0.139"},
+        "swept_volume_r2_m3": {"default": "0.696", "gmm": "0.252"},
+        "overlap_m3": {"default": "0.064", "gmm": "0.034"},
+    },
+}
+PAPER_WELCH = {3: {"path_length_m": "t = 24.28, p < 0.001", "makespan_s": "t = 2.10, p = 0.085"}}
+PAPER_OBJECTS = {
+    "default": {"cable_1": "79.5 s 7.0 m", "busbar_1": "80.7 s 8.4 m",
+                "service_plug_1": "75.9 s 7.9 m", "leaf_cell_1": "76.5 s 9.0 m",
+                "leaf_cell_2": "73.1 s 8.4 m", "leaf_cell_3": "82.3 s 7.9 m"},
+    "gmm": {"cable_1": "86.8 s 3.5 m", "busbar_1": "85.3 s 3.1 m",
+            "service_plug_1": "63.3 s 2.3 m", "leaf_cell_1": "67.9 s 3.4 m",
+            "leaf_cell_2": "55.8 s 2.4 m", "leaf_cell_3": "70.6 s 3.1 m"},
+}
+
+
+def trial_seed(seed: int, index: int) -> int:
+    return seed * 1000 + index
+
+
+def _run_one(case, planner, seed, index, config, reproducible, workdir: Path) -> dict:
+    out = workdir / f"{planner}_{index}.json"
+    cmd = [
+        sys.executable, "-m", "takeapart.experiments.trial", "--case", str(case),
+        "--planner", planner, "--seed", str(seed), "--index", str(index), "--out", str(out),
+    ]
+    if config is not None:
+        cmd += ["--config", str(config)]
+    if reproducible:
+        cmd.append("--reproducible")
+    proc = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    if out.exists():
+        return json.loads(out.read_text())
+    tail = proc.stderr.strip().splitlines()[-3:]
+    return {
+        "case": case, "planner": planner, "seed": seed, "trial": index,
+        "error": f"trial process ended with code {proc.returncode}: {' / '.join(tail)}",
+    }
+
+
+def run_trials(
+    case: int,
+    trials: int,
+    seed: int = 0,
+    jobs: int = 1,
+    config: str | None = None,
+    reproducible: bool = False,
+    on_done: Callable[[dict], None] | None = None,
+) -> list[dict]:
+    """Every (planner, trial) in its own process, `jobs` at a time; the trials' dicts."""
+    specs = [(p, i) for i in range(trials) for p in PLANNERS]
+    results = []
+    with tempfile.TemporaryDirectory(prefix="takeapart-compare-") as tmp:
+        with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+            futs = [
+                pool.submit(
+                    _run_one, case, p, trial_seed(seed, i), i, config, reproducible, Path(tmp)
+                )
+                for p, i in specs
+            ]
+            for f in as_completed(futs):
+                r = f.result()
+                results.append(r)
+                if on_done is not None:
+                    on_done(r)
+    results.sort(key=lambda r: (PLANNERS.index(r["planner"]), r["trial"]))
+    return results
+
+
+def aggregate(case: int, trials: int, seed: int, results: list[dict]) -> dict:
+    by = {p: [r for r in results if r["planner"] == p] for p in PLANNERS}
+    planners = {}
+    failed: dict[str, list] = {}
+    for p, rs in by.items():
+        ok = [r for r in rs if "error" not in r]
+        metrics = {m: summary([r.get(m) for r in ok]) for m in METRICS[case]}
+        planners[p] = {"metrics": metrics, "trials": rs}
+        failed[p] = [
+            {"trial": r["trial"], "id": "trial", "reason": r["error"]} for r in rs if "error" in r
+        ] + [
+            {"trial": r["trial"], "id": f["id"], "reason": f["reason"]}
+            for r in ok
+            for f in r.get("failed", [])
+        ]
+    welch_t = {
+        m: welch(
+            planners["default"]["metrics"][m]["values"], planners["gmm"]["metrics"][m]["values"]
+        )
+        for m in METRICS[case]
+    }
+    out = {
+        "case": case,
+        "trials": trials,
+        "seed": seed,
+        "planners": planners,
+        "welch": welch_t,
+        "units": {m: UNITS.get(m, "") for m in METRICS[case]},
+        "failed": failed,
+    }
+    if case in PAPER:
+        out["paper"] = PAPER[case]
+    if case in PAPER_WELCH:
+        out["paper_welch"] = PAPER_WELCH[case]
+    profiles = _profiles(case, by)
+    if profiles:
+        out["profiles"] = profiles
+    if case == 3:
+        out["objects"] = _objects(by)
+        out["paper_objects"] = PAPER_OBJECTS
+    return out
+
+
+def _profiles(case: int, by: dict) -> dict:
+    if case == 1:
+        dev = {}
+        for p, rs in by.items():
+            per_robot: dict[str, list] = {}
+            for r in rs:
+                for robot, prof in r.get("profiles", {}).get("deviation", {}).items():
+                    per_robot.setdefault(robot, []).append(prof)
+            dev[p] = {robot: band(v) for robot, v in per_robot.items()}
+        return {"deviation": dev}
+    if case == 2:
+        cond = {}
+        for p, rs in by.items():
+            profs = [
+                r["profiles"]["condition"] for r in rs
+                if r.get("profiles", {}).get("condition") is not None
+            ]
+            if profs:
+                b = band(profs)
+                b["example"] = profs[0]
+                cond[p] = b
+        return {"condition": cond}
+    return {}
+
+
+def _objects(by: dict) -> dict:
+    out = {}
+    for p, rs in by.items():
+        per: dict[str, dict] = {}
+        for r in rs:
+            for o in r.get("objects", []):
+                e = per.setdefault(
+                    o["id"], {"robot": o["robot"], "label": o["label"], "t": [], "l": []}
+                )
+                if o.get("status") == "done":
+                    e["t"].append(o["time_s"])
+                    e["l"].append(o["path_length_m"])
+        out[p] = {
+            oid: {
+                "robot": e["robot"],
+                "label": e["label"],
+                "time_s": {k: summary(e["t"])[k] for k in ("mean", "std")},
+                "path_length_m": {k: summary(e["l"])[k] for k in ("mean", "std")},
+                "n": len(e["t"]),
+            }
+            for oid, e in per.items()
+        }
+    return out
+
+
+def compare(
+    case: int,
+    trials: int,
+    seed: int = 0,
+    jobs: int = 1,
+    config: str | None = None,
+    reproducible: bool = False,
+    on_done: Callable[[dict], None] | None = None,
+) -> dict:
+    t0 = time.perf_counter()
+    results = run_trials(case, trials, seed, jobs, config, reproducible, on_done)
+    out = aggregate(case, trials, seed, results)
+    out["jobs"] = jobs
+    out["wall_s"] = time.perf_counter() - t0
+    out["count_planning_time"] = not reproducible
+    return out
+

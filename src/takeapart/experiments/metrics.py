@@ -1,0 +1,88 @@
+"""The paper's comparison metrics on executed trajectories ("Comparison Metrics").
+
+- path length: the cumulative Euclidean distance of the TCP positions (`tcp_path_length`);
+- deviation from a reference trajectory over normalised time (case study I, Fig. 7):
+  both trajectories resampled at the same fractions s in [0, 1] of their own durations and
+  the TCP distance taken at each (`deviation_profile`);
+- manipulability: Yoshikawa's w = sqrt(det J J^T) and the condition number
+  w_lambda = lambda_max / lambda_min of J J^T along a trajectory (case study II),
+  resampled over normalised time (`condition_profile`);
+- swept volume and overlap: `experiments.swept`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from takeapart.robots.batch_fk import BatchFK
+
+PROFILE_POINTS = 101
+
+
+def tcp_positions(robot, Q: np.ndarray) -> np.ndarray:
+    """(N, 3) TCP positions of `robot` (a `CellRobot`) at joint samples Q (N, 6)."""
+    Q = np.asarray(Q, float).reshape(-1, 6)
+    if len(Q) == 0:
+        return np.zeros((0, 3))
+    L = BatchFK(robot.params, robot.T_world_base).link_poses(Q)
+    return (L[:, 7] @ robot.tool.T_flange_tcp)[:, :3, 3]
+
+
+def tcp_path_length(robot, Q: np.ndarray) -> float:
+    P = tcp_positions(robot, Q)
+    if len(P) < 2:
+        return 0.0
+    return float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
+
+
+def resample(t: np.ndarray, X: np.ndarray, n: int = PROFILE_POINTS) -> np.ndarray:
+    """X (N, d) sampled at times t (N,), at n fractions of its duration (linear)."""
+    t = np.asarray(t, float)
+    X = np.asarray(X, float).reshape(len(t), -1)
+    if len(t) == 0:
+        raise ValueError("resample: empty trajectory")
+    if len(t) == 1 or t[-1] <= t[0]:
+        return np.repeat(X[:1], n, axis=0)
+    s = (t - t[0]) / (t[-1] - t[0])
+    grid = np.linspace(0.0, 1.0, n)
+    return np.stack([np.interp(grid, s, X[:, j]) for j in range(X.shape[1])], axis=1)
+
+
+def deviation_profile(
+    t_exec: np.ndarray,
+    P_exec: np.ndarray,
+    t_ref: np.ndarray,
+    P_ref: np.ndarray,
+    n: int = PROFILE_POINTS,
+) -> np.ndarray:
+    """Distance (n,) between an executed and a reference TCP trajectory at the same
+    normalised times."""
+    return np.linalg.norm(resample(t_exec, P_exec, n) - resample(t_ref, P_ref, n), axis=1)
+
+
+def condition_numbers(robot, Q: np.ndarray) -> np.ndarray:
+    """lambda_max / lambda_min of J J^T (the paper's w_lambda) at each sample (N,)."""
+    Q = np.asarray(Q, float).reshape(-1, 6)
+    out = np.empty(len(Q))
+    kin = robot.kinematics
+    for i, q in enumerate(Q):
+        J = kin.jacobian(q)
+        ev = np.linalg.eigvalsh(J @ J.T)
+        out[i] = np.inf if ev[0] <= 0 else ev[-1] / ev[0]
+    return out
+
+
+def condition_profile(robot, t: np.ndarray, Q: np.ndarray, n: int = PROFILE_POINTS):
+    """The condition number over normalised time (n,)."""
+    return resample(t, condition_numbers(robot, Q)[:, None], n)[:, 0]
+
+
+def band(profiles: list[np.ndarray]) -> dict:
+    """Mean and standard deviation (population, ddof 0) across trials at each point."""
+    P = np.asarray(profiles, float)
+    n = P.shape[1] if P.ndim == 2 else PROFILE_POINTS
+    return {
+        "s": np.linspace(0.0, 1.0, n).tolist(),
+        "mean": P.mean(axis=0).tolist(),
+        "std": P.std(axis=0).tolist(),
+    }
