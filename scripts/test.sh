@@ -4,7 +4,7 @@
 set -uo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh || exit 1
-.venv/bin/ruff check src tests benchmarks || exit 1
+.venv/bin/ruff check src tests benchmarks scripts || exit 1
 .venv/bin/python -m pytest -q "$@"
 code=$?
 if [ "$code" -eq 5 ]; then

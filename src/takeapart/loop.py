@@ -51,6 +51,24 @@ FINGER_STANDOFF_M = 0.012  # a finger gripper's TCP above the part's top face wh
 GRASP_CLEARANCE_M = 0.015  # the grasp lifts the part this far off its support (> 1 cm margin)
 
 
+GOAL_IK = ("auto", "nearest", "sampled")
+GOAL_RETRIES = 3
+
+
+def default_goal_ik(planner: str) -> str:
+    """How a pose goal (pre-grasp, above the drop-off) becomes a joint goal, per planner:
+
+    - "sampled" for the default planner, MoveIt's behaviour for a pose goal: IK seeded from
+      a random state gives the goal state, and OMPL's RRTConnect connects to the first goal
+      state it is given, so the goal is any valid branch of the arm (shoulder left/right,
+      elbow up/down, wrist flipped), here a uniform choice among the valid branches, each at
+      the 2 pi shift nearest the start;
+    - "nearest" for the GMM-informed planner: the branch the demonstrations took, the
+      solution nearest the start (the expert-like goal the TP-GMM's reproduction ends at).
+    """
+    return "sampled" if planner == "default" else "nearest"
+
+
 @dataclass
 class ObjectRecord:
     id: str
@@ -100,9 +118,14 @@ class DisassemblyLoop:
         count_planning_time: bool = True,
         progress: Callable[[str], None] | None = None,
         record: bool = True,
+        goal_ik: str = "auto",
     ):
         self.cell = cell
         self.planner = planner
+        if goal_ik not in GOAL_IK:
+            raise ValueError(f"goal_ik: expected one of {', '.join(GOAL_IK)}, got '{goal_ik}'")
+        self.goal_ik = default_goal_ik(planner) if goal_ik == "auto" else goal_ik
+        self.goal_rng = np.random.default_rng([seed, 7])
         self.seed = seed
         self.sim = SimulatedCell(cell)
         for r in cell.robots:
@@ -181,6 +204,36 @@ class DisassemblyLoop:
         if m.status != "done":
             raise RuntimeError(f"{label}: {m.reason}")
 
+    def _goal_q(self, robot: str, T_world_tcp: np.ndarray, q_ref: np.ndarray):
+        """The joint goal for a pose goal, by the loop's goal policy (`default_goal_ik`)."""
+        r = self.cell.robot(robot)
+        if self.goal_ik == "nearest":
+            return r.ik.solve_nearest(T_world_tcp, q_ref)
+        # one solution per analytic branch (its 2 pi shift nearest the start); a random
+        # branch valid in the planning scene
+        fast = self.ex.robots[robot].fast
+        cand = r.ik.solve_sorted(T_world_tcp, q_ref)
+        ok = [q for q in cand if float(fast.distances_batch(q).d_total[0]) > 0.02]
+        if not ok:
+            return cand[0] if len(cand) else None
+        return ok[int(self.goal_rng.integers(len(ok)))]
+
+    def _move_to_pose(self, robot, T, q_ref, label, stage, rec, unreachable: str) -> None:
+        """A motion to a pose goal. With sampled goals a goal that no plan reaches is
+        replaced by another branch (MoveIt samples a new goal state for a new request), at
+        most `GOAL_RETRIES` times."""
+        tries = GOAL_RETRIES if self.goal_ik == "sampled" else 1
+        for k in range(tries):
+            q = self._goal_q(robot, T, q_ref)
+            if q is None:
+                raise RuntimeError(unreachable)
+            try:
+                self._move(robot, q, label, stage, rec)
+                return
+            except RuntimeError as exc:
+                if k == tries - 1 or "no path" not in str(exc):
+                    raise
+
     def _wait(self, robot: str, max_time: float) -> None:
         """Step the cell until `robot`'s motion has ended (the others go on meanwhile)."""
         self.ex.run(until=lambda: not self.ex.busy(robot), max_time=max_time)
@@ -256,10 +309,8 @@ class DisassemblyLoop:
         T_pre = T_grasp.copy()
         T_pre[2, 3] += APPROACH_M
         try:
-            q_pre = r.ik.solve_nearest(T_pre, r.observation)
-            if q_pre is None:
-                raise RuntimeError("pre-grasp out of reach")
-            self._move(robot, q_pre, f"{task_id}: to pre-grasp", "pick", rec)
+            self._move_to_pose(robot, T_pre, r.observation, f"{task_id}: to pre-grasp",
+                               "pick", rec, "pre-grasp out of reach")  # fmt: skip
             # the target leaves the known objects: the tool is meant to meet it now
             self.ex.set_known_objects(
                 [b for b in self.ex.known_boxes if b.name != f"seen_{task_id}"]
@@ -286,10 +337,9 @@ class DisassemblyLoop:
             T_place = T_grasp.copy()  # the grasp's orientation: the part lands as it lay
             T_place[:3, 3] = slot + [0.0, 0.0, size[2] / 2 + GRASP_CLEARANCE_M]
             T_above = lifted(T_place, APPROACH_M)
-            q_above = r.ik.solve_nearest(T_above, self.ex.robots[robot].controller.q)
-            if q_above is None:
-                raise RuntimeError("drop-off out of reach")
-            self._move(robot, q_above, f"{task_id}: to drop-off", "place", rec)
+            q_now = self.ex.robots[robot].controller.q
+            self._move_to_pose(robot, T_above, q_now, f"{task_id}: to drop-off", "place", rec,
+                               "drop-off out of reach")  # fmt: skip
             hs = 0.5 * np.max(true_size[:2]) + 0.04
             slot_region = (slot - [hs, hs, 0.05], slot + [hs, hs, APPROACH_M + 0.25])
             self._straight(robot, T_place, rec, slot_region)
@@ -383,6 +433,7 @@ class DisassemblyLoop:
         return {
             "planner": self.planner,
             "seed": self.seed,
+            "goal_ik": self.goal_ik,
             "completed": completed,
             "failed": failed,
             "objects": [o.to_dict() for o in self.objects],

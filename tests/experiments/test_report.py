@@ -168,8 +168,8 @@ def _recording(n=10):
 def _swept():
     h = 0.03
     g = np.stack(np.meshgrid(np.arange(10), np.arange(10), np.arange(10), indexing="ij"), -1)
-    a = g.reshape(-1, 3) * h  # 1000 voxels
-    b = (g.reshape(-1, 3) + [8, 0, 0]) * h  # shares x index 8, 9: 200 voxels
+    a = (g.reshape(-1, 3) + 0.5) * h  # 1000 voxel centres
+    b = (g.reshape(-1, 3) + [8.5, 0.5, 0.5]) * h  # shares x index 8, 9: 200 voxels
     return {"r1": a, "r2": b}
 
 
@@ -423,6 +423,18 @@ def test_swept_stats_counts_voxels_and_overlap():
     assert st["overlap_m3"] == pytest.approx(200 * h3)
     assert len(st["overlap_centers"]) == 200
     assert np.all(st["overlap_centers"][:, 0] >= 8 * 0.03 - 1e-9)
+
+
+def test_swept_stats_agree_with_the_swept_sets_of_a_run():
+    from takeapart.experiments.swept import SweptSet, overlap_m3
+
+    rng = np.random.default_rng(3)
+    a = SweptSet("r1", np.unique(rng.integers(-20, 20, (3000, 3)), axis=0))
+    b = SweptSet("r2", np.unique(rng.integers(-5, 30, (3000, 3)), axis=0))
+    st = plots.swept_stats({"r1": a.centers, "r2": b.centers})
+    assert st["volume_m3"]["r1"] == pytest.approx(a.volume_m3)
+    assert st["volume_m3"]["r2"] == pytest.approx(b.volume_m3)
+    assert st["overlap_m3"] == pytest.approx(overlap_m3(a, b))
 
 
 # -- compare report --------------------------------------------------------------------------

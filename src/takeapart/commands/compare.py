@@ -34,9 +34,19 @@ def register(app: typer.Typer) -> None:
                 "exactly from --seed; times then exclude planning)",
             ),
         ] = False,
+        goal_ik: Annotated[
+            str,
+            typer.Option(
+                "--goal-ik",
+                help="how a pose goal becomes a joint goal: auto (sampled for the default "
+                "planner as MoveIt does, nearest for gmm), nearest or sampled for both",
+            ),
+        ] = "auto",
         json_out: Annotated[bool, typer.Option("--json")] = False,
     ) -> None:
         """Default against GMM-informed RRTConnect over N trials of a case study."""
+        if goal_ik not in ("auto", "nearest", "sampled"):
+            raise UserError(f"--goal-ik: expected auto, nearest or sampled, got '{goal_ik}'")
         if case not in (1, 2, 3):
             raise UserError(f"--case: expected 1, 2 or 3, got {case}")
         if trials < 1:
@@ -68,10 +78,13 @@ def register(app: typer.Typer) -> None:
                 bar.advance(task)
                 if "error" in r:
                     err.print(f"trial {r['planner']} {r['trial']}: {r['error']}")
+                elif not err.is_terminal:  # a log file gets one line per trial instead
+                    n = int(bar.tasks[0].completed)
+                    err.print(f"{n}/{2 * trials}: {r['planner']} trial {r['trial']} done")
 
             res = compare(
                 case, trials, seed, jobs, None if config is None else str(config),
-                reproducible, on_done=done,
+                reproducible, on_done=done, goal_ik=goal_ik,
             )
         if out is not None:
             from takeapart.experiments.report import write_compare_report

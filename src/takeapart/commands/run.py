@@ -35,7 +35,8 @@ def write_run_outputs(out: Path, res: dict, recording: dict | None, swept: dict)
     out.mkdir(parents=True, exist_ok=True)
     replay = mcap = None
     if recording is not None:
-        replay = write_replay_html(out / "replay.html", recording).name
+        title = f"takeapart run: {res['planner']} planner, seed {res['seed']}"
+        replay = write_replay_html(out / "replay.html", recording, title=title).name
         mcap = "run.mcap"
         write_mcap(out / mcap, recording)
         write_ros2_mcap(out / "run.ros2.mcap", recording)
@@ -64,9 +65,19 @@ def register(app: typer.Typer) -> None:
                 "exactly from --seed; times then exclude planning)",
             ),
         ] = False,
+        goal_ik: Annotated[
+            str,
+            typer.Option(
+                "--goal-ik",
+                help="how a pose goal becomes a joint goal: auto (sampled for the default "
+                "planner as MoveIt does, nearest for gmm), nearest or sampled for both",
+            ),
+        ] = "auto",
         json_out: Annotated[bool, typer.Option("--json")] = False,
     ) -> None:
         """Closed-loop disassembly of the pack: perception, tasks, planning, reactive execution."""
+        if goal_ik not in ("auto", "nearest", "sampled"):
+            raise UserError(f"--goal-ik: expected auto, nearest or sampled, got '{goal_ik}'")
         if planner not in ("gmm", "default"):
             raise UserError(f"--planner: expected 'gmm' or 'default', got '{planner}'")
         if out is not None:
@@ -81,7 +92,7 @@ def register(app: typer.Typer) -> None:
 
         res, recording, swept = run_case3(
             cell, planner, seed, count_planning_time=not reproducible,
-            record=out is not None, progress=progress,
+            record=out is not None, progress=progress, goal_ik=goal_ik,
         )
         if out is not None:
             progress(f"writing {out}/ (results.json, report.html, replay.html, run.mcap)")

@@ -23,12 +23,13 @@ def run_case3(
     count_planning_time: bool = True,
     record: bool = False,
     progress: Callable[[str], None] | None = None,
+    goal_ik: str = "auto",
 ) -> tuple[dict, dict | None, dict[str, SweptSet]]:
     """(results, recording or None, swept sets per robot)."""
     wall0 = time.perf_counter()
     loop = DisassemblyLoop(
         cell, planner, seed, count_planning_time=count_planning_time, progress=progress,
-        record=record,
+        record=record, goal_ik=goal_ik,
     )
     try:
         initial = {r.name: r.observation for r in cell.robots}

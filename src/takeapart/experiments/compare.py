@@ -74,7 +74,7 @@ def trial_seed(seed: int, index: int) -> int:
     return seed * 1000 + index
 
 
-def _run_one(case, planner, seed, index, config, reproducible, workdir: Path) -> dict:
+def _run_one(case, planner, seed, index, config, reproducible, goal_ik, workdir: Path) -> dict:
     out = workdir / f"{planner}_{index}.json"
     cmd = [
         sys.executable, "-m", "takeapart.experiments.trial", "--case", str(case),
@@ -84,6 +84,7 @@ def _run_one(case, planner, seed, index, config, reproducible, workdir: Path) ->
         cmd += ["--config", str(config)]
     if reproducible:
         cmd.append("--reproducible")
+    cmd += ["--goal-ik", goal_ik]
     proc = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     if out.exists():
         return json.loads(out.read_text())
@@ -102,6 +103,7 @@ def run_trials(
     config: str | None = None,
     reproducible: bool = False,
     on_done: Callable[[dict], None] | None = None,
+    goal_ik: str = "auto",
 ) -> list[dict]:
     """Every (planner, trial) in its own process, `jobs` at a time; the trials' dicts."""
     specs = [(p, i) for i in range(trials) for p in PLANNERS]
@@ -110,7 +112,8 @@ def run_trials(
         with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
             futs = [
                 pool.submit(
-                    _run_one, case, p, trial_seed(seed, i), i, config, reproducible, Path(tmp)
+                    _run_one, case, p, trial_seed(seed, i), i, config, reproducible, goal_ik,
+                    Path(tmp),
                 )
                 for p, i in specs
             ]
@@ -224,12 +227,14 @@ def compare(
     config: str | None = None,
     reproducible: bool = False,
     on_done: Callable[[dict], None] | None = None,
+    goal_ik: str = "auto",
 ) -> dict:
     t0 = time.perf_counter()
-    results = run_trials(case, trials, seed, jobs, config, reproducible, on_done)
+    results = run_trials(case, trials, seed, jobs, config, reproducible, on_done, goal_ik)
     out = aggregate(case, trials, seed, results)
     out["jobs"] = jobs
     out["wall_s"] = time.perf_counter() - t0
     out["count_planning_time"] = not reproducible
+    out["goal_ik"] = goal_ik
     return out
 

@@ -180,7 +180,9 @@ def tcp_paths(recording: dict, path: str | os.PathLike[str]) -> Path:
 
 
 def voxel_keys(centers: np.ndarray, voxel: float = VOXEL_M) -> np.ndarray:
-    return np.round(np.asarray(centers, float).reshape(-1, 3) / voxel).astype(np.int64)
+    """The grid keys floor(x / h) of voxel centres (the occupancy map's and the swept
+    sets' keys; rounding would merge neighbours, since centres sit at (k + 1/2) h)."""
+    return np.floor(np.asarray(centers, float).reshape(-1, 3) / voxel).astype(np.int64)
 
 
 def swept_stats(swept: dict, voxel: float = VOXEL_M) -> dict:
@@ -195,7 +197,7 @@ def swept_stats(swept: dict, voxel: float = VOXEL_M) -> dict:
     return {
         "volume_m3": {r: len(k) * h3 for r, k in keys.items()},
         "overlap_m3": len(both) * h3,
-        "overlap_centers": np.array(sorted(both), float).reshape(-1, 3) * voxel,
+        "overlap_centers": (np.array(sorted(both), float).reshape(-1, 3) + 0.5) * voxel,
         "keys": keys,
         "both": both,
     }
@@ -219,7 +221,7 @@ def swept_volume(
     for r, c in swept.items():
         keys = voxel_keys(c, voxel)
         mask = np.array([tuple(k) not in st["both"] for k in keys], bool) if len(keys) else []
-        P = keys[mask].astype(float) * voxel if len(keys) else np.zeros((0, 3))
+        P = (keys[mask] + 0.5) * voxel if len(keys) else np.zeros((0, 3))
         if len(P) > max_points:
             P = P[rng.choice(len(P), max_points, replace=False)]
         if len(P):

@@ -49,13 +49,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections.abc import Callable, Iterable
-from pathlib import Path
 
 import numpy as np
 from mcap.writer import CompressionType, Writer
+
+from takeapart.fileio import atomic_open
 
 try:  # the JSON-only file needs none of ROS; take the names from the project where it has them
     from takeapart.robots.ur_params import JOINT_NAMES
@@ -1081,21 +1080,8 @@ def _metadata(recording: dict) -> dict[str, str]:
 
 def _atomic_write(path, write: Callable[[object], None]) -> None:
     """Call write(binary file) on a temporary file beside `path`, then move it to `path`."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    with atomic_open(path) as f:
+        write(f)
 
 
 def write_mcap(path, recording: dict) -> dict[str, int]:

@@ -21,6 +21,7 @@ N_EXPERIMENTS = 5  # case study II: five experiments, the trials cycle through t
 def run_trial(
     case: int, planner: str, seed: int, index: int, config: str | None = None,
     count_planning_time: bool = True,
+    goal_ik: str = "auto",
 ) -> dict:
     from takeapart.world.cell import Cell
 
@@ -39,7 +40,7 @@ def run_trial(
     elif case == 3:
         from takeapart.experiments.case3 import run_case3, trial_metrics
 
-        res, _, _ = run_case3(cell, planner, seed, count_planning_time)
+        res, _, _ = run_case3(cell, planner, seed, count_planning_time, goal_ik=goal_ik)
         out = trial_metrics(res)
     else:
         raise ValueError(f"case must be 1, 2 or 3, got {case}")
@@ -55,13 +56,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--index", type=int, required=True)
     p.add_argument("--config", default=None)
     p.add_argument("--reproducible", action="store_true")
+    p.add_argument("--goal-ik", default="auto", choices=["auto", "nearest", "sampled"])
     p.add_argument("--out", required=True)
     a = p.parse_args(argv)
     from takeapart.fileio import atomic_write_json
 
     try:
         res = run_trial(
-            a.case, a.planner, a.seed, a.index, a.config, count_planning_time=not a.reproducible
+            a.case, a.planner, a.seed, a.index, a.config,
+            count_planning_time=not a.reproducible, goal_ik=a.goal_ik,
         )
     except Exception as exc:  # reported to the parent as the trial's failure
         res = {
