@@ -81,3 +81,32 @@ def test_velocity_command_ramps_within_limits():
         prev = st.qd
     # the command was scaled as a whole to the slowest joint's limit: its direction is kept
     np.testing.assert_allclose(ctl._qd_cmd, np.full(6, UR10E.velocity_limits.min()))
+
+
+def test_speed_override_runs_the_same_path_slower_with_bounded_acceleration():
+    ctl = _ctl()
+    traj = _ramp(duration=2.0, dq=1.0)
+    ctl.speed = ctl.speed_target = 0.5
+    ctl.follow(traj)
+    qs, qds = [], []
+    while ctl.moving:
+        st = ctl.step()
+        qs.append(st.q)
+        qds.append(st.qd)
+    # half speed: twice the time, the same end, half the velocities of the path
+    assert len(qs) == pytest.approx(2 * traj.duration / ctl.dt, abs=2)
+    np.testing.assert_allclose(qs[-1], traj.q[-1], atol=1e-12)
+    assert np.max(np.abs(qds)) == pytest.approx(0.5 * np.max(np.abs(traj.qd)), rel=0.02)
+    # a change of the target is followed at `speed_rate`: no velocity jump
+    ctl2 = _ctl()
+    ctl2.follow(_ramp(duration=2.0, dq=1.0))
+    prev = np.zeros(6)
+    acc = []
+    for k in range(200):
+        if k == 100:
+            ctl2.speed_target = 0.2
+        st = ctl2.step()
+        acc.append(np.max(np.abs(st.qd - prev)) / ctl2.dt)
+        prev = st.qd
+    assert ctl2.speed == pytest.approx(0.2)
+    assert max(acc) < 1.05 * np.max(UR10E.acceleration_limits)

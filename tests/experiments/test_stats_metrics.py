@@ -91,6 +91,7 @@ def test_aggregate_pairs_planners_and_collects_failures():
     agg = aggregate(3, 4, 0, trials)
     m = agg["planners"]["default"]["metrics"]["makespan_s"]
     assert m["mean"] == 41.0 and m["values"] == [40.0, 41.0, 42.0]
+    assert agg["planners"]["default"]["makespan_s"] == m  # DESIGN.md: name -> metric -> stats
     assert agg["welch"]["makespan_s"]["t"] > 0
     assert agg["welch"]["path_length_m"]["t"] is None  # both constant
     assert {"trial": 3, "id": "trial", "reason": "RuntimeError: boom"} in agg["failed"]["gmm"]

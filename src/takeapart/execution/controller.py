@@ -56,6 +56,12 @@ class JointController:
         self._qd_cmd = np.zeros(6)
         self._decel = np.zeros(6)
         self.finished = False  # the last trajectory ran to its end
+        # speed override of trajectory tracking (the teach pendant's speed slider): the
+        # trajectory's time runs at `speed` times real time; it follows `speed_target` at
+        # most `speed_rate` per second, so that the joint accelerations stay bounded
+        self.speed = 1.0
+        self.speed_target = 1.0
+        self.speed_rate = 1.5
 
     # -- commands -----------------------------------------------------------------------------
     def follow(self, traj: JointTrajectory) -> None:
@@ -93,9 +99,11 @@ class JointController:
     def step(self) -> ControllerState:
         dt = self.dt
         if self.mode == Mode.TRACKING and self._traj is not None:
-            self._tau += dt
+            ds = self.speed_rate * dt
+            self.speed += float(np.clip(self.speed_target - self.speed, -ds, ds))
+            self._tau += dt * self.speed
             q, qd = self._traj.sample(self._tau)
-            self.q, self.qd = q, qd
+            self.q, self.qd = q, qd * self.speed
             if self._tau >= self._traj.duration:
                 self.qd = np.zeros(6)
                 self.mode, self.finished, self._traj = Mode.IDLE, True, None

@@ -150,6 +150,8 @@ class ReactiveExecutor:
         # disturbance: r1 carries an object that the others know only from the camera)
         self.map_blind = frozenset(map_blind)
         self.flee_speed = 0.25  # m/s, the tool's speed when it gets out of an obstacle's way
+        self.slow_m = 0.45  # speed and separation monitoring: full speed beyond this
+        self.min_speed = 0.25  # and this fraction of it at epsilon
         self.yield_patience_s = 1.0  # a robot yielded to that stands this long is passed by
         self.hold_s = 1.0  # a held straight motion goes on after this long without closing in
         self.give_up_brake = 2.0  # a stop from avoidance brakes at twice the planned limit
@@ -469,6 +471,7 @@ class ReactiveExecutor:
             self._note(rt.name, "stop", f"predicted contact d={decision.d_min:.3f}")
             return
         if rt.state == "executing":
+            self._separation_speed(rt)
             if ctl.finished and not ctl.moving:
                 rec.status, rec.t_end = "done", self.t
                 rt.state = "idle"
@@ -536,6 +539,23 @@ class ReactiveExecutor:
                 return
             self._publish(rt, decision)
             self._avoid(rt, decision)
+
+    def _separation_speed(self, rt: _Runtime) -> None:
+        """Speed and separation monitoring: while another robot moves, and it (or anything
+        the map holds, such as what that robot carries unknown to the others) is within
+        `slow_m` of this one, this one's trajectory runs slower, down to `min_speed` at
+        epsilon, so that
+        two arms meet at the near-collision distance slowly enough to steer or stop (two arms
+        closing at full speed cross epsilon in well under a tenth of a second)."""
+        ctl = rt.controller
+        if not any(o.controller.moving for n, o in self.robots.items() if n != rt.name):
+            ctl.speed_target = 1.0
+            return
+        dist = rt.fast.distances_batch(ctl.q)
+        d = min(float(dist.d_robot[0]), float(dist.d_map[0]))  # the robot, or what it carries
+        eps = rt.monitor.epsilon
+        f = (d - eps) / max(self.slow_m - eps, 1e-6)
+        ctl.speed_target = float(np.clip(f, self.min_speed, 1.0))
 
     def _obstacle_closing(self, rt: _Runtime, decision) -> bool:
         """Whether the gap to a map obstacle shrinks faster than the arm's own motion explains."""

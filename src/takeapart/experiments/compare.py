@@ -133,7 +133,9 @@ def aggregate(case: int, trials: int, seed: int, results: list[dict]) -> dict:
     for p, rs in by.items():
         ok = [r for r in rs if "error" not in r]
         metrics = {m: summary([r.get(m) for r in ok]) for m in METRICS[case]}
-        planners[p] = {"metrics": metrics, "trials": rs}
+        # DESIGN.md's contract: name -> per-metric mean, std, values (and, grouped, the same
+        # under "metrics" beside every trial's record under "trials")
+        planners[p] = {**metrics, "metrics": metrics, "trials": rs}
         failed[p] = [
             {"trial": r["trial"], "id": "trial", "reason": r["error"]} for r in rs if "error" in r
         ] + [
