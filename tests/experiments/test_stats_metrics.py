@@ -29,6 +29,11 @@ def test_welch_by_hand():
     assert w["df"] == pytest.approx(df)
     assert 0 < w["p"] < 1e-3
     assert welch(b, a)["t"] == pytest.approx(-t)  # the sign: default minus informed
+    # the same as scipy's Welch test
+    from scipy import stats
+
+    ref = stats.ttest_ind(a, b, equal_var=False)
+    assert w["t"] == pytest.approx(ref.statistic) and w["p"] == pytest.approx(ref.pvalue)
 
 
 def test_welch_undefined_cases():

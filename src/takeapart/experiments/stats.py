@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import stats
+from scipy import special
 
 
 def summary(values) -> dict:
@@ -40,6 +40,9 @@ def welch(default, informed) -> dict:
     scale = max(float(np.abs(a).max()), float(np.abs(b).max()), 1e-300)
     if va + vb <= (1e-12 * scale) ** 2:  # both constant (to rounding)
         return {"t": None, "p": None, "df": None}
-    res = stats.ttest_ind(a, b, equal_var=False)
+    # scipy.stats.ttest_ind(a, b, equal_var=False) computes the same, but warns when one
+    # side is constant to rounding (a deterministic planner), where the test is well defined
+    t = (a.mean() - b.mean()) / np.sqrt(va + vb)
     df = (va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1))
-    return {"t": float(res.statistic), "p": float(res.pvalue), "df": float(df)}
+    p = 2.0 * special.stdtr(df, -abs(t))
+    return {"t": float(t), "p": float(p), "df": float(df)}
