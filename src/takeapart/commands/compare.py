@@ -11,6 +11,7 @@ from typing import Annotated
 
 import typer
 
+from takeapart.commands.options import GoalIk, Reproducible, check_goal_ik
 from takeapart.errors import UserError
 from takeapart.fileio import atomic_write_json, to_json
 
@@ -26,27 +27,12 @@ def register(app: typer.Typer) -> None:
         ] = 1,
         out: Annotated[Path | None, typer.Option("--out", help="folder for the results")] = None,
         config: Annotated[Path | None, typer.Option("--config", help="cell YAML")] = None,
-        reproducible: Annotated[
-            bool,
-            typer.Option(
-                "--reproducible",
-                help="do not charge planning wall time to the simulated clock (trials repeat "
-                "exactly from --seed; times then exclude planning)",
-            ),
-        ] = False,
-        goal_ik: Annotated[
-            str,
-            typer.Option(
-                "--goal-ik",
-                help="how a pose goal becomes a joint goal: auto (sampled for the default "
-                "planner as MoveIt does, nearest for gmm), nearest or sampled for both",
-            ),
-        ] = "auto",
+        reproducible: Reproducible = False,
+        goal_ik: GoalIk = "auto",
         json_out: Annotated[bool, typer.Option("--json")] = False,
     ) -> None:
         """Default against GMM-informed RRTConnect over N trials of a case study."""
-        if goal_ik not in ("auto", "nearest", "sampled"):
-            raise UserError(f"--goal-ik: expected auto, nearest or sampled, got '{goal_ik}'")
+        check_goal_ik(goal_ik)
         if case not in (1, 2, 3):
             raise UserError(f"--case: expected 1, 2 or 3, got {case}")
         if trials < 1:
@@ -55,7 +41,7 @@ def register(app: typer.Typer) -> None:
             raise UserError(f"--jobs: expected 0 (one per core) or more, got {jobs}")
         jobs = jobs or (os.cpu_count() or 1)
         if out is not None:
-            from takeapart.commands.run import check_out_dir
+            from takeapart.experiments.tables import check_out_dir
 
             check_out_dir(out)
         if config is not None:
@@ -90,7 +76,6 @@ def register(app: typer.Typer) -> None:
             from takeapart.experiments.report import write_compare_report
             from takeapart.experiments.tables import write_compare_csv
 
-            out.mkdir(parents=True, exist_ok=True)
             write_compare_csv(out, res)
             write_compare_report(out, res)
             atomic_write_json(out / "compare.json", res)

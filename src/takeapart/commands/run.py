@@ -15,15 +15,9 @@ from typing import Annotated
 
 import typer
 
+from takeapart.commands.options import GoalIk, Reproducible, check_goal_ik
 from takeapart.errors import UserError
 from takeapart.fileio import atomic_write_json, to_json
-
-
-def check_out_dir(out: Path) -> None:
-    """Fail before the run (not after minutes of it) when --out cannot be a folder."""
-    for p in (out, *out.parents):
-        if p.exists() and not p.is_dir():
-            raise UserError(f"--out {out}: {p} is a file, not a folder")
 
 
 def write_run_outputs(out: Path, res: dict, recording: dict | None, swept: dict) -> None:
@@ -32,7 +26,6 @@ def write_run_outputs(out: Path, res: dict, recording: dict | None, swept: dict)
     from takeapart.experiments.report import write_run_report
     from takeapart.experiments.tables import write_run_csv
 
-    out.mkdir(parents=True, exist_ok=True)
     replay = mcap = None
     if recording is not None:
         title = f"takeapart run: {res['planner']} planner, seed {res['seed']}"
@@ -57,30 +50,17 @@ def register(app: typer.Typer) -> None:
             Path | None, typer.Option("--out", help="folder for results, report and replay")
         ] = None,
         config: Annotated[Path | None, typer.Option("--config", help="cell YAML")] = None,
-        reproducible: Annotated[
-            bool,
-            typer.Option(
-                "--reproducible",
-                help="do not charge planning wall time to the simulated clock (runs repeat "
-                "exactly from --seed; times then exclude planning)",
-            ),
-        ] = False,
-        goal_ik: Annotated[
-            str,
-            typer.Option(
-                "--goal-ik",
-                help="how a pose goal becomes a joint goal: auto (sampled for the default "
-                "planner as MoveIt does, nearest for gmm), nearest or sampled for both",
-            ),
-        ] = "auto",
+        reproducible: Reproducible = False,
+        goal_ik: GoalIk = "auto",
         json_out: Annotated[bool, typer.Option("--json")] = False,
     ) -> None:
         """Closed-loop disassembly of the pack: perception, tasks, planning, reactive execution."""
-        if goal_ik not in ("auto", "nearest", "sampled"):
-            raise UserError(f"--goal-ik: expected auto, nearest or sampled, got '{goal_ik}'")
+        check_goal_ik(goal_ik)
         if planner not in ("gmm", "default"):
             raise UserError(f"--planner: expected 'gmm' or 'default', got '{planner}'")
-        if out is not None:
+        if out is not None:  # fail before the run, not after minutes of it
+            from takeapart.experiments.tables import check_out_dir
+
             check_out_dir(out)
         from takeapart.experiments.case3 import run_case3
         from takeapart.world.cell import Cell

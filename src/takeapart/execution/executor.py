@@ -551,7 +551,7 @@ class ReactiveExecutor:
         if not any(o.controller.moving for n, o in self.robots.items() if n != rt.name):
             ctl.speed_target = 1.0
             return
-        dist = rt.fast.distances_batch(ctl.q)
+        dist = rt.monitor.last_distances  # this cycle's check, at ctl.q
         d = min(float(dist.d_robot[0]), float(dist.d_map[0]))  # the robot, or what it carries
         eps = rt.monitor.epsilon
         f = (d - eps) / max(self.slow_m - eps, 1e-6)

@@ -75,6 +75,7 @@ class CollisionMonitor:
         self.contact_margin = contact_margin
         self._pending: dict[str, np.ndarray] = {}
         self.map_margin = map_margin
+        self.last_distances = None  # the fast scene's distances at the last `check`
 
     def update_joint_states(self, joint_states: dict[str, np.ndarray]) -> None:
         """The other robots' joint states into the replicas (the exact scene's lazily: it is
@@ -102,6 +103,7 @@ class CollisionMonitor:
     def check(self, q: np.ndarray) -> Decision:
         m = self.map_margin
         d = self.fast.distances_batch(q)
+        self.last_distances = d
         d_map = float(d.d_map[0]) - m
         d_near = min(d_map, float(d.d_robot[0]))
         d_self = float(d.d_self[0])

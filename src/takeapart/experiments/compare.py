@@ -196,6 +196,11 @@ def _profiles(case: int, by: dict) -> dict:
     return {}
 
 
+def _mean_std(values) -> dict:
+    s = summary(values)
+    return {"mean": s["mean"], "std": s["std"]}
+
+
 def _objects(by: dict) -> dict:
     out = {}
     for p, rs in by.items():
@@ -212,8 +217,8 @@ def _objects(by: dict) -> dict:
             oid: {
                 "robot": e["robot"],
                 "label": e["label"],
-                "time_s": {k: summary(e["t"])[k] for k in ("mean", "std")},
-                "path_length_m": {k: summary(e["l"])[k] for k in ("mean", "std")},
+                "time_s": _mean_std(e["t"]),
+                "path_length_m": _mean_std(e["l"]),
                 "n": len(e["t"]),
             }
             for oid, e in per.items()

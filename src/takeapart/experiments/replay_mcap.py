@@ -1078,12 +1078,6 @@ def _metadata(recording: dict) -> dict[str, str]:
     return meta
 
 
-def _atomic_write(path, write: Callable[[object], None]) -> None:
-    """Call write(binary file) on a temporary file beside `path`, then move it to `path`."""
-    with atomic_open(path) as f:
-        write(f)
-
-
 def write_mcap(path, recording: dict) -> dict[str, int]:
     """Write `recording` to `path` as an MCAP file (see the module docstring); returns
     {topic: message count}. A malformed recording raises ValueError naming the field, before
@@ -1116,7 +1110,8 @@ def write_mcap(path, recording: dict) -> dict[str, int]:
         w.add_metadata(METADATA_NAME, meta)
         w.finish()
 
-    _atomic_write(path, write)
+    with atomic_open(path) as f:
+        write(f)
     return counts
 
 
@@ -1221,5 +1216,6 @@ def write_ros2_mcap(path, recording: dict) -> dict[str, int]:
         w.add_metadata(METADATA_NAME, meta)
         w.finish()
 
-    _atomic_write(path, write)
+    with atomic_open(path) as f:
+        write(f)
     return counts

@@ -26,9 +26,8 @@ VOXEL_M = 0.03
 
 
 @nb.njit(cache=True)
-def _mark(a, b, r, lo_key, grid, h):  # pragma: no cover - compiled
+def _mark(a, b, r, lo_key, grid, h) -> None:  # pragma: no cover - compiled
     """Set grid[k - lo_key] for every voxel k whose centre is within r[c] of segment a-b."""
-    nx, ny, nz = grid.shape
     for c in range(a.shape[0]):
         rr = r[c]
         k0 = np.empty(3, dtype=np.int64)
@@ -58,7 +57,6 @@ def _mark(a, b, r, lo_key, grid, h):  # pragma: no cover - compiled
                     ez = dz - t * ab[2]
                     if ex * ex + ey * ey + ez * ez <= rr * rr:
                         grid[ix, iy, iz] = 1
-    return nx * ny * nz
 
 
 @dataclass(frozen=True)

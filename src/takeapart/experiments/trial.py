@@ -49,6 +49,8 @@ def run_trial(
 
 
 def main(argv: list[str] | None = None) -> int:
+    from takeapart.loop import GOAL_IK
+
     p = argparse.ArgumentParser(prog="takeapart.experiments.trial")
     p.add_argument("--case", type=int, required=True)
     p.add_argument("--planner", required=True, choices=["gmm", "default"])
@@ -56,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--index", type=int, required=True)
     p.add_argument("--config", default=None)
     p.add_argument("--reproducible", action="store_true")
-    p.add_argument("--goal-ik", default="auto", choices=["auto", "nearest", "sampled"])
+    p.add_argument("--goal-ik", default="auto", choices=GOAL_IK)
     p.add_argument("--out", required=True)
     a = p.parse_args(argv)
     from takeapart.fileio import atomic_write_json
