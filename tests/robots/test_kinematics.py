@@ -74,15 +74,60 @@ def test_jacobian_against_finite_differences(kin, rng):
         assert np.allclose(T0, kin.fk(q))
 
 
-def test_wrist_singularity(kin):
-    # q5 = 0 lines up wrist 1's and wrist 3's axes: the Jacobian loses rank
-    q = np.array([0.3, -1.2, 1.4, -0.7, 0.0, 0.5])
+# Rounding bound for the singular values of a computed Jacobian: the SVD is backward stable
+# and each entry of J carries a few ulps of error from the FK chain, so a singular value that
+# is zero in exact arithmetic comes out below about n * eps * sigma_max. 1e3 * eps (2.2e-13)
+# leaves a margin of ~30 over n * eps for n = 6 and is still 7 orders of magnitude below the
+# 1e-6 that separates "rank deficient" from "poorly conditioned" here.
+ROUNDING = 1e3 * np.finfo(float).eps
+
+
+def _singular_values(kin, q):
+    return np.linalg.svd(kin.jacobian(q), compute_uv=False)
+
+
+@pytest.mark.parametrize(
+    "q",
+    [
+        np.array([0.3, -1.2, 1.4, -0.7, 0.0, 0.5]),  # q5 = 0: wrist 1 and wrist 3 axes align
+        np.array([-2.0, -0.4, 2.1, 1.3, np.pi, -1.0]),  # q5 = pi: the same, flipped
+    ],
+)
+def test_wrist_singularity(kin, q):
+    """At q5 in {0, pi} the Jacobian loses exactly one rank (theory: the wrist singularity
+    of a UR arm removes one direction): one singular value is rounding-level relative to
+    sigma_max, the other five are well away from zero."""
+    s = _singular_values(kin, q)
+    assert s[-1] / s[0] < ROUNDING
+    assert s[-2] / s[0] > 1e-3
+    assert np.linalg.matrix_rank(kin.jacobian(q)) == 5  # numpy's tol: sigma_max * 6 * eps
     m = kin.manipulability(q)
-    assert m.yoshikawa < 1e-9
-    assert m.condition_number > 1e12
-    regular = kin.manipulability(np.array([0.3, -1.2, 1.4, -0.7, 1.2, 0.5]))
-    assert regular.yoshikawa > 1e-3
-    assert regular.condition_number < 1e4
+    # w = prod(sigma): at most rounding relative to sigma_max^6, and cond = (s_max/s_min)^2
+    assert m.yoshikawa <= ROUNDING * s[0] ** 6
+    assert m.condition_number > ROUNDING**-2 or m.condition_number == np.inf
+    assert m.condition_number > 1e12  # sigma_min / sigma_max < 1e-6
+
+
+def test_regular_configuration_has_full_rank(kin):
+    q = np.array([0.3, -1.2, 1.4, -0.7, 1.2, 0.5])
+    s = _singular_values(kin, q)
+    assert np.linalg.matrix_rank(kin.jacobian(q)) == 6
+    m = kin.manipulability(q)
+    assert m.yoshikawa == pytest.approx(float(np.prod(s)), rel=1e-12)
+    assert m.condition_number == pytest.approx((s[0] / s[-1]) ** 2, rel=1e-12)
+    assert m.condition_number < 1e4
+
+
+def test_manipulability_near_singularity_is_continuous(kin):
+    """Approaching q5 = 0, sigma_min falls linearly with q5 (the wrist singularity is a simple
+    one), so w(q5) / w(2 q5) tends to 1/2; the old det-based formula broke this below
+    q5 ~ 1e-4 (its rounding floor is ~1e-8 relative)."""
+    base = np.array([0.3, -1.2, 1.4, -0.7, 0.0, 0.5])
+    for eps5 in (1e-3, 1e-5, 1e-7):
+        a, b = base.copy(), base.copy()
+        a[4], b[4] = eps5, 2 * eps5
+        ratio = kin.manipulability(a).yoshikawa / kin.manipulability(b).yoshikawa
+        assert ratio == pytest.approx(0.5, rel=1e-3)
 
 
 def test_manipulability_of_known_matrix():

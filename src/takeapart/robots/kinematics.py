@@ -24,20 +24,36 @@ from takeapart.robots.urdf import CAMERA_LINK, FLANGE_LINK, TCP_LINK, write_urdf
 @dataclass(frozen=True)
 class Manipulability:
     """Yoshikawa's w = sqrt(det(J J^T)) and the condition number lambda_max / lambda_min of
-    J J^T (the paper's w_lambda, "Comparison Metrics")."""
+    J J^T (the paper's w_lambda, "Comparison Metrics"), with the singular values of J they
+    come from (descending)."""
 
     yoshikawa: float
     condition_number: float
+    singular_values: tuple[float, ...] = ()
 
 
 def manipulability_of(J: np.ndarray) -> Manipulability:
-    JJt = J @ J.T
-    eig = np.linalg.eigvalsh(JJt)
-    lam_min = max(float(eig[0]), 0.0)
-    lam_max = float(eig[-1])
-    w = float(np.sqrt(max(np.linalg.det(JJt), 0.0)))
-    cond = lam_max / lam_min if lam_min > 1e-300 else float("inf")
-    return Manipulability(yoshikawa=w, condition_number=cond)
+    """Both measures from the singular values sigma_i of J: w = prod(sigma_i) and
+    lambda_max / lambda_min = (sigma_max / sigma_min)^2, since the eigenvalues of J J^T are
+    the sigma_i^2.
+
+    Why not det(J J^T) and eigvalsh(J J^T): forming J J^T squares the condition number, and
+    the determinant's rounding error is about eps * sigma_max^12, whose square root (~1e-8
+    relative) swamps w near a singularity. The SVD of J is backward stable: each sigma_i is
+    exact to about eps * sigma_max, so w and the condition number stay accurate right up to
+    the singularity (where sigma_min is rounding-level and the condition number is huge or
+    infinite, never a spurious small value).
+    """
+    s = np.linalg.svd(np.asarray(J, float), compute_uv=False)
+    s_max = float(s[0]) if len(s) else 0.0
+    s_min = float(s[-1]) if len(s) else 0.0
+    w = float(np.prod(s))
+    if s_min > 0.0 and s_max / s_min < 1e150:
+        cond = (s_max / s_min) ** 2
+    else:
+        cond = float("inf")
+    return Manipulability(yoshikawa=w, condition_number=cond,
+                          singular_values=tuple(float(x) for x in s))
 
 
 class RobotKinematics:
