@@ -11,6 +11,10 @@
 # after:    classes whose every instance must be completed first (precedence); only classes
 #           with an equal or smaller priority number; no cycles. The paper's own example of a
 #           logical ordering is "screws before the battery module".
+# held_by:  object-level precedence: {class, within_m}: only the instances of that class whose
+#           plan-view footprint lies within within_m of this instance's footprint are completed
+#           first ("the screws of module k before module k"); refines `after` for that class.
+#           Same rules as `after`. Resolution on what perception sees: tasks/precedence.py.
 # safety:   a note for operators and reports.
 # A new class is a new row. Schema and semantics: src/takeapart/tasks/lookup.py.
 
@@ -23,6 +27,7 @@ classes:
     priority: 2
     tool: vacuum_gripper
     after: [screw]
+    held_by: [{class: screw, within_m: 0.0}]
     safety: "Battery module: lift flat with the vacuum gripper; never drop or pierce."
   - class: service_plug
     priority: 3

@@ -16,18 +16,28 @@ Semantics:
   contradicts the priority order, and it must not form a cycle.
 - Within one robot's list the priority order always implies precedence. Whether it also gates
   release across robots is the release policy's `priority_gates` (see `policy.py`).
-- `safety`: a free-text note carried along for operators and reports.
+- `held_by`: object-level precedence, as a disassembly expert states it ("the screws of module
+  k before module k", "the busbar joining modules 1 and 2 before either"): a list of
+  `{class: C, within_m: d}`. An instance of this class waits only for the instances of C whose
+  footprint in plan view (their detected pose and extent) lies within d metres of its own
+  footprint. For a class named in both `after` and `held_by`, `held_by` refines `after`: only the
+  holding instances gate, not the whole class (unless the release policy's `priority_gates`
+  gates the whole priority level anyway, as the paper's sequential schedule does). It follows
+  the same rules as `after` (known classes, equal or smaller priority number, no cycle).
+  Resolution on instances: `takeapart.tasks.precedence`.
 
 File layout (`src/takeapart/config/lookup_table.yaml`)::
 
     classes:
       - {class: screw, priority: 1, tool: three_finger_gripper, safety: "..."}
       - {class: leaf_cell, priority: 2, tool: vacuum_gripper, after: [screw]}
+        held_by: [{class: screw, within_m: 0.0}]          # optional, object level
     release: {concurrency: sequential, priority_gates: true}   # optional
 """
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Collection, Iterable, Mapping
 from dataclasses import dataclass, field
@@ -47,8 +57,21 @@ DEFAULT_TOOLS: frozenset[str] = frozenset({"three_finger_gripper", "vacuum_gripp
 PROJECT_CLASSES: tuple[str, ...] = ("screw", "leaf_cell", "service_plug", "busbar", "cable")
 
 _LABEL_RE = re.compile(r"^[a-z][a-z0-9_]*$")
-_ROW_KEYS = ("class", "priority", "tool", "after", "safety")
+_ROW_KEYS = ("class", "priority", "tool", "after", "held_by", "safety")
+_HELD_BY_KEYS = ("class", "within_m")
 _TOP_KEYS = ("classes", "release")
+
+
+@dataclass(frozen=True)
+class HeldBy:
+    """Object-level precedence of one row: the instances of `label` within `within_m` (plan
+    view, footprint to footprint) of an instance of the row's class are completed first."""
+
+    label: str
+    within_m: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"class": self.label, "within_m": self.within_m}
 
 
 @dataclass(frozen=True)
@@ -60,15 +83,24 @@ class LookupRow:
     tool: str
     after: tuple[str, ...] = ()
     safety: str | None = None
+    held_by: tuple[HeldBy, ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.after, str | tuple):
             object.__setattr__(self, "after", tuple(self.after))
+        if not isinstance(self.held_by, tuple):
+            object.__setattr__(self, "held_by", tuple(self.held_by))
+
+    @property
+    def held_by_labels(self) -> frozenset[str]:
+        return frozenset(h.label for h in self.held_by)
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {"class": self.label, "priority": self.priority, "tool": self.tool}
         if self.after:
             out["after"] = list(self.after)
+        if self.held_by:
+            out["held_by"] = [h.to_dict() for h in self.held_by]
         if self.safety is not None:
             out["safety"] = self.safety
         return out
@@ -204,7 +236,9 @@ class LookupTable:
                         f"classes[{i}].after",
                         f"unknown class {a!r}; expected one of the table's classes {sorted(seen)}",
                     )
-        cycle = _find_cycle({r.label: r.after for r in self.rows})
+        for i, row in enumerate(self.rows):
+            _check_held_by(row, i, seen, src)
+        cycle = _find_cycle({r.label: (*r.after, *r.held_by_labels) for r in self.rows})
         if cycle is not None:
             first = seen[cycle[0]]
             raise ConfigError(
@@ -212,19 +246,20 @@ class LookupTable:
                 f"classes[{first}].after",
                 "precedence cycle "
                 + " -> ".join(cycle)
-                + " (a -> b: a comes after b); expected an acyclic 'after' order",
+                + " (a -> b: a comes after b); expected an acyclic 'after'/'held_by' order",
             )
         by_label = {r.label: r for r in self.rows}
         for i, row in enumerate(self.rows):
-            for a in row.after:
-                if by_label[a].priority > row.priority:
-                    raise ConfigError(
-                        src,
-                        f"classes[{i}].after",
-                        f"{row.label!r} (priority {row.priority}) cannot come after {a!r} "
-                        f"(priority {by_label[a].priority}); expected 'after' to name classes "
-                        "with an equal or smaller priority number",
-                    )
+            for key, names in (("after", row.after), ("held_by", row.held_by_labels)):
+                for a in sorted(names):
+                    if by_label[a].priority > row.priority:
+                        raise ConfigError(
+                            src,
+                            f"classes[{i}].{key}",
+                            f"{row.label!r} (priority {row.priority}) cannot come after {a!r} "
+                            f"(priority {by_label[a].priority}); expected '{key}' to name "
+                            "classes with an equal or smaller priority number",
+                        )
 
     # -------------------------------------------------------------------- queries
     @property
@@ -263,11 +298,34 @@ class LookupTable:
                 stack.extend(by_label[c].after)
         return frozenset(out)
 
-    def predecessors(self, label: str, *, priority_gates: bool) -> frozenset[str]:
+    def class_level_closure(self, label: str) -> frozenset[str]:
+        """Every class whose every instance must be completed before `label` when the
+        object-level `held_by` rules are applied to the instances: the `after` closure in
+        which each row's own `held_by` classes are left out (they gate instance by instance,
+        `takeapart.tasks.precedence`), followed transitively through the other rows."""
+        by_label = {r.label: r for r in self.rows}
+
+        def direct(c: str) -> tuple[str, ...]:
+            row = by_label[c]
+            return tuple(a for a in row.after if a not in row.held_by_labels)
+
+        out: set[str] = set()
+        stack = list(direct(label))
+        while stack:
+            c = stack.pop()
+            if c not in out:
+                out.add(c)
+                stack.extend(direct(c))
+        return frozenset(out)
+
+    def predecessors(
+        self, label: str, *, priority_gates: bool, object_level: bool = False
+    ) -> frozenset[str]:
         """Classes whose tasks must all be completed before a task of `label` may start:
-        the explicit `after` closure, plus, when `priority_gates`, every class with a smaller
-        priority number."""
-        pred = set(self.after_closure(label))
+        the explicit `after` closure (with `object_level`, the closure that leaves the
+        `held_by` classes to the instance-level rule), plus, when `priority_gates`, every
+        class with a smaller priority number."""
+        pred = set(self.class_level_closure(label) if object_level else self.after_closure(label))
         if priority_gates:
             p = self.priority(label)
             pred.update(r.label for r in self.rows if r.priority < p)
@@ -321,9 +379,73 @@ def _parse_row(raw: Any, i: int, source: str) -> LookupRow:
     safety = raw.get("safety")
     if safety is not None and not isinstance(safety, str):
         raise ConfigError(source, f"{where}.safety", f"expected text, got {safety!r}")
+    held_by = _parse_held_by(raw.get("held_by"), f"{where}.held_by", source)
     return LookupRow(
-        label=label, priority=priority, tool=tool, after=tuple(after_raw), safety=safety
+        label=label,
+        priority=priority,
+        tool=tool,
+        after=tuple(after_raw),
+        safety=safety,
+        held_by=held_by,
     )
+
+
+def _parse_held_by(raw: Any, where: str, source: str) -> tuple[HeldBy, ...]:
+    if raw is None:
+        return ()
+    if not isinstance(raw, list):
+        raise ConfigError(
+            source, where, f"expected a list of {{class: NAME, within_m: METRES}}, got {raw!r}"
+        )
+    out = []
+    for j, item in enumerate(raw):
+        at = f"{where}[{j}]"
+        if not isinstance(item, Mapping):
+            raise ConfigError(
+                source, at, f"expected a mapping {{class: NAME, within_m: METRES}}, got {item!r}"
+            )
+        for key in item:
+            if key not in _HELD_BY_KEYS:
+                raise ConfigError(
+                    source, f"{at}.{key}", f"unknown key; expected one of {list(_HELD_BY_KEYS)}"
+                )
+        if "class" not in item:
+            raise ConfigError(source, f"{at}.class", "missing; this key is required")
+        label = item["class"]
+        if not isinstance(label, str):
+            raise ConfigError(source, f"{at}.class", f"expected a class name, got {label!r}")
+        within = item.get("within_m", 0.0)
+        if isinstance(within, bool) or not isinstance(within, int | float):
+            raise ConfigError(source, f"{at}.within_m", f"expected metres, got {within!r}")
+        out.append(HeldBy(label, float(within)))
+    return tuple(out)
+
+
+def _check_held_by(row: LookupRow, i: int, seen: Mapping[str, int], src: str) -> None:
+    where = f"classes[{i}].held_by"
+    names: set[str] = set()
+    for j, h in enumerate(row.held_by):
+        if not isinstance(h, HeldBy):
+            raise ConfigError(src, f"{where}[{j}]", f"expected a HeldBy, got {h!r}")
+        if h.label == row.label:
+            raise ConfigError(
+                src, f"{where}[{j}].class", f"class {row.label!r} cannot be held by itself"
+            )
+        if h.label not in seen:
+            raise ConfigError(
+                src,
+                f"{where}[{j}].class",
+                f"unknown class {h.label!r}; expected one of the table's classes {sorted(seen)}",
+            )
+        if h.label in names:
+            raise ConfigError(src, f"{where}[{j}].class", f"lists class {h.label!r} twice")
+        names.add(h.label)
+        if not math.isfinite(h.within_m) or h.within_m < 0.0:
+            raise ConfigError(
+                src,
+                f"{where}[{j}].within_m",
+                f"expected a finite distance >= 0 m, got {h.within_m!r}",
+            )
 
 
 def _find_cycle(graph: Mapping[str, Iterable[str]]) -> list[str] | None:

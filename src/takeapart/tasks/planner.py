@@ -29,6 +29,7 @@ from takeapart.tasks.lookup import LookupTable
 from takeapart.tasks.objects import Skipped, Task, TaskState, unknown_class_reason
 from takeapart.tasks.ordering import DEFAULT_EXACT_MAX, order_tasks
 from takeapart.tasks.policy import ReleasePolicy
+from takeapart.tasks.precedence import held_by_relations, relations_dict
 from takeapart.tasks.release import ReleaseDecision, TaskRef, dependencies, release
 from takeapart.tasks.sorting import priority_sort
 from takeapart.tasks.state import TaskBook
@@ -95,6 +96,9 @@ class TaskPlan:
     in_progress: tuple[InProgressTask, ...] = ()
     completed: tuple[str, ...] = ()
     robots: tuple[RobotCapability, ...] = field(default=())
+    #: object-level precedence resolved on this scan's instances (`precedence.py`):
+    #: id -> ids of the instances that hold it; None: not resolved (class-level `after` only)
+    held_by: Mapping[str, frozenset[str]] | None = None
 
     def order(self, robot: str) -> tuple[str, ...]:
         return tuple(t.id for t in self.plan[robot])
@@ -137,6 +141,7 @@ class TaskPlan:
             "blocked": [{"id": k, "waits_for": list(v)} for k, v in blocked.items()],
             "cost_m": {robot: self.cost_m(robot) for robot in self.plan},
             "release": self.policy.to_dict(),
+            "held_by": relations_dict(self.held_by or {}),
             "robots": [
                 {
                     "name": r.name,
@@ -198,6 +203,7 @@ def plan_tasks(
         else:
             pending.append(Task(o.id, o.label, row.priority, row.tool, o.T_world_obj))
 
+    held = held_by_relations(book.objects, table)
     alloc = allocate(priority_sort(pending), robots)
     ordered: dict[str, list[tuple[Task, float]]] = {}
     for r in robots:
@@ -221,7 +227,11 @@ def plan_tasks(
                 cost_m=float(cost),
                 position=_xyz(t.position),
                 depends_on=dependencies(
-                    ref_by_id[t.id], refs, table, priority_gates=policy.priority_gates
+                    ref_by_id[t.id],
+                    refs,
+                    table,
+                    priority_gates=policy.priority_gates,
+                    held_by=held,
                 ),
             )
             for t, cost in ts
@@ -235,4 +245,5 @@ def plan_tasks(
         in_progress=tuple(in_progress),
         completed=tuple(completed),
         robots=tuple(robots),
+        held_by=held,
     )

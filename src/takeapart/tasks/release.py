@@ -8,7 +8,10 @@ takes a later task of its own list that is released.
 Task t (class c) of robot r depends on every task u, of any robot or of none, that is not
 completed and
 
-- has a class in the `after` closure of c (explicit precedence), or
+- holds t by the table's object-level `held_by` rule of c (`precedence.py`: the screws of this
+  module, the busbar joining it to its neighbour), or
+- has a class in the `after` closure of c (explicit precedence; a class that c's row also names
+  in `held_by` gates through the instance rule above instead, once the plan has resolved it), or
 - is in r's own list with a smaller priority number (the priority order within one list), or
 - has a smaller priority number at all, when the policy's `priority_gates` is on.
 
@@ -71,13 +74,19 @@ def dependencies(
     table: LookupTable,
     *,
     priority_gates: bool,
+    held_by: Mapping[str, frozenset[str]] | None = None,
 ) -> tuple[str, ...]:
-    """Ids of the uncompleted tasks in `universe` that `task` depends on (module docstring)."""
+    """Ids of the uncompleted tasks in `universe` that `task` depends on (module docstring).
+    `held_by` is the resolved object-level relation (id -> ids holding it); None keeps the
+    class-level reading of `after` for every class."""
     closure = (
-        table.predecessors(task.label, priority_gates=priority_gates)
+        table.predecessors(
+            task.label, priority_gates=priority_gates, object_level=held_by is not None
+        )
         if task.label in table
         else frozenset()
     )
+    holders = held_by.get(task.id, frozenset()) if held_by is not None else frozenset()
     out = []
     for u in universe:
         if u.id == task.id or u.state == TaskState.COMPLETED:
@@ -85,6 +94,7 @@ def dependencies(
         same_list = task.robot is not None and u.robot == task.robot
         if (
             u.label in closure
+            or u.id in holders
             or (same_list and u.priority < task.priority)
             or (priority_gates and u.priority < task.priority)
         ):
@@ -138,7 +148,9 @@ def release(
             continue
         pending = [by_id[t.id] for t in plan.plan[robot] if by_id[t.id].state == TaskState.PENDING]
         for k, ref in enumerate(pending):
-            deps = dependencies(ref, refs, table, priority_gates=policy.priority_gates)
+            deps = dependencies(
+                ref, refs, table, priority_gates=policy.priority_gates, held_by=plan.held_by
+            )
             if not deps:
                 first_released[robot] = (ref.priority, k, ref.id)
                 break

@@ -104,6 +104,8 @@ class TrackedObject:
     last_seen_scan: int = 0
     misses: int = 0
     history: tuple[Transition, ...] = ()
+    #: the latest detected extent (length, width, height; metres), None until one is seen
+    extent: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "T_world_obj", _ro(self.T_world_obj))
@@ -373,7 +375,12 @@ class TaskBook:
                 continue
             if det is not None:
                 o = replace(
-                    o, T_world_obj=det.T_world_obj, last_seen_scan=scan, misses=0, disturbed=False
+                    o,
+                    T_world_obj=det.T_world_obj,
+                    last_seen_scan=scan,
+                    misses=0,
+                    disturbed=False,
+                    extent=_extent(det, o.extent),
                 )
             elif o.state == TaskState.IN_PROGRESS and o.id in seen_dst:
                 o = replace(o, last_seen_scan=scan, misses=0)
@@ -428,6 +435,7 @@ class TaskBook:
                         dets[idx].T_world_obj,
                         first_seen_scan=scan,
                         last_seen_scan=scan,
+                        extent=_extent(dets[idx], None),
                     )
                 )
                 new_ids.append(tid)
@@ -442,6 +450,19 @@ class TaskBook:
             skipped=tuple(skipped),
         )
         return replace(self, objects=tuple(updated), scan=scan, last_report=report)
+
+
+def _extent(
+    det: Detection, previous: tuple[float, float, float] | None
+) -> tuple[float, float, float] | None:
+    """A detection's extent when it has a usable one, else what was known before."""
+    e = getattr(det, "extent", None)
+    if e is None:
+        return previous
+    arr = np.asarray(e, dtype=float).reshape(-1)
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        return previous
+    return (float(arr[0]), float(arr[1]), float(arr[2]))
 
 
 def _number(task_id: str) -> int:
