@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from takeapart.grasping import top_down_grasp  # re-exported: loop.py imports it from here
 from takeapart.planning.scene import PlanningScene
 from takeapart.robots.urdf import TCP_LINK
 from takeapart.world.cell import Cell
@@ -22,20 +23,6 @@ class Check:
     name: str
     passed: bool
     detail: str
-
-
-def top_down_grasp(T_world_part: np.ndarray, size: np.ndarray) -> np.ndarray:
-    """TCP pose on the top face of a box-shaped part, tool z pointing down, fingers across
-    the part's long side."""
-    T = np.eye(4)
-    x = T_world_part[:3, 0] if size[0] >= size[1] else T_world_part[:3, 1]
-    z = np.array([0.0, 0.0, -1.0])
-    x = x - np.dot(x, z) * z
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    T[:3, 0], T[:3, 1], T[:3, 2] = x, y, z
-    T[:3, 3] = T_world_part[:3, 3] + np.array([0.0, 0.0, size[2] / 2])
-    return T
 
 
 def run_checks(cell: Cell, sim: SimulatedCell, frames: dict[str, Frame]) -> list[Check]:

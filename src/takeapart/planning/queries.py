@@ -3,7 +3,7 @@
 Shared by `takeapart plan` and the planning benchmark so that both ask the same questions.
 
 - pick: from the robot's current configuration (its observation configuration after a scan)
-  to the *pre-grasp* pose: the top-down grasp of the part (`cell_checks.top_down_grasp`)
+  to the *pre-grasp* pose: the top-down grasp of the part (`takeapart.grasping.top_down_grasp`)
   raised by `approach_m` (0.10 m) along world z. The last straight approach to the grasp is a
   Cartesian move of the execution layer, not a free-space plan.
 - place: from the lifted grasp (the grasp raised by `lift_m`, 0.15 m: the execution layer
@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from takeapart.cell_checks import top_down_grasp
+from takeapart.grasping import top_down_grasp
 from takeapart.planning.problem import ProblemError, select_goal
 from takeapart.planning.scene import PlanningScene
 from takeapart.planning.sphere_scene import SphereScene

@@ -32,9 +32,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import toppra as ta
-import toppra.algorithm as algo
-import toppra.constraint as constraint
 
 logging.getLogger("toppra").setLevel(logging.WARNING)
 
@@ -75,6 +72,14 @@ class TimedTrajectory:
         }
 
 
+def _toppra():
+    """toppra, imported on first use: its import pulls in matplotlib.pyplot (about 1 s), which
+    no command that merely imports the planning stack should pay for."""
+    import toppra
+
+    return toppra
+
+
 def _arc(path: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
 
@@ -103,6 +108,8 @@ def _sample(
     max_retimes: int,
     grid: int,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float, int]:
+    ta = _toppra()
+    algo, constraint = ta.algorithm, ta.constraint
     scale_v, scale_a = 1.0, 1.0
     for attempt in range(max_retimes + 1):
         vl, al = v_max * scale_v, a_max * scale_a
@@ -162,6 +169,7 @@ def time_parameterise(
     candidates += [("spline-densified", densify_joint(path, s), True) for s in spacings]
     candidates.append(("polyline-stops", path, False))
     last_error = ""
+    ta = _toppra()
     for name, pts, smooth in candidates:
         ss = _arc(pts)
         if smooth:
