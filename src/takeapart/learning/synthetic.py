@@ -16,7 +16,6 @@ duration, a jittered via-point and small position noise.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
 
 from takeapart.learning.demos import Demonstration
 
@@ -34,6 +33,7 @@ def random_frames(rng: np.random.Generator) -> np.ndarray:
     p_s = rng.uniform([0.35, -0.45, 0.15], [0.65, -0.20, 0.45])
     p_g = rng.uniform([0.35, 0.20, 0.05], [0.65, 0.45, 0.30])
     p_o = 0.5 * (p_s + p_g) + rng.uniform([-0.08, -0.08, -0.05], [0.08, 0.08, 0.05])
+    from scipy.spatial.transform import Rotation  # scipy.spatial: ~0.4 s, only when used
 
     def rot() -> np.ndarray:
         yaw = rng.uniform(-np.pi, np.pi)
@@ -72,6 +72,8 @@ def synthetic_demo(
     bump = 16 * s**2 * (1 - s) ** 2
     x = p_s + np.outer(min_jerk(s), p_g - p_s) + np.outer(bump, via - 0.5 * (p_s + p_g))
     x = x + rng.normal(0.0, noise_m, x.shape)
+    from scipy.spatial.transform import Rotation, Slerp  # ~0.4 s to import, only when used
+
     slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([T_s[:3, :3], T_g[:3, :3]])))
     R = slerp(min_jerk(s)).as_matrix()
     T = np.tile(np.eye(4), (n_samples, 1, 1))
