@@ -11,18 +11,18 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
-from takeapart.cell_checks import top_down_grasp
 from takeapart.commands import demos as demos_cmd
-from takeapart.errors import UserError
-from takeapart.learning.demos import load_demonstrations
-from takeapart.learning.frames import task_frames
-from takeapart.learning.generate import (
+from takeapart.demos import (
     DemoGenerator,
     GeneratorConfig,
     min_jerk_via,
     motion_needs,
     reach_bounds,
 )
+from takeapart.errors import UserError
+from takeapart.grasping import top_down_grasp
+from takeapart.learning.demos import load_demonstrations
+from takeapart.learning.frames import task_frames
 from takeapart.learning.gmr import reference_path
 from takeapart.learning.store import packaged_store
 from takeapart.planning.scene import PlanningScene
