@@ -2,8 +2,8 @@
 
 import numpy as np
 
+from takeapart.perception.distance_field import DistanceField
 from takeapart.planning import kernels
-from takeapart.planning.distance_field import DistanceField
 from takeapart.planning.segments import point_segment_distance, segment_segment_distance
 from takeapart.robots.batch_fk import BatchFK
 from takeapart.world.cell import Cell

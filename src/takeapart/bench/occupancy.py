@@ -24,8 +24,8 @@ from takeapart.perception.camera import (
     look_at_optical,
     raycast_depth,
 )
+from takeapart.perception.distance_field import DistanceField
 from takeapart.perception.occupancy import ExcludedBodies, OccupancyMap
-from takeapart.planning.distance_field import DistanceField
 
 BOUNDS = ((-1.2, -0.9, 0.0), (1.2, 0.9, 1.5))  # the 2.4 x 1.8 x 1.5 m workspace
 T_CAMERA = look_at_optical((0.0, -1.35, 1.95), (0.0, 0.0, 0.8))

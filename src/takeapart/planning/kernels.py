@@ -4,7 +4,7 @@ min-distance reductions.
 numpy pays about a microsecond per array operation, which dominates a single-state query (a
 monitor cycle) and, through many temporaries, a batched one (a planner's edge check). These
 kernels do the same arithmetic as `takeapart.robots.batch_fk`, `takeapart.planning.segments`
-and `takeapart.planning.distance_field.DistanceField.distance` in one pass without
+and `takeapart.perception.distance_field.DistanceField.distance` in one pass without
 temporaries, and are tested against those numpy versions. `cache=True` keeps the compiled
 code between processes (first use in a fresh checkout compiles for a few seconds).
 """

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from takeapart.perception.camera import Box
-from takeapart.planning.distance_field import DistanceField, box_signed_distance
+from takeapart.perception.distance_field import DistanceField, box_signed_distance
 
 H = 0.03
 LO, HI = np.array([-0.3, -0.24, -0.18]), np.array([0.3, 0.24, 0.21])
