@@ -50,6 +50,7 @@ class Query:
 
 def benchmark_queries(cell) -> tuple[list[Query], list[str]]:
     """The fixed query set and the names of the dropped queries (with reasons)."""
+    from takeapart.planning import goals
     from takeapart.planning.problem import ProblemError, make_problem
     from takeapart.planning.queries import (
         build_scenes,
@@ -65,7 +66,7 @@ def benchmark_queries(cell) -> tuple[list[Query], list[str]]:
         q_obs = other.observation if other.observation is not None else other.home
         states = {"obs": q_obs}
         for cid in WORKING_POSES[other.name]:
-            q = other.ik.solve_nearest(pick_goal(cell.component(cid)), q_obs)
+            q = goals.nearest_goal(other, pick_goal(cell.component(cid)), q_obs)
             if q is not None:
                 states[f"at-{cid}"] = q
         for cid in targets:

@@ -1,6 +1,7 @@
 """The paper's comparison metrics on executed trajectories ("Comparison Metrics").
 
-- path length: the cumulative Euclidean distance of the TCP positions (`tcp_path_length`);
+- path length: the cumulative Euclidean distance of the TCP positions (`tcp_path_length`,
+  the one definition, `takeapart.planning.metrics`);
 - deviation from a reference trajectory over normalised time (case study I, Fig. 7):
   both trajectories resampled at the same fractions s in [0, 1] of their own durations and
   the TCP distance taken at each (`deviation_profile`);
@@ -14,25 +15,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from takeapart.robots.batch_fk import BatchFK
+from takeapart.planning.metrics import tcp_path_length, tcp_positions
+
+__all__ = [
+    "PROFILE_POINTS",
+    "band",
+    "condition_numbers",
+    "condition_profile",
+    "deviation_profile",
+    "resample",
+    "tcp_path_length",
+    "tcp_positions",
+]
 
 PROFILE_POINTS = 101
-
-
-def tcp_positions(robot, Q: np.ndarray) -> np.ndarray:
-    """(N, 3) TCP positions of `robot` (a `CellRobot`) at joint samples Q (N, 6)."""
-    Q = np.asarray(Q, float).reshape(-1, 6)
-    if len(Q) == 0:
-        return np.zeros((0, 3))
-    L = BatchFK(robot.params, robot.T_world_base).link_poses(Q)
-    return (L[:, 7] @ robot.tool.T_flange_tcp)[:, :3, 3]
-
-
-def tcp_path_length(robot, Q: np.ndarray) -> float:
-    P = tcp_positions(robot, Q)
-    if len(P) < 2:
-        return 0.0
-    return float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
 
 
 def resample(t: np.ndarray, X: np.ndarray, n: int = PROFILE_POINTS) -> np.ndarray:

@@ -56,15 +56,27 @@ class PathMetrics:
         }
 
 
+PATH_LENGTH_STEP_M = 0.005
+"""A planned path's TCP length is measured on the path densified to this displacement bound."""
+
+
 def tcp_positions(robot: CellRobot, Q: np.ndarray, world: bool = True) -> np.ndarray:
-    """TCP positions (N, 3) in the world (or the robot's base frame), batched."""
+    """TCP positions (N, 3) at joint samples Q (N, 6), in the world (or the robot's base
+    frame), batched."""
+    Q = np.asarray(Q, dtype=float).reshape(-1, 6)
+    if len(Q) == 0:
+        return np.zeros((0, 3))
     fk = BatchFK(robot.params, robot.T_world_base if world else np.eye(4))
-    F = fk.link_poses(np.atleast_2d(Q))[:, 7]
-    return F[:, :3, :3] @ robot.tool.T_flange_tcp[:3, 3] + F[:, :3, 3]
+    return (fk.link_poses(Q)[:, 7] @ robot.tool.T_flange_tcp)[:, :3, 3]
 
 
-def tcp_path_length(robot: CellRobot, path: np.ndarray, R: np.ndarray, step_m: float = 0.005):
-    P = tcp_positions(robot, densify(path, R, step_m))
+def tcp_path_length(robot: CellRobot, Q: np.ndarray) -> float:
+    """The paper's path length: the cumulative Euclidean distance of the TCP positions at the
+    joint samples Q (N, 6). The one definition: planned paths (densified first, `path_metrics`),
+    executed motions (the loop) and the case studies (`takeapart.experiments.metrics`)."""
+    P = tcp_positions(robot, Q)
+    if len(P) < 2:
+        return 0.0
     return float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
 
 
@@ -115,7 +127,7 @@ def path_metrics(
         source = "fast-lower-bound"
     w, c = manipulability_profile(robot, path, R, n_profile)
     return PathMetrics(
-        tcp_path_length(robot, path, R),
+        tcp_path_length(robot, densify(path, R, PATH_LENGTH_STEP_M)),
         joint_length(path),
         float(duration_s),
         clearance,

@@ -3,14 +3,9 @@
 The paper's Algorithm 1 starts the tree at q_s, "the robot's current configuration", and the
 goal tree at q_g = IK(f^(g)). An analytic UR solver returns up to eight branches (shoulder
 left/right, elbow up/down, wrist flipped), each of which may be shifted by 2 pi on every
-joint with +-2 pi limits. The goal rule, documented and deterministic:
-
-1. candidates: one solution per analytic branch, each with the 2 pi shift nearest q_s joint
-   by joint (`AnalyticIK.solve_sorted`; exact, since the joint-space distance is separable),
-   within the joint limits;
-2. keep those that are valid in the planning scene (fast conservative scene,
-   d_total >= d_min);
-3. take the one nearest q_s (Euclidean norm in joint space, ties by branch order).
+joint with +-2 pi limits. The goal rule is `takeapart.planning.goals.nearest_valid`: of the
+candidates (one per branch, each at the 2 pi shift nearest q_s), those valid in the fast
+scene (d_total >= d_min, within the limits), the one nearest q_s.
 
 A goal given as a configuration is used as is (after the same validity check). Every failure
 is a `ProblemError` with a short machine-readable `reason` and a sentence: `start_invalid`
@@ -26,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from takeapart.planning import goals
+from takeapart.planning.goals import GoalChoice
 from takeapart.planning.scene import PlanningScene
 from takeapart.planning.validity import FastValidity
 from takeapart.world.cell import CellRobot
@@ -40,17 +37,6 @@ class ProblemError(Exception):
         self.reason = reason
         self.message = message
         super().__init__(f"{reason}: {message}")
-
-
-@dataclass(frozen=True, eq=False)
-class GoalChoice:
-    """The chosen goal configuration and what the rule saw."""
-
-    q_goal: np.ndarray
-    n_candidates: int  # IK branches within the limits
-    n_valid: int  # of those, valid in the scene
-    branch_rank: int  # rank of the chosen one by distance to q_s (0 = nearest)
-    distance_rad: float  # |q_goal - q_s|
 
 
 @dataclass(frozen=True, eq=False)
@@ -106,9 +92,9 @@ def select_goal(
     q_start: np.ndarray,
     exact: PlanningScene | None = None,
 ) -> GoalChoice:
-    """The goal configuration by the module's rule, or a `ProblemError`."""
-    cand = robot.ik.solve_sorted(np.asarray(T_world_goal, dtype=float), q_start)
-    if len(cand) == 0:
+    """The goal configuration by the rule `goals.nearest_valid`, or a `ProblemError`."""
+    b = goals.branches(robot, validity, T_world_goal, q_start)
+    if len(b) == 0:
         p = np.asarray(T_world_goal)[:3, 3]
         base = robot.T_world_base[:3, 3]
         raise ProblemError(
@@ -117,18 +103,15 @@ def select_goal(
             f"{np.round(p, 3).tolist()} (world), {np.linalg.norm(p - base):.3f} m from "
             f"{robot.name}'s base",
         )
-    d = validity.d_total(cand)
-    ok = validity.within_limits(cand) & (d >= validity.d_min)
-    if not ok.any():
-        best = int(np.argmax(d))
+    rank = goals.nearest_valid(b)
+    if rank is None:
+        best = int(np.argmax(b.d_total))
         raise ProblemError(
             "goal_in_collision",
-            f"all {len(cand)} IK branches of the goal violate d_min = {validity.d_min} m "
-            f"(best fast-scene d_total {d[best]:.3f} m){_describe(exact, cand[best])}",
+            f"all {len(b)} IK branches of the goal violate d_min = {validity.d_min} m "
+            f"(best fast-scene d_total {b.d_total[best]:.3f} m){_describe(exact, b.q[best])}",
         )
-    rank = int(np.flatnonzero(ok)[0])  # candidates are sorted nearest first
-    q = cand[rank]
-    return GoalChoice(q, len(cand), int(ok.sum()), rank, float(np.linalg.norm(q - q_start)))
+    return goals.choice(b, rank, q_start)
 
 
 def make_problem(
