@@ -21,8 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from takeapart.learning.region import RegionQ
+from takeapart.planning.exact_check import exact_path_clearance
+from takeapart.planning.reach import densify
 from takeapart.planning.scene import PlanningScene
-from takeapart.planning.validity import densify, exact_path_clearance
 from takeapart.robots.batch_fk import BatchFK
 from takeapart.world.cell import CellRobot
 

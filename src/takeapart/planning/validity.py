@@ -54,8 +54,10 @@ pair is about 4 cm apart whatever the joints do, and a held leaf cell hangs a fe
 from the wrist; with the all-joints bound these would cap every certified interval at a few
 centimetres, while only the wrist joints can change them.
 
-`exact_path_clearance` re-checks a path densely against the exact coal `PlanningScene` (about
-1 ms a state): for tests, metrics and the command line, not the planner's inner loop.
+The reach bounds and `densify` are `takeapart.planning.reach`; `exact_path_clearance`
+(`takeapart.planning.exact_check`) re-checks a path densely against the exact coal
+`PlanningScene` (about 1 ms a state): for tests, metrics and the command line, not the
+planner's inner loop. All three are importable from here too.
 """
 
 from __future__ import annotations
@@ -65,7 +67,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from takeapart.planning import certify_kernels
-from takeapart.planning.scene import PlanningScene
+from takeapart.planning.exact_check import ExactCheck as ExactCheck
+from takeapart.planning.exact_check import exact_path_clearance as exact_path_clearance
+from takeapart.planning.reach import densify as densify
+from takeapart.planning.reach import joint_reach_bounds
 from takeapart.planning.sphere_scene import SphereScene
 
 DEFAULT_D_MIN = 0.01
@@ -81,40 +86,6 @@ N_GROUPS = 6
 """Certificate columns: column a holds the distances that only joints a+1..6 can change
 (a = the lower link of a pair: base 0 ... wrist 2 at 5); column 0 also holds the distances to
 everything that does not move with the arm (static cell, map, other robots)."""
-
-
-def joint_reach_bounds(scene: SphereScene) -> np.ndarray:
-    """R_j (6,): an upper bound of the distance from joint j's axis of any point of the arm
-    beyond it (links, tool, held part), in metres (see the module docstring)."""
-    arm = scene.own
-    params = arm.robot.params
-    g = arm.robot.geometry
-    off = np.hypot(np.asarray(params.d, float), np.asarray(params.a, float))  # DH offsets
-    a = np.abs(np.asarray(params.a, float))
-
-    def axis_to_origin(j: int, link: int) -> float:
-        """Bound on the distance from joint j's axis (1-based) to link `link`'s frame origin
-        (link k >= 1 sits at DH frame k-1, the tool link at DH frame 6)."""
-        last = link - 1 if link <= 6 else 6  # DH frame index of the link's origin
-        if last <= j - 1:
-            return 0.0
-        return float(a[j - 1] + off[j:last].sum())
-
-    ext = np.maximum(np.linalg.norm(g.a_local, axis=1), np.linalg.norm(g.b_local, axis=1))
-    ext = ext + g.radii
-    held_ext = 0.0
-    if arm.held_local is not None:
-        held_ext = float((np.linalg.norm(arm.held_local, axis=1) + arm.held_radii).max())
-    R = np.zeros(6)
-    for j in range(1, 7):
-        best = 0.0
-        for k, link in enumerate(g.link_index):
-            if link >= j:
-                best = max(best, axis_to_origin(j, int(link)) + float(ext[k]))
-        if held_ext > 0.0:
-            best = max(best, axis_to_origin(j, 7) + held_ext)
-        R[j - 1] = best
-    return R
 
 
 def group_weights(R: np.ndarray) -> np.ndarray:
@@ -504,49 +475,3 @@ class FastValidity:
     def displacement_bound(self, qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
         """B(qb - qa): the most any point of the arm moves along the straight edge(s) (m)."""
         return np.abs(np.atleast_2d(qb) - np.atleast_2d(qa)) @ self.R
-
-
-def densify(path: np.ndarray, R: np.ndarray, step_m: float) -> np.ndarray:
-    """Waypoints (n, 6) interpolated so that no point of the arm moves more than `step_m`
-    between consecutive states (bound B from the reach bounds R)."""
-    path = np.atleast_2d(np.asarray(path, dtype=float))
-    if len(path) < 2:
-        return path.copy()
-    seg = np.abs(np.diff(path, axis=0)) @ R
-    n = np.maximum(1, np.ceil(seg / step_m).astype(int))
-    out = [path[:1]]
-    for i, k in enumerate(n):
-        s = (np.arange(1, k + 1) / k)[:, None]
-        out.append(path[i] + s * (path[i + 1] - path[i]))
-    return np.concatenate(out)
-
-
-@dataclass(frozen=True)
-class ExactCheck:
-    """A dense exact re-check: the minimum d_total (m) over the checked states, where, and
-    the step used (the exact clearance between states is at least min - step / 2)."""
-
-    valid: bool
-    min_clearance_m: float
-    argmin: int
-    n_states: int
-    step_m: float
-    nearest: str
-
-
-def exact_path_clearance(
-    scene: PlanningScene,
-    path: np.ndarray,
-    R: np.ndarray,
-    step_m: float = 0.01,
-    d_min: float = 0.0,
-) -> ExactCheck:
-    """Check every state of the path densified to `step_m` against the exact coal scene."""
-    Q = densify(path, R, step_m)
-    best, arg, nearest = np.inf, -1, ""
-    for i, q in enumerate(Q):
-        d = scene.distances(q)
-        if d.d_total < best:
-            best, arg = d.d_total, i
-            nearest = "" if d.nearest is None else f"{d.nearest.a} - {d.nearest.b}"
-    return ExactCheck(bool(best >= d_min), float(best), arg, len(Q), step_m, nearest)
