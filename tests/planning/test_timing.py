@@ -70,3 +70,53 @@ def test_densify_joint():
     path = np.array([[0.0] * 6, [1.0] + [0.0] * 5])
     d = densify_joint(path, 0.3)
     assert len(d) == 5 and np.allclose(np.diff(d[:, 0]), 0.25)
+
+
+_LAZY_SCRIPT = """
+import hashlib, json, os, sys
+import numpy as np
+if sys.argv[1] == "eager":
+    import matplotlib.pyplot  # noqa: F401
+from takeapart.planning.timing import time_parameterise
+from takeapart.robots.ur_params import UR10E
+path = np.array([[0, 0, 0, 0, 0, 0], [0.5, -0.3, 0.4, 0.1, 0.2, -0.1],
+                 [1.0, 0.1, 0.2, 0.3, -0.2, 0.4]])
+tr = time_parameterise(path, UR10E.velocity_limits, UR10E.acceleration_limits)
+loaded = "matplotlib.pyplot" in sys.modules
+import matplotlib.pyplot as plt
+import toppra.algorithm.algorithm as talg
+fig = plt.figure()
+fig.add_subplot().plot([0, 1], [1, 0])
+fig.savefig(sys.argv[2])
+print(json.dumps({
+    "pyplot_loaded_by_timing": loaded,
+    "digest": hashlib.sha256(tr.t.tobytes() + tr.q.tobytes() + tr.qd.tobytes()
+                             + tr.qdd.tobytes()).hexdigest(),
+    "toppra_plt_is_pyplot": talg.plt.figure is plt.figure,
+    "pyplot_is_a_real_module": type(sys.modules["matplotlib.pyplot"]).__name__ == "module",
+}))
+sys.stdout.flush()
+os._exit(0)
+"""
+
+
+def test_toppra_is_imported_without_pyplot_and_times_the_same(tmp_path) -> None:
+    # toppra's import of matplotlib.pyplot is deferred (planning.timing._toppra): the same
+    # trajectory bit for bit as with pyplot loaded first, pyplot untouched until someone uses
+    # it, then the real module for everyone, toppra's plotting helpers included
+    import json
+    import subprocess
+    import sys
+
+    out = {}
+    for mode in ("deferred", "eager"):
+        png = tmp_path / f"{mode}.png"
+        res = subprocess.run([sys.executable, "-c", _LAZY_SCRIPT, mode, str(png)],
+                             capture_output=True, text=True, timeout=300, check=True)
+        out[mode] = json.loads(res.stdout.strip().splitlines()[-1])
+        assert png.stat().st_size > 1000
+    assert out["deferred"]["pyplot_loaded_by_timing"] is False
+    assert out["eager"]["pyplot_loaded_by_timing"] is True
+    assert out["deferred"]["digest"] == out["eager"]["digest"]
+    for mode in out:
+        assert out[mode]["toppra_plt_is_pyplot"] and out[mode]["pyplot_is_a_real_module"]

@@ -28,6 +28,8 @@ interface the paper's ROS stack used); the last sample is the end of the motion.
 from __future__ import annotations
 
 import logging
+import sys
+import types
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -73,11 +75,41 @@ class TimedTrajectory:
 
 
 def _toppra():
-    """toppra, imported on first use: its import pulls in matplotlib.pyplot (about 1 s), which
-    no command that merely imports the planning stack should pay for."""
-    import toppra
+    """toppra, imported on first use, not when the planning stack is imported.
 
+    toppra's own import runs `import matplotlib.pyplot` (`toppra.algorithm.algorithm`,
+    `toppra.parametrizer`) for plotting helpers that nothing here calls: 0.4-0.8 s, a third
+    of a `takeapart plan`. Unless pyplot is loaded already, toppra is imported with a stand-in
+    for pyplot (`_DeferredPyplot`) that is removed from `sys.modules` right after: toppra's
+    modules keep it as their `plt`, and it imports the real pyplot on first use, so toppra's
+    plots still work and anyone else's `import matplotlib.pyplot` gets the real module."""
+    if "toppra" in sys.modules or "matplotlib.pyplot" in sys.modules:
+        import toppra
+
+        return toppra
+    stand_in = _DeferredPyplot("matplotlib.pyplot")
+    sys.modules["matplotlib.pyplot"] = stand_in
+    try:
+        import toppra
+    finally:
+        if sys.modules.get("matplotlib.pyplot") is stand_in:
+            del sys.modules["matplotlib.pyplot"]
+        parent = sys.modules.get("matplotlib")
+        if parent is not None and getattr(parent, "pyplot", None) is stand_in:
+            delattr(parent, "pyplot")
     return toppra
+
+
+class _DeferredPyplot(types.ModuleType):
+    """A module object whose attributes are those of the real `matplotlib.pyplot`, imported
+    on first access (only attributes it does not have itself: `__spec__` is None)."""
+
+    def __getattr__(self, name: str):
+        if name.startswith("__"):
+            raise AttributeError(name)
+        import matplotlib.pyplot as real
+
+        return getattr(real, name)
 
 
 def _arc(path: np.ndarray) -> np.ndarray:
