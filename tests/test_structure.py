@@ -201,6 +201,7 @@ SIM_FREE = (
     "takeapart.tasks",
     "takeapart.learning",
     "takeapart.grasping",
+    "takeapart.robots.tcp",
 )
 
 

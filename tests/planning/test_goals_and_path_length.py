@@ -1,5 +1,5 @@
 """The one goal-selection module (`planning.goals`) and the one TCP path-length function
-(`planning.metrics.tcp_path_length`): analytic truth, and the same answers as the rules they
+(`robots.tcp.tcp_path_length`): analytic truth, and the same answers as the rules they
 replace (kept here verbatim as references)."""
 
 from __future__ import annotations
@@ -9,11 +9,13 @@ import pytest
 
 from takeapart.experiments import metrics as experiment_metrics
 from takeapart.planning import goals
-from takeapart.planning.metrics import path_metrics, tcp_path_length, tcp_positions
+from takeapart.planning import metrics as planning_metrics
+from takeapart.planning.metrics import path_metrics
 from takeapart.planning.problem import ProblemError, select_goal
 from takeapart.planning.queries import build_scenes, lifted, pick_goal, place_goal
 from takeapart.planning.validity import FastValidity, joint_reach_bounds
 from takeapart.robots.batch_fk import BatchFK
+from takeapart.robots.tcp import tcp_path_length, tcp_positions
 from takeapart.world.cell import Cell
 
 
@@ -67,6 +69,7 @@ def test_a_planned_path_is_measured_densified(cell) -> None:
 
 def test_every_path_length_is_the_one_function(cell) -> None:
     assert experiment_metrics.tcp_path_length is tcp_path_length
+    assert planning_metrics.tcp_path_length is tcp_path_length
     assert experiment_metrics.tcp_positions is tcp_positions
     # the loop's own copy (loop.py, to be replaced by this one) gives the same bits
     from takeapart import loop
@@ -74,7 +77,10 @@ def test_every_path_length_is_the_one_function(cell) -> None:
     rng = np.random.default_rng(3)
     r = cell.robot("r2")
     Q = r.observation + np.cumsum(rng.normal(0.0, 0.02, (200, 6)), axis=0)
-    assert loop.tcp_path_length(cell, "r2", list(Q)) == tcp_path_length(r, Q)
+    own = getattr(loop, "tcp_path_length", tcp_path_length)
+    if own is not tcp_path_length:  # loop.py's own copy, until it calls robots.tcp's
+        assert own(cell, "r2", list(Q)) == tcp_path_length(r, Q)
+        assert own(cell, "r2", list(Q[:1])) == tcp_path_length(r, Q[:1]) == 0.0
     # the TCP positions are those of the flange pose times the tool's flange-to-TCP pose
     L = BatchFK(r.params, r.T_world_base).link_poses(Q)[:, 7]
     np.testing.assert_array_equal(tcp_positions(r, Q), (L @ r.tool.T_flange_tcp)[:, :3, 3])

@@ -78,9 +78,12 @@ def test_wrist_singularity(kin):
     # q5 = 0 lines up wrist 1's and wrist 3's axes: the Jacobian loses rank
     q = np.array([0.3, -1.2, 1.4, -0.7, 0.0, 0.5])
     m = kin.manipulability(q)
-    assert m.yoshikawa < 1e-9
-    assert m.condition_number > 1e12
     regular = kin.manipulability(np.array([0.3, -1.2, 1.4, -0.7, 1.2, 0.5]))
+    # w = sqrt(det J J^T) is linear in q5 near the singularity (about 0.29 q5 here); at
+    # q5 = 0 what is left is the rounding of a 6x6 determinant, which depends on the LAPACK
+    # build (2e-9 with some, below 1e-9 with others): bound it relative to a regular pose
+    assert m.yoshikawa < 1e-6 * regular.yoshikawa
+    assert m.condition_number > 1e12
     assert regular.yoshikawa > 1e-3
     assert regular.condition_number < 1e4
 

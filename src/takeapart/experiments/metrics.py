@@ -1,7 +1,7 @@
 """The paper's comparison metrics on executed trajectories ("Comparison Metrics").
 
 - path length: the cumulative Euclidean distance of the TCP positions (`tcp_path_length`,
-  the one definition, `takeapart.planning.metrics`);
+  the one definition, `takeapart.robots.tcp`);
 - deviation from a reference trajectory over normalised time (case study I, Fig. 7):
   both trajectories resampled at the same fractions s in [0, 1] of their own durations and
   the TCP distance taken at each (`deviation_profile`);
@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from takeapart.planning.metrics import tcp_path_length, tcp_positions
+from takeapart.robots.tcp import tcp_path_length, tcp_positions
 
 __all__ = [
     "PROFILE_POINTS",

@@ -24,7 +24,8 @@ from takeapart.learning.region import RegionQ
 from takeapart.planning.exact_check import exact_path_clearance
 from takeapart.planning.reach import densify
 from takeapart.planning.scene import PlanningScene
-from takeapart.robots.batch_fk import BatchFK
+from takeapart.robots.tcp import tcp_path_length as tcp_path_length
+from takeapart.robots.tcp import tcp_positions as tcp_positions
 from takeapart.world.cell import CellRobot
 
 
@@ -59,26 +60,6 @@ class PathMetrics:
 
 PATH_LENGTH_STEP_M = 0.005
 """A planned path's TCP length is measured on the path densified to this displacement bound."""
-
-
-def tcp_positions(robot: CellRobot, Q: np.ndarray, world: bool = True) -> np.ndarray:
-    """TCP positions (N, 3) at joint samples Q (N, 6), in the world (or the robot's base
-    frame), batched."""
-    Q = np.asarray(Q, dtype=float).reshape(-1, 6)
-    if len(Q) == 0:
-        return np.zeros((0, 3))
-    fk = BatchFK(robot.params, robot.T_world_base if world else np.eye(4))
-    return (fk.link_poses(Q)[:, 7] @ robot.tool.T_flange_tcp)[:, :3, 3]
-
-
-def tcp_path_length(robot: CellRobot, Q: np.ndarray) -> float:
-    """The paper's path length: the cumulative Euclidean distance of the TCP positions at the
-    joint samples Q (N, 6). The one definition: planned paths (densified first, `path_metrics`),
-    executed motions (the loop) and the case studies (`takeapart.experiments.metrics`)."""
-    P = tcp_positions(robot, Q)
-    if len(P) < 2:
-        return 0.0
-    return float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
 
 
 def joint_length(path: np.ndarray) -> float:
