@@ -77,12 +77,14 @@ import hashlib, json, os, sys
 import numpy as np
 if sys.argv[1] == "eager":
     import matplotlib.pyplot  # noqa: F401
+if sys.argv[1] == "package":
+    import matplotlib  # noqa: F401
 from takeapart.planning.timing import time_parameterise
 from takeapart.robots.ur_params import UR10E
 path = np.array([[0, 0, 0, 0, 0, 0], [0.5, -0.3, 0.4, 0.1, 0.2, -0.1],
                  [1.0, 0.1, 0.2, 0.3, -0.2, 0.4]])
 tr = time_parameterise(path, UR10E.velocity_limits, UR10E.acceleration_limits)
-loaded = "matplotlib.pyplot" in sys.modules
+loaded = sorted(m for m in ("matplotlib", "matplotlib.pyplot") if m in sys.modules)
 import matplotlib.pyplot as plt
 import toppra.algorithm.algorithm as talg
 fig = plt.figure()
@@ -102,21 +104,22 @@ os._exit(0)
 
 def test_toppra_is_imported_without_pyplot_and_times_the_same(tmp_path) -> None:
     # toppra's import of matplotlib.pyplot is deferred (planning.timing._toppra): the same
-    # trajectory bit for bit as with pyplot loaded first, pyplot untouched until someone uses
-    # it, then the real module for everyone, toppra's plotting helpers included
+    # trajectory bit for bit as with matplotlib (or pyplot) loaded first, neither loaded until
+    # someone uses it, then the real modules for everyone, toppra's plotting helpers included
     import json
     import subprocess
     import sys
 
     out = {}
-    for mode in ("deferred", "eager"):
+    for mode in ("deferred", "package", "eager"):
         png = tmp_path / f"{mode}.png"
         res = subprocess.run([sys.executable, "-c", _LAZY_SCRIPT, mode, str(png)],
                              capture_output=True, text=True, timeout=300, check=True)
         out[mode] = json.loads(res.stdout.strip().splitlines()[-1])
         assert png.stat().st_size > 1000
-    assert out["deferred"]["pyplot_loaded_by_timing"] is False
-    assert out["eager"]["pyplot_loaded_by_timing"] is True
-    assert out["deferred"]["digest"] == out["eager"]["digest"]
+    assert out["deferred"]["pyplot_loaded_by_timing"] == []
+    assert out["package"]["pyplot_loaded_by_timing"] == ["matplotlib"]
+    assert out["eager"]["pyplot_loaded_by_timing"] == ["matplotlib", "matplotlib.pyplot"]
+    assert out["deferred"]["digest"] == out["package"]["digest"] == out["eager"]["digest"]
     for mode in out:
         assert out[mode]["toppra_plt_is_pyplot"] and out[mode]["pyplot_is_a_real_module"]

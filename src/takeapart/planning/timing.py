@@ -27,6 +27,7 @@ interface the paper's ROS stack used); the last sample is the end of the motion.
 
 from __future__ import annotations
 
+import importlib
 import logging
 import sys
 import types
@@ -78,38 +79,38 @@ def _toppra():
     """toppra, imported on first use, not when the planning stack is imported.
 
     toppra's own import runs `import matplotlib.pyplot` (`toppra.algorithm.algorithm`,
-    `toppra.parametrizer`) for plotting helpers that nothing here calls: 0.4-0.8 s, a third
-    of a `takeapart plan`. Unless pyplot is loaded already, toppra is imported with a stand-in
-    for pyplot (`_DeferredPyplot`) that is removed from `sys.modules` right after: toppra's
-    modules keep it as their `plt`, and it imports the real pyplot on first use, so toppra's
-    plots still work and anyone else's `import matplotlib.pyplot` gets the real module."""
+    `toppra.parametrizer`) for plotting helpers that nothing here calls: matplotlib and
+    pyplot take 0.4-0.8 s, a third of a `takeapart plan`. Unless they are loaded already,
+    toppra is imported with stand-ins for both (`_Deferred`) that leave `sys.modules` right
+    after: toppra's modules keep the pyplot stand-in as their `plt`, which imports the real
+    pyplot on first use, so toppra's plots still work and anyone else's `import matplotlib`
+    gets the real modules."""
     if "toppra" in sys.modules or "matplotlib.pyplot" in sys.modules:
         import toppra
 
         return toppra
-    stand_in = _DeferredPyplot("matplotlib.pyplot")
-    sys.modules["matplotlib.pyplot"] = stand_in
+    stand_ins = {"matplotlib.pyplot": _Deferred("matplotlib.pyplot")}
+    if "matplotlib" not in sys.modules:
+        stand_ins["matplotlib"] = _Deferred("matplotlib")
+        stand_ins["matplotlib"].pyplot = stand_ins["matplotlib.pyplot"]
+    sys.modules.update(stand_ins)
     try:
         import toppra
     finally:
-        if sys.modules.get("matplotlib.pyplot") is stand_in:
-            del sys.modules["matplotlib.pyplot"]
-        parent = sys.modules.get("matplotlib")
-        if parent is not None and getattr(parent, "pyplot", None) is stand_in:
-            delattr(parent, "pyplot")
+        for name, module in stand_ins.items():
+            if sys.modules.get(name) is module:
+                del sys.modules[name]
     return toppra
 
 
-class _DeferredPyplot(types.ModuleType):
-    """A module object whose attributes are those of the real `matplotlib.pyplot`, imported
-    on first access (only attributes it does not have itself: `__spec__` is None)."""
+class _Deferred(types.ModuleType):
+    """Stands in for the module of its name: any attribute it does not have itself (its
+    `__spec__` is None) is the real module's, imported on first access."""
 
     def __getattr__(self, name: str):
         if name.startswith("__"):
             raise AttributeError(name)
-        import matplotlib.pyplot as real
-
-        return getattr(real, name)
+        return getattr(importlib.import_module(self.__name__), name)
 
 
 def _arc(path: np.ndarray) -> np.ndarray:
