@@ -21,9 +21,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from takeapart.learning.region import RegionQ
+from takeapart.planning.exact_check import exact_path_clearance
+from takeapart.planning.reach import densify
 from takeapart.planning.scene import PlanningScene
-from takeapart.planning.validity import densify, exact_path_clearance
-from takeapart.robots.batch_fk import BatchFK
+from takeapart.robots.tcp import tcp_path_length as tcp_path_length
+from takeapart.robots.tcp import tcp_positions as tcp_positions
 from takeapart.world.cell import CellRobot
 
 
@@ -56,16 +58,8 @@ class PathMetrics:
         }
 
 
-def tcp_positions(robot: CellRobot, Q: np.ndarray, world: bool = True) -> np.ndarray:
-    """TCP positions (N, 3) in the world (or the robot's base frame), batched."""
-    fk = BatchFK(robot.params, robot.T_world_base if world else np.eye(4))
-    F = fk.link_poses(np.atleast_2d(Q))[:, 7]
-    return F[:, :3, :3] @ robot.tool.T_flange_tcp[:3, 3] + F[:, :3, 3]
-
-
-def tcp_path_length(robot: CellRobot, path: np.ndarray, R: np.ndarray, step_m: float = 0.005):
-    P = tcp_positions(robot, densify(path, R, step_m))
-    return float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
+PATH_LENGTH_STEP_M = 0.005
+"""A planned path's TCP length is measured on the path densified to this displacement bound."""
 
 
 def joint_length(path: np.ndarray) -> float:
@@ -115,7 +109,7 @@ def path_metrics(
         source = "fast-lower-bound"
     w, c = manipulability_profile(robot, path, R, n_profile)
     return PathMetrics(
-        tcp_path_length(robot, path, R),
+        tcp_path_length(robot, densify(path, R, PATH_LENGTH_STEP_M)),
         joint_length(path),
         float(duration_s),
         clearance,

@@ -27,14 +27,14 @@ interface the paper's ROS stack used); the last sample is the end of the motion.
 
 from __future__ import annotations
 
+import importlib
 import logging
+import sys
+import types
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import toppra as ta
-import toppra.algorithm as algo
-import toppra.constraint as constraint
 
 logging.getLogger("toppra").setLevel(logging.WARNING)
 
@@ -75,6 +75,44 @@ class TimedTrajectory:
         }
 
 
+def _toppra():
+    """toppra, imported on first use, not when the planning stack is imported.
+
+    toppra's own import runs `import matplotlib.pyplot` (`toppra.algorithm.algorithm`,
+    `toppra.parametrizer`) for plotting helpers that nothing here calls: matplotlib and
+    pyplot take 0.4-0.8 s, a third of a `takeapart plan`. Unless they are loaded already,
+    toppra is imported with stand-ins for both (`_Deferred`) that leave `sys.modules` right
+    after: toppra's modules keep the pyplot stand-in as their `plt`, which imports the real
+    pyplot on first use, so toppra's plots still work and anyone else's `import matplotlib`
+    gets the real modules."""
+    if "toppra" in sys.modules or "matplotlib.pyplot" in sys.modules:
+        import toppra
+
+        return toppra
+    stand_ins = {"matplotlib.pyplot": _Deferred("matplotlib.pyplot")}
+    if "matplotlib" not in sys.modules:
+        stand_ins["matplotlib"] = _Deferred("matplotlib")
+        stand_ins["matplotlib"].pyplot = stand_ins["matplotlib.pyplot"]
+    sys.modules.update(stand_ins)
+    try:
+        import toppra
+    finally:
+        for name, module in stand_ins.items():
+            if sys.modules.get(name) is module:
+                del sys.modules[name]
+    return toppra
+
+
+class _Deferred(types.ModuleType):
+    """Stands in for the module of its name: any attribute it does not have itself (its
+    `__spec__` is None) is the real module's, imported on first access."""
+
+    def __getattr__(self, name: str):
+        if name.startswith("__"):
+            raise AttributeError(name)
+        return getattr(importlib.import_module(self.__name__), name)
+
+
 def _arc(path: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
 
@@ -103,6 +141,8 @@ def _sample(
     max_retimes: int,
     grid: int,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float, int]:
+    ta = _toppra()
+    algo, constraint = ta.algorithm, ta.constraint
     scale_v, scale_a = 1.0, 1.0
     for attempt in range(max_retimes + 1):
         vl, al = v_max * scale_v, a_max * scale_a
@@ -162,6 +202,7 @@ def time_parameterise(
     candidates += [("spline-densified", densify_joint(path, s), True) for s in spacings]
     candidates.append(("polyline-stops", path, False))
     last_error = ""
+    ta = _toppra()
     for name, pts, smooth in candidates:
         ss = _arc(pts)
         if smooth:
