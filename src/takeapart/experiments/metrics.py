@@ -57,15 +57,12 @@ def deviation_profile(
 
 
 def condition_numbers(robot, Q: np.ndarray) -> np.ndarray:
-    """lambda_max / lambda_min of J J^T (the paper's w_lambda) at each sample (N,)."""
+    """lambda_max / lambda_min of J J^T (the paper's w_lambda) at each sample (N,), from the
+    singular values of J (`robots.kinematics.manipulability_of`: accurate up to the
+    singularity, where forming J J^T would square the rounding)."""
     Q = np.asarray(Q, float).reshape(-1, 6)
-    out = np.empty(len(Q))
     kin = robot.kinematics
-    for i, q in enumerate(Q):
-        J = kin.jacobian(q)
-        ev = np.linalg.eigvalsh(J @ J.T)
-        out[i] = np.inf if ev[0] <= 0 else ev[-1] / ev[0]
-    return out
+    return np.array([kin.manipulability(q).condition_number for q in Q], dtype=float)
 
 
 def condition_profile(robot, t: np.ndarray, Q: np.ndarray, n: int = PROFILE_POINTS):
