@@ -62,6 +62,10 @@ def register(app: typer.Typer) -> None:
         json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     ) -> None:
         """Load and check a cell; render every camera (RGB, depth, segmentation) to PNG."""
+        if out is not None:  # a file, or a folder nothing can be written in, stops here
+            from takeapart.experiments.tables import check_out_dir
+
+            check_out_dir(out, create=False)
         summary = cell_report(config, out)
         if json_out:
             sys.stdout.write(to_json(summary) + "\n")

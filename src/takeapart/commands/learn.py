@@ -42,7 +42,7 @@ def learn(
     ] = None,
     k_min: Annotated[int, typer.Option("--k-min", help="Smallest K tried by BIC.")] = 2,
     k_max: Annotated[int, typer.Option("--k-max", help="Largest K tried by BIC.")] = 8,
-    seed: Annotated[int, typer.Option("--seed", help="Random seed.")] = 0,
+    seed: Annotated[int, typer.Option("--seed", min=0, help="Random seed.")] = 0,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """Train TP-GMMs (K by BIC) from demonstrations and save them into a model store."""

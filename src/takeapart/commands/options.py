@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+import math
+import os
+from typing import Annotated, Any
 
 import typer
 
@@ -32,3 +34,42 @@ def check_goal_ik(value: str) -> None:
 
     if value not in GOAL_IK:
         raise UserError(f"--goal-ik: expected {', '.join(GOAL_IK)}, got '{value}'")
+
+
+AllowFallbackModel = Annotated[
+    bool,
+    typer.Option(
+        "--allow-fallback-model",
+        help="where the model store has no TP-GMM for a (robot, stage), plan with a synthetic "
+        "stand-in instead of stopping (the results then list it under fallback_models)",
+    ),
+]
+
+# the rule for every --seed: a non-negative integer (numpy's SeedSequence takes any size)
+SEED_MIN = 0
+
+
+def seed_option(help_text: str = "random seed (an integer >= 0)") -> Any:
+    return typer.Option("--seed", min=SEED_MIN, help=help_text)
+
+
+def check_number(option: str, value: float, *, positive: bool = False) -> float:
+    """A float option's value: finite and >= 0 (> 0 with `positive`), else a UserError."""
+    if not math.isfinite(value):
+        raise UserError(f"{option} {value}: expected a finite number")
+    if positive and value <= 0:
+        raise UserError(f"{option} {value}: expected a number > 0")
+    if value < 0:
+        raise UserError(f"{option} {value}: expected a number >= 0")
+    return value
+
+
+def allow_fallback(enabled: bool) -> None:
+    """Let this process and the trial processes it starts use the synthetic stand-in model
+    (`takeapart.planning.guidance.fallback_allowed`)."""
+    from takeapart.planning.guidance import FALLBACK_ENV
+
+    if enabled:
+        os.environ[FALLBACK_ENV] = "1"
+    else:
+        os.environ.pop(FALLBACK_ENV, None)

@@ -8,8 +8,9 @@ The query is the standard one of `takeapart.planning.queries`: for `pick` from t
 observation configuration to the pre-grasp above the target, for `place` from the lifted
 grasp (part held) to the pose above the target's drop-off slot; the other robots at their
 observation configurations (their arms over the table). The GMM planner uses the model of
-(robot, stage) from `--models` (default: the packaged store), or the synthetic stand-in when
-the store has none (the JSON says which: `model_source`).
+(robot, stage) from `--models` (default: the packaged store); a missing or unusable model file
+is a user mistake (status 2) unless `--allow-fallback-model` lets a missing one be replaced by
+the synthetic stand-in (the JSON then says `"fallback_model": true`, and `model_source`).
 
 With --json stdout holds one JSON object: `success`, `reason`, `planning_s`, `simplify_s`,
 `path_length_m`, `joint_length_rad`, `duration_s`, `min_clearance_m` (shared/DESIGN.md) and
@@ -27,6 +28,12 @@ from typing import Annotated
 
 import typer
 
+from takeapart.commands.options import (
+    AllowFallbackModel,
+    allow_fallback,
+    check_number,
+    seed_option,
+)
 from takeapart.errors import UserError
 from takeapart.fileio import to_json
 
@@ -65,7 +72,7 @@ def plan(
     sampler: Annotated[
         str, typer.Option("--sampler", help="GMM sampler: efficient or rejection.")
     ] = "efficient",
-    seed: Annotated[int, typer.Option("--seed", help="Random seed.")] = 0,
+    seed: Annotated[int, seed_option()] = 0,
     time_limit: Annotated[
         float, typer.Option("--time-limit", help="RRTConnect time limit (s).")
     ] = 5.0,
@@ -73,6 +80,7 @@ def plan(
         Path | None, typer.Option("--models", help="Model store folder (TP-GMMs).")
     ] = None,
     config: Annotated[Path | None, typer.Option("--config", help="Cell YAML.")] = None,
+    fallback_model: AllowFallbackModel = False,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """Plan one pick or place motion with the default or the GMM-informed RRTConnect."""
@@ -88,16 +96,23 @@ def plan(
     from takeapart.planning.validity import FastValidity
     from takeapart.world.cell import Cell
 
-    if time_limit <= 0:
-        raise UserError(f"--time-limit {time_limit}: expected a positive number of seconds")
+    check_number("--time-limit", time_limit, positive=True)
     if models is not None and not models.is_dir():
         raise UserError(f"--models {models}: not a folder")
     cell = Cell.load(config)
     comp = _resolve(cell, robot, target, stage, planner, sampler)
+    store = ModelStore(models) if models is not None else None
+    fallback = False
+    if planner == "gmm":  # a missing or corrupt model stops here, with status 2
+        from takeapart.planning.guidance import check_models, fallbacks
+
+        allow_fallback(fallback_model)
+        fallback = bool(
+            fallbacks(check_models(cell, store, [robot], (stage,), allow_fallback=fallback_model))
+        )
     print(f"plan: {robot} {stage} {target} with {planner} RRTConnect ...", file=sys.stderr)
     scenes = build_scenes(cell, robot, target=comp, stage=stage)
     T_goal = pick_goal(comp) if stage == "pick" else place_goal(cell, comp)
-    store = ModelStore(models) if models is not None else None
     try:
         q_start = start_configuration(cell, robot, stage, comp, FastValidity(scenes.fast))
     except ProblemError as exc:
@@ -112,6 +127,7 @@ def plan(
         )  # fmt: skip
         out = res.to_dict()
         out["target"] = target
+    out["fallback_model"] = fallback
     if json_out:
         sys.stdout.write(to_json(out) + "\n")
     else:

@@ -15,7 +15,14 @@ from typing import Annotated
 
 import typer
 
-from takeapart.commands.options import GoalIk, Reproducible, check_goal_ik
+from takeapart.commands.options import (
+    AllowFallbackModel,
+    GoalIk,
+    Reproducible,
+    allow_fallback,
+    check_goal_ik,
+    seed_option,
+)
 from takeapart.errors import UserError
 from takeapart.fileio import atomic_write_json, to_json
 
@@ -45,13 +52,14 @@ def register(app: typer.Typer) -> None:
     @app.command("run")
     def run_cmd(
         planner: Annotated[str, typer.Option("--planner", help="gmm or default")] = "gmm",
-        seed: Annotated[int, typer.Option("--seed")] = 0,
+        seed: Annotated[int, seed_option()] = 0,
         out: Annotated[
             Path | None, typer.Option("--out", help="folder for results, report and replay")
         ] = None,
         config: Annotated[Path | None, typer.Option("--config", help="cell YAML")] = None,
         reproducible: Reproducible = False,
         goal_ik: GoalIk = "auto",
+        fallback_model: AllowFallbackModel = False,
         json_out: Annotated[bool, typer.Option("--json")] = False,
     ) -> None:
         """Closed-loop disassembly of the pack: perception, tasks, planning, reactive execution."""
@@ -61,11 +69,17 @@ def register(app: typer.Typer) -> None:
         if out is not None:  # fail before the run, not after minutes of it
             from takeapart.experiments.tables import check_out_dir
 
-            check_out_dir(out)
-        from takeapart.experiments.case3 import run_case3
+            check_out_dir(out, create=False)
         from takeapart.world.cell import Cell
 
         cell = Cell.load(config)
+        models = {}
+        if planner == "gmm":  # every robot's models, checked now rather than minutes in
+            from takeapart.planning.guidance import check_models
+
+            allow_fallback(fallback_model)
+            models = check_models(cell, allow_fallback=fallback_model)
+        from takeapart.experiments.case3 import run_case3
 
         def progress(msg: str) -> None:
             print(f"takeapart run: {msg}", file=sys.stderr, flush=True)
@@ -74,6 +88,10 @@ def register(app: typer.Typer) -> None:
             cell, planner, seed, count_planning_time=not reproducible,
             record=out is not None, progress=progress, goal_ik=goal_ik,
         )
+        from takeapart.planning.guidance import fallbacks
+
+        res["models"] = models
+        res["fallback_models"] = fallbacks(models)
         if out is not None:
             progress(f"writing {out}/ (results.json, report.html, replay.html, run.mcap)")
             write_run_outputs(out, res, recording, swept)

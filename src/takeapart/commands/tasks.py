@@ -15,6 +15,7 @@ from typing import Annotated
 import numpy as np
 import typer
 
+from takeapart.commands.options import check_number, seed_option
 from takeapart.fileio import to_json
 
 
@@ -45,11 +46,14 @@ def register(app: typer.Typer) -> None:
     def tasks_cmd(
         config: Annotated[Path | None, typer.Option("--config", help="cell YAML")] = None,
         table: Annotated[Path | None, typer.Option("--table", help="lookup-table YAML")] = None,
-        seed: Annotated[int, typer.Option("--seed")] = 0,
-        noise_mm: Annotated[float, typer.Option("--noise-mm", help="detection noise")] = 0.0,
+        seed: Annotated[int, seed_option()] = 0,
+        noise_mm: Annotated[
+            float, typer.Option("--noise-mm", help="detection noise, std in mm (>= 0)")
+        ] = 0.0,
         json_out: Annotated[bool, typer.Option("--json")] = False,
     ) -> None:
         """The task plan per robot: priority, tool and travel cost of each task."""
+        check_number("--noise-mm", noise_mm)
         from takeapart.tasks.lookup import LookupTable
         from takeapart.tasks.planner import plan_tasks
         from takeapart.world.cell import Cell

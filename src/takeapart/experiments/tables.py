@@ -228,18 +228,43 @@ def _csv_text(header: list[str], rows: list[list]) -> str:
     return buf.getvalue()
 
 
-def check_out_dir(out_dir: str | os.PathLike[str]) -> Path:
-    """`out_dir` as a Path, made if needed; a UserError (and nothing made) when it or a folder
-    above it is a file."""
+def check_out_dir(out_dir: str | os.PathLike[str], create: bool = True) -> Path:
+    """`out_dir` as a Path, checked to be writable by writing (and removing) a probe file in
+    it, or, while it does not exist, in the nearest folder above it that does; a UserError
+    when it or a folder above it is a file, or when nothing can be written there. With
+    `create` the folder is made; without, nothing is left behind (a command checks its --out
+    before any work, and makes the folder only when it has something to put in it)."""
     out = Path(out_dir)
+    existing = out
     for p in (out, *out.parents):
-        if p.exists():
+        if p.exists() or p.is_symlink():
             if not p.is_dir():
                 what = "is" if p == out else f"cannot be made: {p} is"
                 raise UserError(f"output folder {out} {what} a file, not a folder")
+            existing = p
             break
-    out.mkdir(parents=True, exist_ok=True)
+    _probe(out, existing)
+    if create:
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UserError(f"output folder {out} cannot be made: {exc.strerror}") from None
+        if existing != out:
+            _probe(out, out)
     return out
+
+
+def _probe(out: Path, folder: Path) -> None:
+    import tempfile
+
+    try:
+        fd, name = tempfile.mkstemp(prefix=".takeapart-probe-", dir=folder)
+        os.close(fd)
+        os.unlink(name)
+    except OSError as exc:
+        why = exc.strerror or type(exc).__name__
+        where = "" if folder == out else f" (nothing can be written in {folder})"
+        raise UserError(f"output folder {out} is not writable: {why}{where}") from None
 
 
 OBJECT_COLUMNS = (

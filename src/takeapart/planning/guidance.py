@@ -5,8 +5,9 @@ Frames (`takeapart.learning.frames.task_frames`): the start and goal TCP poses a
 obstacle, the other robot's TCP position (with several other robots, the one nearest the
 segment from start to goal), all in the planning robot's base frame.
 
-Models come from a `ModelStore` (the packaged store by default). Until the cell's trained
-models ship, or when a store has none for (robot, stage), `fallback_model` trains a small
+Models come from a `ModelStore` (the packaged store by default). A model file that is there
+but unusable is always an error; a missing one too, unless the fallback is allowed
+(`--allow-fallback-model`): then `fallback_model` trains a small
 TP-GMM on synthetic demonstrations of the cell's own queries (seeded, about 50 ms, cached
 per process): from near the observation TCP to pre-grasp and drop-off poses, with a lift of
 8-14 cm half way and a sideways push of a few centimetres away from the other robot's TCP.
@@ -18,6 +19,7 @@ time), so a query does not parse JSON.
 from __future__ import annotations
 
 import functools
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,7 +29,7 @@ from takeapart.errors import UserError
 from takeapart.learning.demos import Demonstration
 from takeapart.learning.frames import task_frames
 from takeapart.learning.region import DEFAULT_QUANTILE, RegionQ
-from takeapart.learning.store import ModelStore, packaged_store
+from takeapart.learning.store import ModelFileError, ModelStore, packaged_store
 from takeapart.learning.synthetic import min_jerk
 from takeapart.learning.tpgmm import TPGMM
 from takeapart.learning.train import train_tpgmm
@@ -154,23 +156,80 @@ def _fallback(cell_name: str, robot: str, stage: str, seed: int) -> TPGMM:
     return model
 
 
+FALLBACK_ENV = "TAKEAPART_ALLOW_FALLBACK_MODEL"
+FALLBACK_SOURCE = "synthetic-corridor"
+
+
+def fallback_allowed() -> bool:
+    """Whether the synthetic stand-in may replace a missing model: the command line's
+    `--allow-fallback-model` sets TAKEAPART_ALLOW_FALLBACK_MODEL=1 for its process and the
+    trial processes it starts."""
+    return os.environ.get(FALLBACK_ENV, "") == "1"
+
+
 def fallback_model(cell: Cell, robot: str, stage: str, seed: int = 0) -> TPGMM:
     """The synthetic-corridor stand-in model of (robot, stage) (cached per process)."""
+    if robot not in {r.name for r in Cell.load().robots}:
+        raise UserError(
+            f"no synthetic stand-in model for robot '{robot}': the stand-in knows only the "
+            "built-in cell's robots; train a model with `takeapart learn`"
+        )
     return _fallback(cell.name, robot, stage, seed)
 
 
+def _missing(store: ModelStore, robot: str, stage: str) -> UserError:
+    return ModelFileError(
+        store.path_for(robot, stage), "file",
+        f"no model for robot '{robot}', stage '{stage}' in the model store {store.root}; "
+        "train one with `takeapart learn`, or pass --allow-fallback-model to plan with a "
+        "synthetic stand-in",
+    )  # fmt: skip
+
+
 def choose_model(
-    cell: Cell, robot: str, stage: str, store: ModelStore | None = None
+    cell: Cell,
+    robot: str,
+    stage: str,
+    store: ModelStore | None = None,
+    allow_fallback: bool | None = None,
 ) -> ModelChoice:
-    """The store's model for (robot, stage), else the synthetic stand-in."""
+    """The store's model for (robot, stage). A file that is there but unusable (truncated,
+    NaN, asymmetric or not positive definite covariances, wrong shapes) is always an error
+    (`ModelFileError`, status 2). A missing model is an error too, unless the fallback is
+    allowed (`allow_fallback`, default: `fallback_allowed()`): then the synthetic stand-in,
+    whose source says so."""
     store = store if store is not None else packaged_store()
+    allow = fallback_allowed() if allow_fallback is None else allow_fallback
     path = store.path_for(robot, stage)
-    try:
-        mtime = path.stat().st_mtime_ns if path.is_file() else None
-        return _load(str(store.root), robot, stage, mtime)
-    except UserError as exc:
-        model = fallback_model(cell, robot, stage)
-        return ModelChoice(model, f"synthetic-corridor (no trained model: {exc})")
+    if path.is_file():
+        return _load(str(store.root), robot, stage, path.stat().st_mtime_ns)
+    if not allow:
+        raise _missing(store, robot, stage)
+    model = fallback_model(cell, robot, stage)
+    return ModelChoice(model, f"{FALLBACK_SOURCE} (fallback: no trained model at {path})")
+
+
+def check_models(
+    cell: Cell,
+    store: ModelStore | None = None,
+    robots: list[str] | None = None,
+    stages: tuple[str, ...] = ("pick", "place"),
+    allow_fallback: bool | None = None,
+) -> dict[str, str]:
+    """Before any work starts: load and validate the model of every (robot, stage) a run
+    will ask for, so that a corrupt or missing model stops the command at once with status 2
+    instead of minutes into a run. Returns "robot/stage" -> the model's source."""
+    robots = [r.name for r in cell.robots] if robots is None else robots
+    return {
+        f"{robot}/{stage}": choose_model(cell, robot, stage, store, allow_fallback).source
+        for robot in robots
+        for stage in stages
+    }
+
+
+def fallbacks(sources: dict[str, str]) -> list[str]:
+    """The "robot/stage" keys of `check_models`'s answer that use the synthetic stand-in."""
+    return sorted(k for k, v in sources.items() if v.startswith(FALLBACK_SOURCE))
 
 
 @functools.lru_cache(maxsize=32)
