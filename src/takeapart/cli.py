@@ -194,9 +194,12 @@ def run(argv: list[str] | None = None) -> int:
     """Run the command line and return its exit status (no process exit). Every outcome is a
     status: nothing escapes but the status itself."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    previous = None
-    try:  # SIGTERM -> Terminated in the main thread (only there can a handler be set)
-        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    previous: dict[int, Any] = {}
+    try:  # only the main thread can set handlers
+        # SIGTERM -> Terminated; SIGINT -> KeyboardInterrupt even where the parent ignored it
+        # (a shell's background job): a signal sent to takeapart always stops it, status 130
+        previous[signal.SIGTERM] = signal.signal(signal.SIGTERM, _on_sigterm)
+        previous[signal.SIGINT] = signal.signal(signal.SIGINT, signal.default_int_handler)
     except ValueError:
         pass
     try:
@@ -241,8 +244,8 @@ def run(argv: list[str] | None = None) -> int:
         )
         return EXIT_INTERNAL
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def main() -> None:

@@ -1,27 +1,25 @@
 """`takeapart compare`: both planners, N trials each, side by side (the paper's tables).
 
 Trial i of either planner uses the seed `seed * 1000 + i`, so the two planners meet the same
-seeds (and, in case study II, the same disturbance). Every trial runs in a process of its own
-(`experiments.trial`), `jobs` at a time. The aggregate holds, per planner and metric, the mean,
-the sample standard deviation and every trial's value; Welch's two-sided t-test per metric
-(default against GMM-informed); the profiles' bands (case I deviation, case II condition
-number); per-object aggregates (case III); every failure with its reason; and the paper's own
-figures beside ours.
+seeds (and, in case study II, the same disturbance). The comparison is a sweep
+(`experiments.sweep`): every trial runs in a process of its own (`experiments.trial`), `jobs`
+at a time, on this machine or as Ray tasks, written to `DIR/trials/` as it finishes, and a
+stopped comparison resumes from the trials it finished. The aggregate holds, per planner and
+metric, the mean, the sample standard deviation and every trial's value; Welch's two-sided
+t-test per metric (default against GMM-informed); the profiles' bands (case I deviation, case
+II condition number); per-object aggregates (case III); every failure with its reason; and the
+paper's own figures beside ours.
 """
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-import tempfile
 import time
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
 from takeapart.experiments.metrics import band
 from takeapart.experiments.stats import summary, welch
+from takeapart.experiments.sweep import TrialSpec, run_sweep
 
 PLANNERS = ("default", "gmm")
 
@@ -74,56 +72,41 @@ def trial_seed(seed: int, index: int) -> int:
     return seed * 1000 + index
 
 
-def _run_one(case, planner, seed, index, config, reproducible, goal_ik, workdir: Path) -> dict:
-    out = workdir / f"{planner}_{index}.json"
-    cmd = [
-        sys.executable, "-m", "takeapart.experiments.trial", "--case", str(case),
-        "--planner", planner, "--seed", str(seed), "--index", str(index), "--out", str(out),
-    ]
-    if config is not None:
-        cmd += ["--config", str(config)]
-    if reproducible:
-        cmd.append("--reproducible")
-    cmd += ["--goal-ik", goal_ik]
-    proc = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    if out.exists():
-        return json.loads(out.read_text())
-    tail = proc.stderr.strip().splitlines()[-3:]
-    return {
-        "case": case, "planner": planner, "seed": seed, "trial": index,
-        "error": f"trial process ended with code {proc.returncode}: {' / '.join(tail)}",
-    }
+TRIAL_FUNCTION = "takeapart.experiments.trial:run_trial"
+# wall-clock measurements: the only fields of a trial's record that differ between two runs
+# of the same seeds with --reproducible (whichever backend ran them, resumed or not)
+WALL_CLOCK_KEYS = ("planning_wall_s", "wall_s", "speedup", "resumed")
 
 
-def run_trials(
+def trial_key(planner: str, index: int) -> str:
+    return f"{planner}_{index}"
+
+
+def trial_specs(
     case: int,
     trials: int,
     seed: int = 0,
-    jobs: int = 1,
     config: str | None = None,
     reproducible: bool = False,
-    on_done: Callable[[dict], None] | None = None,
     goal_ik: str = "auto",
-) -> list[dict]:
-    """Every (planner, trial) in its own process, `jobs` at a time; the trials' dicts."""
-    specs = [(p, i) for i in range(trials) for p in PLANNERS]
-    results = []
-    with tempfile.TemporaryDirectory(prefix="takeapart-compare-") as tmp:
-        with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
-            futs = [
-                pool.submit(
-                    _run_one, case, p, trial_seed(seed, i), i, config, reproducible, goal_ik,
-                    Path(tmp),
-                )
-                for p, i in specs
-            ]
-            for f in as_completed(futs):
-                r = f.result()
-                results.append(r)
-                if on_done is not None:
-                    on_done(r)
-    results.sort(key=lambda r: (PLANNERS.index(r["planner"]), r["trial"]))
-    return results
+    env: dict[str, str] | None = None,
+    function: str = TRIAL_FUNCTION,
+) -> list[TrialSpec]:
+    """Every (planner, trial) of a comparison as a sweep's trial, in the order they run."""
+    specs = []
+    for i in range(trials):
+        for p in PLANNERS:
+            s = trial_seed(seed, i)
+            kwargs = {"case": case, "planner": p, "seed": s, "index": i, "config": config,
+                      "count_planning_time": not reproducible, "goal_ik": goal_ik}  # fmt: skip
+            meta = {"case": case, "planner": p, "seed": s, "trial": i}
+            specs.append(TrialSpec(trial_key(p, i), function, kwargs, meta, dict(env or {})))
+    return specs
+
+
+def comparable(record: dict) -> dict:
+    """A trial's record without its wall-clock fields (what two runs of a seed share)."""
+    return {k: v for k, v in record.items() if k not in WALL_CLOCK_KEYS}
 
 
 def aggregate(case: int, trials: int, seed: int, results: list[dict]) -> dict:
@@ -235,13 +218,30 @@ def compare(
     reproducible: bool = False,
     on_done: Callable[[dict], None] | None = None,
     goal_ik: str = "auto",
+    *,
+    specs: list[TrialSpec] | None = None,
+    out_dir: Path | None = None,
+    manifest: dict | None = None,
+    finished: dict[str, dict] | None = None,
+    backend: str = "local",
+    address: str | None = None,
 ) -> dict:
+    """Run (or, with `finished`, resume) a comparison and aggregate it. With `out_dir`
+    every trial is written to `out_dir/trials/` as it finishes (`experiments.sweep`)."""
     t0 = time.perf_counter()
-    results = run_trials(case, trials, seed, jobs, config, reproducible, on_done, goal_ik)
+    if specs is None:
+        specs = trial_specs(case, trials, seed, config, reproducible, goal_ik)
+    results = run_sweep(
+        specs, out_dir=out_dir, manifest=manifest, finished=finished, backend=backend,
+        jobs=jobs, address=address, on_done=on_done,
+    )  # fmt: skip
+    results = [{k: v for k, v in r.items() if k != "resumed"} for r in results]
+    results.sort(key=lambda r: (PLANNERS.index(r["planner"]), r["trial"]))
     out = aggregate(case, trials, seed, results)
     out["jobs"] = jobs
+    out["backend"] = backend
+    out["resumed"] = sorted((finished or {}).keys())
     out["wall_s"] = time.perf_counter() - t0
     out["count_planning_time"] = not reproducible
     out["goal_ik"] = goal_ik
     return out
-

@@ -1,21 +1,35 @@
-"""One trial of a case study, in a process of its own:
+"""One trial of a sweep, in a process of its own:
 
-    python -m takeapart.experiments.trial --case 3 --planner gmm --seed 7 --index 2 --out F
+    python -m takeapart.experiments.trial  < spec.json
 
-writes the trial's metrics as JSON to F (atomically) and leaves with `os._exit`: OMPL 1.7.0's
-Python bindings crash at interpreter exit, and a process per trial also keeps the trials
-independent (no state carried over) and lets `compare --jobs J` run them in parallel.
+The spec (`takeapart.experiments.sweep.TrialSpec` as JSON on stdin) names a function
+("package.module:name") and its keyword arguments; the process calls it and writes the record
+(the function's dict, with the spec's `key` and `meta`) as JSON on stdout, and nothing else
+there: file descriptor 1 is moved to stderr before any library can print on it. An exception
+in the trial becomes the record's `error` (with its traceback). The process dies with its
+parent (PR_SET_PDEATHSIG, or a watchdog thread polling the parent's pid) and leaves with
+`os._exit`: OMPL 1.7.0's Python bindings crash at interpreter exit, and a process per trial
+keeps the trials independent (no state carried over) whichever backend started it.
+
+`run_trial` is the case studies' trial function: (case, planner, seed, index) in, metrics out.
 """
 
 from __future__ import annotations
 
-import argparse
+import ctypes
+import importlib
+import json
 import os
+import signal
 import sys
+import threading
+import time
 import traceback
-from pathlib import Path
+from typing import Any
 
 N_EXPERIMENTS = 5  # case study II: five experiments, the trials cycle through them
+PR_SET_PDEATHSIG = 1
+EXIT_ORPHAN = 3
 
 
 def run_trial(
@@ -48,33 +62,60 @@ def run_trial(
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    from takeapart.loop import GOAL_IK
-
-    p = argparse.ArgumentParser(prog="takeapart.experiments.trial")
-    p.add_argument("--case", type=int, required=True)
-    p.add_argument("--planner", required=True, choices=["gmm", "default"])
-    p.add_argument("--seed", type=int, required=True)
-    p.add_argument("--index", type=int, required=True)
-    p.add_argument("--config", default=None)
-    p.add_argument("--reproducible", action="store_true")
-    p.add_argument("--goal-ik", default="auto", choices=GOAL_IK)
-    p.add_argument("--out", required=True)
-    a = p.parse_args(argv)
-    from takeapart.fileio import atomic_write_json
-
+def die_with_parent(parent: int) -> None:
+    """End this process when `parent` ends, even by SIGKILL."""
     try:
-        res = run_trial(
-            a.case, a.planner, a.seed, a.index, a.config,
-            count_planning_time=not a.reproducible, goal_ik=a.goal_ik,
-        )
-    except Exception as exc:  # reported to the parent as the trial's failure
-        res = {
-            "case": a.case, "planner": a.planner, "seed": a.seed, "trial": a.index,
-            "error": f"{type(exc).__name__}: {exc}",
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    except (OSError, AttributeError):
+        pass  # no prctl (not Linux): the watchdog below does it, within a second
+    if parent and os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(EXIT_ORPHAN)
+
+    def watch() -> None:
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent:
+                os._exit(EXIT_ORPHAN)
+
+    if parent:
+        threading.Thread(target=watch, name="parent-watchdog", daemon=True).start()
+
+
+def call(spec: dict[str, Any]) -> dict[str, Any]:
+    """The record of one spec: the function's dict with `key` and `meta`, or an error."""
+    meta = dict(spec.get("meta", {}))
+    try:
+        module, _, name = spec["function"].partition(":")
+        fn = getattr(importlib.import_module(module), name)
+        rec = fn(**spec.get("kwargs", {}))
+        if not isinstance(rec, dict):
+            raise TypeError(f"{spec['function']} returned {type(rec).__name__}, not a dict")
+        return {**meta, **rec, "key": spec["key"]}
+    except Exception as exc:  # reported to the sweep as the trial's failure
+        return {
+            **meta, "key": spec["key"], "error": f"{type(exc).__name__}: {exc}",
             "traceback": traceback.format_exc(),
-        }
-    atomic_write_json(Path(a.out), res)
+        }  # fmt: skip
+
+
+def main() -> int:
+    from takeapart.experiments.sweep import PARENT_ENV
+
+    die_with_parent(int(os.environ.get(PARENT_ENV, "0") or 0))
+    result = os.fdopen(os.dup(1), "w", encoding="utf-8")
+    os.dup2(2, 1)  # whatever a library prints goes to stderr, not into the record
+    spec = json.loads(sys.stdin.read())
+    from takeapart.fileio import to_json
+
+    rec = call(spec)
+    try:
+        text = to_json(rec, indent=None)
+    except (TypeError, ValueError) as exc:  # NaN or an object JSON cannot hold
+        text = to_json({**spec.get("meta", {}), "key": spec["key"],
+                        "error": f"record not serialisable: {exc}"}, indent=None)  # fmt: skip
+    result.write(text + "\n")
+    result.flush()
     return 0
 
 

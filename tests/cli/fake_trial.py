@@ -1,0 +1,30 @@
+"""A cheap stand-in trial for the sweep's interrupt and resume tests in the default run
+(`compare --trial-function fake_trial:trial`): deterministic from its seed, slow enough to be
+interrupted (FAKE_TRIAL_S seconds, default 1), with case study I's metric names. The real
+trial runs through the same sweep in the slow tests."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+
+def trial(
+    case: int, planner: str, seed: int, index: int, config: str | None = None,
+    count_planning_time: bool = True, goal_ik: str = "auto",
+) -> dict:
+    rng = np.random.default_rng([seed, 1 if planner == "gmm" else 0])
+    t_end = time.monotonic() + float(os.environ.get("FAKE_TRIAL_S", "1.0"))
+    x = rng.normal(size=64)
+    while time.monotonic() < t_end:  # busy, as a real trial is
+        x = np.tanh(x + 0.001)
+    v = rng.uniform(0.1, 1.0, 10)
+    return {
+        "failed": [], "time_s": 10 * v[0], "r1_path_length_m": v[1], "r2_path_length_m": v[2],
+        "r1_peak_deviation_m": v[3], "r2_peak_deviation_m": v[4], "replans": int(10 * v[5]),
+        "near_collisions": int(10 * v[6]), "collisions": 0, "min_separation_m": v[7],
+        "planning_wall_s": time.perf_counter() % 1.0, "pid": os.getpid(),
+        "case": case, "planner": planner, "seed": seed, "trial": index,
+    }
