@@ -25,6 +25,13 @@ def trial(
         "failed": [], "time_s": 10 * v[0], "r1_path_length_m": v[1], "r2_path_length_m": v[2],
         "r1_peak_deviation_m": v[3], "r2_peak_deviation_m": v[4], "replans": int(10 * v[5]),
         "near_collisions": int(10 * v[6]), "collisions": 0, "min_separation_m": v[7],
-        "planning_wall_s": time.perf_counter() % 1.0, "pid": os.getpid(),
+        "planning_wall_s": time.perf_counter() % 1.0,
         "case": case, "planner": planner, "seed": seed, "trial": index,
     }
+
+
+def failing_trial(case: int, planner: str, seed: int, index: int, **kw) -> dict:
+    """As `trial`, but gmm's trial 1 raises (a trial that failed)."""
+    if planner == "gmm" and index == 1:
+        raise RuntimeError("this trial fails")
+    return trial(case, planner, seed, index, **kw)

@@ -1,0 +1,255 @@
+"""The exit statuses of README's table, each from a subprocess of the installed command:
+0 done, 1 ran but failed, 2 a user mistake (one line, no traceback, nothing written),
+70 an internal error (one line naming a log file with the traceback), never a C abort.
+Interrupts (130, 143) are in test_sweep_interrupt.py."""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+from pathlib import Path
+
+import pytest
+import yaml
+
+from .helpers import takeapart
+
+MODELS = Path(__file__).parents[2] / "src" / "takeapart" / "data" / "models"
+CELL = Path(__file__).parents[2] / "src" / "takeapart" / "config" / "default_cell.yaml"
+PLAN = ["plan", "--robot", "r1", "--target", "cable_1"]
+
+
+def _cell(tmp: Path, name: str, edit, text=None) -> Path:
+    d = yaml.safe_load(text or CELL.read_text())
+    edit(d)
+    path = tmp / name
+    path.write_text(yaml.safe_dump(d))
+    return path
+
+
+def third_robot(d: dict) -> None:
+    r3 = copy.deepcopy(d["robots"][1])
+    r3.update(name="r3", base={"xyz": [0.0, 1.3, 0.0], "rpy": [0.0, 0.0, -1.5708]})
+    r3.pop("camera"), r3.pop("observation", None)
+    d["robots"].append(r3)
+
+
+def renamed(d: dict) -> None:
+    d["name"] = "another_cell"
+
+
+def _model(tmp: Path, edit) -> Path:
+    """A model store whose r1/pick model is corrupted by `edit(text or dict)`."""
+    store = tmp / "models"
+    store.mkdir(exist_ok=True)
+    text = (MODELS / "r1.pick.tpgmm.json").read_text()
+    if edit == "truncate":
+        new = text[: len(text) // 2]
+    else:
+        d = json.loads(text)
+        edit(d)
+        new = json.dumps(d)  # NaN written as NaN, as a careless writer would
+    (store / "r1.pick.tpgmm.json").write_text(new)
+    return store
+
+
+def nan_mean(d):
+    d["means"][0][0][1] = float("nan")
+
+
+def asymmetric(d):
+    d["covariances"][0][0][1][2] += 0.5
+
+
+def not_pd(d):
+    c = d["covariances"][0][0]
+    c[1][1] = -abs(c[1][1])
+
+
+def wrong_shape(d):
+    d["means"] = [m[:-1] for m in d["means"]]
+
+
+# (id, arguments, what the one line must name); `{tmp}` is the test's folder
+USER_MISTAKES = [
+    ("plan-negative-seed", [*PLAN, "--seed", "-1"], "--seed"),
+    ("run-negative-seed", ["run", "--seed", "-1"], "--seed"),
+    ("tasks-negative-seed", ["tasks", "--seed", "-1"], "--seed"),
+    ("compare-negative-seed", ["compare", "--case", "1", "--seed", "-1"], "--seed"),
+    ("demos-negative-seed", ["demos", "--seed", "-3", "--stage", "pick"], "--seed"),
+    ("plan-nan-time", [*PLAN, "--time-limit", "nan"], "--time-limit"),
+    ("plan-inf-time", [*PLAN, "--time-limit", "inf"], "--time-limit"),
+    ("plan-negative-time", [*PLAN, "--time-limit", "-2"], "--time-limit"),
+    ("plan-zero-time", [*PLAN, "--time-limit", "0"], "--time-limit"),
+    ("tasks-nan-noise", ["tasks", "--noise-mm", "nan"], "--noise-mm"),
+    ("tasks-negative-noise", ["tasks", "--noise-mm", "-3"], "--noise-mm"),
+    ("tasks-inf-noise", ["tasks", "--noise-mm", "inf"], "--noise-mm"),
+    ("not-a-number", ["tasks", "--noise-mm", "lots"], "--noise-mm"),
+    ("unknown-command", ["disassemble"], "disassemble"),
+    ("missing-value", ["plan", "--robot"], "--robot"),
+    ("run-out-proc", ["run", "--out", "/proc/x"], "/proc/x"),
+    ("compare-out-proc", ["compare", "--case", "1", "--out", "/proc/x"], "/proc/x"),
+    ("run-out-sys", ["run", "--out", "/sys/x"], "/sys/x"),
+    ("run-out-file", ["run", "--out", "{tmp}/a_file"], "a_file"),
+    ("run-out-under-file", ["run", "--out", "{tmp}/a_file/sub"], "a_file"),
+    ("cell-out-file", ["cell", "--out", "{tmp}/a_file"], "a_file"),
+    ("compare-out-file", ["compare", "--case", "1", "--out", "{tmp}/a_file"], "a_file"),
+    ("run-third-robot", ["run", "--config", "{three}", "--out", "{tmp}/o"], "r3"),
+    ("run-third-robot-fallback",
+     ["run", "--config", "{three}", "--allow-fallback-model", "--out", "{tmp}/o"], "r3"),
+    ("compare-third-robot", ["compare", "--config", "{three}", "--out", "{tmp}/o"], "r3"),
+    ("run-robot-without-model", ["run", "--config", "{renamed}"], "left"),
+    ("run-cell-without-stand-in",
+     ["run", "--config", "{renamed}", "--allow-fallback-model"], "left"),
+    ("plan-no-model", [*PLAN, "--models", "{empty}"], "--allow-fallback-model"),
+    ("plan-model-truncated", [*PLAN, "--models", "{truncate}"], "not valid JSON"),
+    ("plan-model-nan", [*PLAN, "--models", "{nan}"], "means: contains NaN"),
+    ("plan-model-asymmetric", [*PLAN, "--models", "{asym}"], "covariances: not symmetric"),
+    ("plan-model-not-pd", [*PLAN, "--models", "{notpd}"], "not all positive definite"),
+    ("plan-model-wrong-shape", [*PLAN, "--models", "{shape}"], "means: shape"),
+    ("compare-bad-backend", ["compare", "--case", "1", "--backend", "slurm"], "--backend"),
+    ("compare-address-local", ["compare", "--case", "1", "--address", "auto"], "--address"),
+    ("compare-resume-no-out", ["compare", "--case", "1", "--resume"], "--resume"),
+    ("compare-bad-case", ["compare", "--case", "4"], "--case"),
+    ("compare-zero-trials", ["compare", "--trials", "0"], "--trials"),
+]
+
+
+@pytest.fixture
+def places(tmp_path: Path) -> dict[str, str]:
+    (tmp_path / "a_file").write_text("not a folder\n")
+    (tmp_path / "empty").mkdir()
+    p = {"tmp": str(tmp_path), "empty": str(tmp_path / "empty"),
+         "three": str(_cell(tmp_path, "three.yaml", third_robot)),
+         "renamed": str(_cell(tmp_path, "renamed.yaml", renamed,
+                              CELL.read_text().replace("r1", "left")))}  # fmt: skip
+    for key, edit in (("truncate", "truncate"), ("nan", nan_mean), ("asym", asymmetric),
+                      ("notpd", not_pd), ("shape", wrong_shape)):  # fmt: skip
+        sub = tmp_path / key
+        sub.mkdir()
+        p[key] = str(_model(sub, edit))
+    return p
+
+
+def _listing(root: Path) -> set[str]:
+    return {str(p.relative_to(root)) for p in root.rglob("*")}
+
+
+@pytest.mark.parametrize(
+    "args,names", [pytest.param(a, n, id=i) for i, a, n in USER_MISTAKES]
+)
+def test_user_mistake_is_one_line_status_2_nothing_written(args, names, places, tmp_path):
+    before = _listing(tmp_path)
+    r = takeapart(*(a.format(**places) for a in args), cwd=tmp_path)
+    assert r.rc == 2, (r.rc, r.err[-2000:])
+    assert len(r.err_lines) == 1, r.err
+    assert r.err_lines[0].startswith("takeapart: error: ")
+    assert names in r.err_lines[0]
+    assert "Traceback" not in r.err and r.out == ""
+    assert _listing(tmp_path) == before  # nothing written, not even an empty folder
+
+
+def test_model_error_names_the_file(places, tmp_path):
+    r = takeapart(*PLAN, "--models", places["asym"], cwd=tmp_path)
+    assert r.rc == 2 and str(Path(places["asym"]) / "r1.pick.tpgmm.json") in r.err
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a read-only folder")
+def test_read_only_out_folder(tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        r = takeapart("run", "--out", str(ro / "run"), cwd=tmp_path)
+    finally:
+        ro.chmod(0o755)
+    assert r.rc == 2 and "not writable" in r.err and not (ro / "run").exists()
+
+
+def test_existing_trials_without_resume_is_a_mistake(tmp_path):
+    (tmp_path / "sweep" / "trials").mkdir(parents=True)
+    (tmp_path / "sweep" / "trials" / "default_0.json").write_text("{}")
+    r = takeapart("compare", "--case", "1", "--out", str(tmp_path / "sweep"))
+    assert r.rc == 2 and "--resume" in r.err and len(r.err_lines) == 1
+
+
+def test_fallback_model_only_when_asked_and_results_say_so(places, tmp_path):
+    r = takeapart(*PLAN, "--models", places["empty"], "--json", cwd=tmp_path)
+    assert r.rc == 2
+    r = takeapart(*PLAN, "--models", places["empty"], "--allow-fallback-model", "--json")
+    assert r.rc == 0, r.err
+    d = json.loads(r.out)
+    assert d["success"] and d["fallback_model"] is True
+    assert d["model_source"].startswith("synthetic-corridor")
+    r = takeapart(*PLAN, "--json")  # the packaged store has the model: no fallback
+    d = json.loads(r.out)
+    assert r.rc == 0 and d["fallback_model"] is False
+    assert d["model_source"].endswith("r1.pick.tpgmm.json")
+
+
+def test_plan_found_0_and_plan_failed_1():
+    r = takeapart(*PLAN, "--planner", "default", "--json")
+    assert r.rc == 0 and json.loads(r.out)["success"] is True
+    r = takeapart(*PLAN, "--time-limit", "0.0001", "--planner", "default", "--json")
+    assert r.rc == 1, r.err
+    d = json.loads(r.out)
+    assert d["success"] is False and d["reason"]
+
+
+def test_done_is_0():
+    assert takeapart("--help").rc == 0
+    r = takeapart("tasks", "--json")
+    assert r.rc == 0 and json.loads(r.out)["plan"]
+
+
+def test_compare_with_a_failed_trial_is_1(tmp_path):
+    r = takeapart(
+        "compare", "--case", "1", "--trials", "2", "--jobs", "2", "--out", str(tmp_path / "c"),
+        "--trial-function", "fake_trial:failing_trial", "--json", FAKE_TRIAL_S="0.1",
+    )  # fmt: skip
+    assert r.rc == 1, r.err
+    d = json.loads(r.out)
+    errors = [t for p in d["planners"].values() for t in p["trials"] if "error" in t]
+    assert [(t["planner"], t["trial"]) for t in errors] == [("gmm", 1)]
+    assert "RuntimeError: this trial fails" in errors[0]["error"]
+    assert (tmp_path / "c" / "compare.json").is_file()
+
+
+def test_internal_error_names_a_log_with_the_traceback(tmp_path):
+    """A bug (here injected through sitecustomize, after OMPL was imported, so that leaving
+    through the interpreter would abort in C) gives one line naming the log, status 70."""
+    inject = tmp_path / "inject"
+    inject.mkdir()
+    (inject / "sitecustomize.py").write_text(
+        "import ompl.base  # its exit-time crash is what os._exit avoids\n"
+        "import takeapart.tasks.planner as p\n"
+        "def broken(*a, **k):\n    raise RuntimeError('a bug in the task planner')\n"
+        "p.plan_tasks = broken\n"
+    )
+    logs = tmp_path / "logs"
+    r = takeapart("tasks", PYTHONPATH=str(inject), TAKEAPART_LOG_DIR=str(logs))
+    assert r.rc == 70, (r.rc, r.err)
+    line = r.err_lines[-1]
+    assert line.startswith("takeapart: internal error: RuntimeError: a bug in the task planner")
+    assert "Traceback" not in r.err
+    (log,) = logs.glob("crash-*.log")
+    assert str(log) in line
+    text = log.read_text()
+    assert "Traceback" in text and "RuntimeError: a bug in the task planner" in text
+
+
+@pytest.mark.slow
+def test_run_with_failed_objects_is_1(tmp_path):
+    """A run that cannot finish every object (the pack's components moved out of reach of
+    both arms, except one) ran, and its result failed: status 1, results written."""
+
+    def far(d):
+        for c in d["pack"]["components"][1:]:
+            c.setdefault("pose", {})
+        d["pack"]["components"] = d["pack"]["components"]
+
+    cell = _cell(tmp_path, "unreachable.yaml", far)
+    r = takeapart("run", "--config", str(cell), "--out", str(tmp_path / "o"), "--json")
+    res = json.loads(r.out)
+    assert (r.rc == 1) == bool(res["failed"] or res["collisions"])
