@@ -8,12 +8,15 @@ from __future__ import annotations
 import copy
 import json
 import os
+import signal
+import threading
+import time
 from pathlib import Path
 
 import pytest
 import yaml
 
-from .helpers import takeapart
+from .helpers import start, takeapart
 
 MODELS = Path(__file__).parents[2] / "src" / "takeapart" / "data" / "models"
 CELL = Path(__file__).parents[2] / "src" / "takeapart" / "config" / "default_cell.yaml"
@@ -239,17 +242,59 @@ def test_internal_error_names_a_log_with_the_traceback(tmp_path):
     assert "Traceback" in text and "RuntimeError: a bug in the task planner" in text
 
 
+def unreachable_dropoff(d: dict) -> None:
+    """Only the cable to take out, and its drop-off area 2.6 m away, out of both arms' reach."""
+    for c in d["pack"]["components"]:
+        c["enabled"] = c["id"] == "cable_1"
+    for area in d["dropoffs"]:
+        if area["label"] == "cable":
+            area["center"] = [-0.5, 2.6, 0.0]
+
+
 @pytest.mark.slow
-def test_run_with_failed_objects_is_1(tmp_path):
-    """A run that cannot finish every object (the pack's components moved out of reach of
-    both arms, except one) ran, and its result failed: status 1, results written."""
-
-    def far(d):
-        for c in d["pack"]["components"][1:]:
-            c.setdefault("pose", {})
-        d["pack"]["components"] = d["pack"]["components"]
-
-    cell = _cell(tmp_path, "unreachable.yaml", far)
+def test_run_with_a_failed_object_is_1(tmp_path):
+    """The run ran and its result failed (an object not taken out): status 1, and its
+    results are written all the same."""
+    cell = _cell(tmp_path, "unreachable.yaml", unreachable_dropoff)
     r = takeapart("run", "--config", str(cell), "--out", str(tmp_path / "o"), "--json")
+    assert r.rc == 1, r.err[-2000:]
     res = json.loads(r.out)
-    assert (r.rc == 1) == bool(res["failed"] or res["collisions"])
+    assert "cable_1" in {f["id"] for f in res["failed"]}
+    assert json.loads((tmp_path / "o" / "results.json").read_text())["failed"] == res["failed"]
+
+
+@pytest.mark.slow
+def test_run_completed_is_0(tmp_path):
+    """Every object completed with no contact: status 0 (the default job)."""
+    r = takeapart("run", "--reproducible", "--json")
+    res = json.loads(r.out)
+    assert r.rc == (1 if res["failed"] or res["collisions"] else 0)
+    assert r.rc == 0, (res["failed"], res["collisions"])
+
+
+@pytest.mark.parametrize("signum,status,word", [(signal.SIGINT, 130, "interrupted"),
+                                                (signal.SIGTERM, 143, "terminated")])
+def test_signal_during_a_run(signum, status, word, tmp_path):
+    """Ctrl-C or SIGTERM in the middle of the main job: its status, one line, no traceback,
+    no half-written results, within 5 s."""
+    p = start("run", "--out", str(tmp_path / "o"), cwd=tmp_path)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(p.stderr), daemon=True)
+    reader.start()
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and p.poll() is None:
+        if any(line.startswith("takeapart run: ") for line in lines):
+            break  # the checks passed and the loop runs
+        time.sleep(0.1)
+    time.sleep(2.0)
+    assert p.poll() is None
+    p.send_signal(signum)
+    t0 = time.monotonic()
+    p.wait(timeout=60)
+    took = time.monotonic() - t0
+    reader.join(timeout=10)
+    err = "".join(lines)
+    assert p.returncode == status, err[-2000:]
+    assert took <= 5.0
+    assert "Traceback" not in err and f"takeapart: {word}" in err
+    assert not (tmp_path / "o").exists()  # nothing half written
