@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import os
 import signal
-import time
 from collections.abc import Callable
 from typing import Any
 
@@ -93,9 +92,7 @@ def run_ray(
 
 
 def _shutdown(ray: Any) -> None:
-    t0 = time.monotonic()
     try:
         ray.shutdown()
-    except Exception:
+    except Exception:  # stopping a runtime we started: nothing left to save
         pass
-    del t0

@@ -1,0 +1,46 @@
+"""`takeapart --help` lists every command without importing any command module, and what it
+lists is each command's own help line; a command imports its own module only."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from takeapart.cli import COMMANDS, load_command
+
+PROBE = """
+import sys
+from takeapart.cli import run
+code = run({args!r})
+print("MODULES", sorted(m for m in sys.modules if m.startswith("takeapart.commands.")))
+"""
+
+
+def _modules(args: list[str]) -> tuple[str, list[str]]:
+    p = subprocess.run([sys.executable, "-c", PROBE.format(args=args)], capture_output=True,
+                       text=True, timeout=300)  # fmt: skip
+    line = next(x for x in p.stdout.splitlines() if x.startswith("MODULES"))
+    return p.stdout, eval(line.split(" ", 1)[1])
+
+
+def test_help_lists_every_command_and_imports_none():
+    out, modules = _modules(["--help"])
+    assert modules == []
+    for name, (_, help_line) in COMMANDS.items():
+        assert name in out and help_line.split()[0] in out
+
+
+@pytest.mark.parametrize("name", ["plan", "tasks", "bench"])
+def test_a_command_imports_its_own_module_only(name):
+    _, modules = _modules([name, "--help"])
+    others = {m for m, _ in COMMANDS.values()} - {COMMANDS[name][0]}
+    assert COMMANDS[name][0] in modules and not others & set(modules)
+
+
+@pytest.mark.parametrize("name", sorted(COMMANDS))
+def test_listed_help_is_the_commands_own(name):
+    cmd = load_command(name)
+    assert cmd.name == name
+    assert (cmd.help or "").strip().splitlines()[0] == COMMANDS[name][1]
