@@ -11,7 +11,6 @@ stopped by SIGINT / SIGTERM (the finished trials are kept, no trial process is l
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -19,49 +18,19 @@ from typing import Annotated
 import typer
 
 from takeapart.commands.options import (
+    Address,
     AllowFallbackModel,
+    Backend,
     GoalIk,
     Reproducible,
+    Resume,
     allow_fallback,
     check_goal_ik,
+    check_sweep_options,
     seed_option,
 )
 from takeapart.errors import UserError
 from takeapart.fileio import atomic_write_json, to_json
-
-Backend = Annotated[
-    str, typer.Option("--backend", help="where trials run: local (processes here) or ray")
-]
-Address = Annotated[
-    str | None,
-    typer.Option(
-        "--address",
-        help="with --backend ray: an existing cluster (auto, HOST:6379 or ray://HOST:10001); "
-        "without it a local Ray runtime starts for the sweep",
-    ),
-]
-Resume = Annotated[
-    bool,
-    typer.Option("--resume", help="continue the sweep in --out DIR from its finished trials"),
-]
-
-
-def check_sweep_options(backend: str, address: str | None, jobs: int) -> int:
-    """The sweep options shared by every sweep command; returns the number of jobs."""
-    from takeapart.experiments.sweep import BACKENDS
-
-    if backend not in BACKENDS:
-        raise UserError(f"--backend: expected {' or '.join(BACKENDS)}, got '{backend}'")
-    if address is not None and backend != "ray":
-        raise UserError("--address: only with --backend ray")
-    if jobs < 0:
-        raise UserError(f"--jobs: expected 0 (one per core) or more, got {jobs}")
-    if backend == "ray":
-        from takeapart.experiments.sweep_ray import import_ray
-
-        import_ray()  # not installed: status 2 now, not after the set-up
-        return jobs  # 0: as many at once as the cluster takes
-    return jobs or (os.cpu_count() or 1)
 
 
 def register(app: typer.Typer) -> None:

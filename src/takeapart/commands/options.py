@@ -73,3 +73,40 @@ def allow_fallback(enabled: bool) -> None:
         os.environ[FALLBACK_ENV] = "1"
     else:
         os.environ.pop(FALLBACK_ENV, None)
+
+
+# -- sweeps (compare, and stress later): one definition of the backend options ---------------
+
+Backend = Annotated[
+    str, typer.Option("--backend", help="where trials run: local (processes here) or ray")
+]
+Address = Annotated[
+    str | None,
+    typer.Option(
+        "--address",
+        help="with --backend ray: an existing cluster (auto, HOST:6379 or ray://HOST:10001); "
+        "without it a local Ray runtime starts for the sweep",
+    ),
+]
+Resume = Annotated[
+    bool,
+    typer.Option("--resume", help="continue the sweep in --out DIR from its finished trials"),
+]
+
+
+def check_sweep_options(backend: str, address: str | None, jobs: int) -> int:
+    """The sweep options shared by every sweep command; returns the number of jobs."""
+    from takeapart.experiments.sweep import BACKENDS
+
+    if backend not in BACKENDS:
+        raise UserError(f"--backend: expected {' or '.join(BACKENDS)}, got '{backend}'")
+    if address is not None and backend != "ray":
+        raise UserError("--address: only with --backend ray")
+    if jobs < 0:
+        raise UserError(f"--jobs: expected 0 (one per core) or more, got {jobs}")
+    if backend == "ray":
+        from takeapart.experiments.sweep_ray import import_ray
+
+        import_ray()  # not installed: status 2 now, not after the set-up
+        return jobs  # 0: as many at once as the cluster takes
+    return jobs or (os.cpu_count() or 1)
