@@ -39,17 +39,19 @@ def wait_until(pred, timeout: float, what: str, poll=None) -> None:
         time.sleep(0.05)
 
 
-def check_trials_folder(out: Path) -> dict[str, dict]:
-    """Every file in out/trials is a whole record under its own key; no temporary file."""
+def check_trials_folder(out: Path, allow_tmp: bool = False) -> dict[str, dict]:
+    """Every file in out/trials is a whole record under its own key; no temporary file (but
+    where `allow_tmp`: after SIGKILL a write cut short may leave one, for the next start)."""
     tdir = out / "trials"
-    assert not list(out.rglob("*.tmp")) and not list(out.rglob(".*.tmp"))
+    tmp = set(out.rglob(".*.tmp"))
+    assert allow_tmp or not tmp
     recs = {}
     for f in sorted(tdir.glob("*.json")):
         rec = json.loads(f.read_text())
         assert rec["key"] == f.stem and "error" not in rec
         assert {"planner", "trial", "seed", "case"} <= set(rec)
         recs[f.stem] = rec
-    assert {p.name for p in tdir.iterdir()} == {f"{k}.json" for k in recs}
+    assert {p.name for p in tdir.iterdir() if p not in tmp} == {f"{k}.json" for k in recs}
     return recs
 
 

@@ -90,7 +90,7 @@ def test_sigkill_leaves_no_orphan_and_resume_starts_from_finished_trials(referen
     p.kill()
     p.wait()
     wait_until(lambda: not {q for q in running if alive(q)}, 5, "the trials to die with it")
-    kept = check_trials_folder(out)
+    kept = check_trials_folder(out, allow_tmp=True)
     assert 2 <= len(kept) < 8
     assert not list((tmp_path / "tmp").iterdir())
     r = takeapart(*ARGS, *FAKE, "--out", str(out), "--resume", FAKE_TRIAL_S="0.2")
@@ -98,6 +98,18 @@ def test_sigkill_leaves_no_orphan_and_resume_starts_from_finished_trials(referen
     res = json.loads(r.out)
     assert set(kept) <= set(res["resumed"])
     same_result(res, reference)
+    assert len(check_trials_folder(out)) == 8  # and no temporary file left
+
+
+def test_the_next_start_removes_what_a_killed_write_left(tmp_path):
+    from takeapart.experiments.sweep import prepare_sweep
+
+    (tmp_path / "trials").mkdir()
+    left = [tmp_path / "trials" / ".gmm_1.json.abc123.tmp", tmp_path / ".sweep.json.x.tmp"]
+    for f in left:
+        f.write_text('{"half": ')
+    assert prepare_sweep(tmp_path, {"sweep": "x"}, ["gmm_1"], resume=True) == {}
+    assert not any(f.exists() for f in left)
 
 
 def test_resume_of_another_sweep_is_a_mistake(reference, tmp_path):

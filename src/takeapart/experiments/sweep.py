@@ -176,9 +176,9 @@ def prepare_sweep(
             raise UserError("--resume: give the folder of the sweep to continue with --out DIR")
         return {}
     tdir = out_dir / TRIALS
-    if tdir.is_dir():
-        for stale in tdir.glob(".*.tmp"):  # a write cut short by SIGKILL
-            stale.unlink(missing_ok=True)
+    stale = [*out_dir.glob(f".{MANIFEST}.*.tmp"), *(tdir.glob(".*.tmp") if tdir.is_dir() else [])]
+    for path in stale:  # a write cut short by SIGKILL
+        path.unlink(missing_ok=True)
     have = sorted(tdir.glob("*.json")) if tdir.is_dir() else []
     if not resume:
         if have:
