@@ -76,6 +76,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+# the command modules, for code that looks them up (no import happens through this)
+COMMAND_MODULES = tuple(module for module, _ in COMMANDS.values())
+
+
 class _Listed(typer.core.TyperCommand):
     """What `--help` shows of a command that has not been imported: its name and help line."""
 

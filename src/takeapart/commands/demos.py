@@ -38,7 +38,7 @@ def demos(
         str | None, typer.Option("--robot", help="The demonstrating robot (e.g. r1).")
     ] = None,
     stage: Annotated[str | None, typer.Option("--stage", help="pick or place.")] = None,
-    count: Annotated[int, typer.Option("--count", min=1, help="Number of demonstrations.")] = 10,
+    count: Annotated[int, typer.Option("--count", help="Number of demonstrations.")] = 10,
     seed: Annotated[int, typer.Option("--seed", min=0, help="Random seed.")] = 0,
     out: Annotated[
         Path | None, typer.Option("--out", help="Output file (.npz or .csv).")

@@ -42,10 +42,10 @@ def _emit(obj: dict, as_json: bool, human: str) -> None:
 @detector_app.command("dataset")
 def dataset(
     out: Annotated[Path | None, typer.Option("--out", help="Folder to write into.")] = None,
-    count: Annotated[int, typer.Option("--count", min=1, help="Number of images.")] = 400,
+    count: Annotated[int, typer.Option("--count", help="Number of images.")] = 400,
     seed: Annotated[int, typer.Option("--seed", min=0, help="Random seed.")] = 0,
-    width: Annotated[int, typer.Option("--width", min=1, help="Image width (px).")] = 640,
-    height: Annotated[int, typer.Option("--height", min=1, help="Image height (px).")] = 480,
+    width: Annotated[int, typer.Option("--width", help="Image width (px).")] = 640,
+    height: Annotated[int, typer.Option("--height", help="Image height (px).")] = 480,
     jobs: Annotated[int, typer.Option("--jobs", help="Worker processes.")] = 1,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
@@ -71,10 +71,10 @@ def dataset(
 def train(
     data: Annotated[Path | None, typer.Option("--data", help="ultralytics data.yaml.")] = None,
     out: Annotated[Path | None, typer.Option("--out", help="Run folder.")] = None,
-    epochs: Annotated[int, typer.Option("--epochs", min=1, help="Training epochs.")] = 30,
+    epochs: Annotated[int, typer.Option("--epochs", help="Training epochs.")] = 30,
     imgsz: Annotated[int, typer.Option("--imgsz", help="Input size (320 or 640).")] = 320,
     seed: Annotated[int, typer.Option("--seed", min=0, help="Random seed.")] = 0,
-    batch: Annotated[int, typer.Option("--batch", min=1, help="Batch size.")] = 16,
+    batch: Annotated[int, typer.Option("--batch", help="Batch size.")] = 16,
     workers: Annotated[int, typer.Option("--workers", help="Data-loader workers.")] = 2,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
@@ -131,12 +131,12 @@ def evaluate(
     ] = None,
     split: Annotated[str, typer.Option("--split", help="Which split to score.")] = "test",
     count: Annotated[
-        int, typer.Option("--count", min=1, help="Images generated when --data is not given.")
+        int, typer.Option("--count", help="Images generated when --data is not given.")
     ] = 20,
     seed: Annotated[
         int, typer.Option("--seed", min=0, help="Seed of the generated test set.")
     ] = 12345,
-    repeats: Annotated[int, typer.Option("--repeats", min=1, help="Timing repeats per size.")] = 10,
+    repeats: Annotated[int, typer.Option("--repeats", help="Timing repeats per size.")] = 10,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """mAP (box, mask), 3-D localisation error and CPU inference time on a test split."""
