@@ -39,7 +39,7 @@ def demos(
     ] = None,
     stage: Annotated[str | None, typer.Option("--stage", help="pick or place.")] = None,
     count: Annotated[int, typer.Option("--count", help="Number of demonstrations.")] = 10,
-    seed: Annotated[int, typer.Option("--seed", help="Random seed.")] = 0,
+    seed: Annotated[int, typer.Option("--seed", min=0, help="Random seed.")] = 0,
     out: Annotated[
         Path | None, typer.Option("--out", help="Output file (.npz or .csv).")
     ] = None,
