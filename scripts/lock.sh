@@ -2,7 +2,8 @@
 # Refresh the lock files from the ranges in pyproject.toml: the newest versions those ranges
 # allow today, for Python 3.11 on Linux x86_64, every file's sha256 included.
 #
-#   requirements.lock        the default install and the [test] extra (what .venv/ gets)
+#   requirements.lock        the default install and the [test] and [cluster] (Ray) extras
+#                            (what .venv/ gets: the sweep tests start a real Ray head)
 #   requirements-build.lock  pip, setuptools and wheel, which install takeapart itself
 #
 # After a refresh, run the full tests on the new lock before committing it:
@@ -18,6 +19,6 @@ if [ ! -x "$TOOLS/bin/uv" ]; then
 fi
 COMMON=(--python-version 3.11 --python-platform x86_64-manylinux_2_28 --generate-hashes
         --custom-compile-command "bash scripts/lock.sh" --quiet)
-"$TOOLS/bin/uv" pip compile pyproject.toml --extra test "${COMMON[@]}" -o requirements.lock
+"$TOOLS/bin/uv" pip compile pyproject.toml --extra test --extra cluster "${COMMON[@]}" -o requirements.lock
 "$TOOLS/bin/uv" pip compile scripts/build-requirements.in "${COMMON[@]}" -o requirements-build.lock
 echo "lock files refreshed: now run  rm -rf .venv && bash scripts/test.sh" >&2

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Create .venv/ at the repository root and install takeapart with its test extra, exactly the
-# versions that were tested: requirements.lock (every file's sha256 checked), then takeapart
+# Create .venv/ at the repository root and install takeapart with its test and cluster (Ray)
+# extras, exactly the versions that were tested: requirements.lock (every file's sha256 checked), then takeapart
 # itself with the locked pip, setuptools and wheel (requirements-build.lock). pyproject.toml
 # keeps its ranges for people who install the library into their own environment.
 #
@@ -26,7 +26,7 @@ pipq() { "$PY" -m pip "$@" 2> >(grep -v 'is ignored: it is neither a file nor a 
 
 if [ "$MODE" = latest ]; then
   pipq install -q --upgrade pip setuptools wheel
-  pipq install -q --upgrade --upgrade-strategy eager -e ".[test]"
+  pipq install -q --upgrade --upgrade-strategy eager -e ".[test,cluster]"
   exit 0
 fi
 
