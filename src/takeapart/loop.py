@@ -35,15 +35,17 @@ from takeapart.execution.trajectory import JointTrajectory
 from takeapart.experiments.recording import Recorder
 from takeapart.perception.detection import Detection
 from takeapart.perception.service import DetectionService
+from takeapart.perception.workspace import WorkspaceMap
 from takeapart.planning.queries import lifted
 from takeapart.robots.batch_fk import BatchFK
+from takeapart.runtime.fast import FastPaths
+from takeapart.runtime.simulated import SimRuntime
 from takeapart.tasks.allocation import RobotCapability
 from takeapart.tasks.lookup import LookupTable
 from takeapart.tasks.objects import TaskState
 from takeapart.tasks.planner import plan_tasks
 from takeapart.tasks.state import TaskBook
 from takeapart.world.cell import Box, Cell
-from takeapart.world.sim import SimulatedCell
 
 APPROACH_M = 0.10  # pre-grasp height above the part's top face
 LIFT_M = 0.15
@@ -119,6 +121,7 @@ class DisassemblyLoop:
         progress: Callable[[str], None] | None = None,
         record: bool = True,
         goal_ik: str = "auto",
+        fast: FastPaths | None = None,
     ):
         self.cell = cell
         self.planner = planner
@@ -127,14 +130,18 @@ class DisassemblyLoop:
         self.goal_ik = default_goal_ik(planner) if goal_ik == "auto" else goal_ik
         self.goal_rng = np.random.default_rng([seed, 7])
         self.seed = seed
-        self.sim = SimulatedCell(cell)
+        fast = fast if fast is not None else FastPaths()
+        self.runtime = SimRuntime(cell, fast=fast)
+        self.sim = self.runtime.sim  # the grasp happens in the world: the loop closes the tool
         for r in cell.robots:
             self.sim.set_joint_positions(r.name, r.observation)
         self.ex = ReactiveExecutor(
             cell,
-            self.sim,
+            self.runtime,
             make_planner(cell, planner, seed),
             count_planning_time=count_planning_time,
+            wmap=WorkspaceMap(cell, prune_filter=fast.filter),
+            skip_same_frame=fast.map,
         )
         self.service = service if service is not None else DetectionService()
         tools = {r.tool.name for r in cell.robots}
@@ -149,13 +156,18 @@ class DisassemblyLoop:
         self.outages: list[dict] = []
         self.extents: dict[str, np.ndarray] = {}
         self.recorder = (
-            Recorder(self.ex, meta={"planner": planner, "seed": seed}) if record else None
+            Recorder(self.ex, world=self.runtime, meta={"planner": planner, "seed": seed})
+            if record
+            else None
         )
 
     # -- perception ---------------------------------------------------------------------------
     def scan(self, at_destination: tuple[str, ...] = ()) -> list[Detection]:
-        frames = {r.camera.name: self.sim.render_robot_camera(r.name) for r in self.cell.robots}
+        w0 = time.perf_counter()
+        cams = self.runtime.hand_cameras
+        frames = {cams[r.name].name: cams[r.name].capture() for r in self.cell.robots}
         res = self.service.query(frames)
+        self.ex.times.scans += time.perf_counter() - w0
         self.scans += 1
         for o in res.outages:
             self.outages.append({"t": self.ex.t, "camera": o.camera, "reason": o.reason})
@@ -439,13 +451,16 @@ class DisassemblyLoop:
             "objects": [o.to_dict() for o in self.objects],
             "makespan_s": self.ex.t,
             "path_length_m": float(sum(o.path_length_m for o in done)),
-            "collisions": len(self.ex.real_contacts),
-            "min_separation_m": float(self.ex.min_separation),
+            "collisions": len(self.runtime.real_contacts),
+            "min_separation_m": float(self.runtime.min_separation),
             "scans": self.scans,
             "outages": self.outages,
             "wall_s": wall_s,
+            # wall time of the loop, first scan to last confirmation, and of its parts
+            "loop_wall_s": wall_s,
+            "wall_parts_s": self.ex.times.as_dict(),
         }
 
     def close(self) -> None:
-        self.sim.close()
+        self.runtime.close()
 

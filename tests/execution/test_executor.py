@@ -7,8 +7,8 @@ from takeapart.execution.controller import Mode
 from takeapart.execution.executor import GiveUp, ReactiveExecutor
 from takeapart.execution.replanner import make_planner
 from takeapart.planning.queries import pick_goal
+from takeapart.runtime.simulated import SimRuntime
 from takeapart.world.cell import Box, Cell
-from takeapart.world.sim import SimulatedCell
 from takeapart.world.transforms import pose
 
 
@@ -18,9 +18,9 @@ def cell():
 
 
 def _executor(cell, planner="default", **kw):
-    sim = SimulatedCell(cell)
+    sim = SimRuntime(cell)
     for r in cell.robots:
-        sim.set_joint_positions(r.name, r.observation)
+        sim.sim.set_joint_positions(r.name, r.observation)
     # planning time is not charged to the clock here, so that runs are reproducible
     ex = ReactiveExecutor(
         cell, sim, make_planner(cell, planner, seed=1), count_planning_time=False, **kw
@@ -44,8 +44,8 @@ def test_two_robots_on_crossing_paths_never_touch(cell):
     }
     ex.run(max_time=40.0)
     sim.close()
-    assert ex.real_contacts == []
-    assert ex.min_separation > 0.0
+    assert sim.real_contacts == []
+    assert sim.min_separation > 0.0
     assert sum(r.near_collisions for r in recs.values()) >= 1  # the paths do cross
     for name, rec in recs.items():
         assert rec.status == "done", (name, rec.reason, ex.log)
@@ -105,7 +105,7 @@ def test_moving_obstacle_across_the_path_triggers_avoidance_and_replan(cell):
     # path at 0.3 m/s: it is at the path's midpoint 1 s after the robot sets off
     crate = Box("crate", pose((0.0, 0.0, 3.0)), np.array([0.12, 0.12, 0.12]), (0.9, 0.2, 0.1, 1))
     path = np.array([mid - [0, 0.3, 0], mid, mid + [0, 0.8, 0]])
-    ex.add_obstacle(ScriptedObstacle(crate, np.array([0.0, 1.0, 4.0]), path))
+    sim.add_obstacle(ScriptedObstacle(crate, np.array([0.0, 1.0, 4.0]), path))
     ex.scan()
     rec = ex.move("r2", r2.ik.solve_nearest(goal, r2.observation), "leaf_cell_1")
     ex.run(max_time=30.0)
@@ -114,4 +114,4 @@ def test_moving_obstacle_across_the_path_triggers_avoidance_and_replan(cell):
     assert any(e.kind == "near" and any(p[1] == "octomap" for p in e.pairs) for e in ex.events)
     assert rec.status == "done", (rec.reason, ex.log)
     np.testing.assert_allclose(rec.q_path[-1], rec.q_goal, atol=1e-3)
-    assert ex.real_contacts == []
+    assert sim.real_contacts == []

@@ -32,25 +32,25 @@ def recording():
     from takeapart.execution.replanner import make_planner
     from takeapart.experiments.recording import Recorder
     from takeapart.planning.queries import pick_goal
+    from takeapart.runtime.simulated import SimRuntime
     from takeapart.world.cell import Box, Cell
     from takeapart.world.obstacles import ScriptedObstacle
-    from takeapart.world.sim import SimulatedCell
     from takeapart.world.transforms import pose
 
     cell = Cell.load()
-    sim = SimulatedCell(cell)
+    sim = SimRuntime(cell)
     for r in cell.robots:
-        sim.set_joint_positions(r.name, r.observation)
+        sim.sim.set_joint_positions(r.name, r.observation)
     ex = ReactiveExecutor(
         cell, sim, make_planner(cell, "default", seed=1), count_planning_time=False
     )
     ex.set_known_objects([c.as_box() for c in cell.components])
     ball = Box("ball", pose((0.0, 0.6, 0.6)), np.array([0.1, 0.1, 0.1]), (0.8, 0.1, 0.1, 1))
-    ex.add_obstacle(
+    sim.add_obstacle(
         ScriptedObstacle(ball, np.array([0.0, 4.0]), np.array([[0.0, 0.6, 0.6], [0.0, 0.2, 0.5]]))
     )
     ex.scan()
-    rec = Recorder(ex, meta={"planner": "default", "seed": 1, "case": "test"})
+    rec = Recorder(ex, world=sim, meta={"planner": "default", "seed": 1, "case": "test"})
 
     def pregrasp(robot, cid):
         r = cell.robot(robot)

@@ -19,10 +19,10 @@ from takeapart.experiments.replay_mcap import write_mcap
 from takeapart.perception.detection import Detection
 from takeapart.planning.queries import pick_goal
 from takeapart.robots.ur_params import JOINT_NAMES
+from takeapart.runtime.simulated import SimRuntime
 from takeapart.tasks.objects import TaskState
 from takeapart.world.cell import Box, Cell
 from takeapart.world.obstacles import ScriptedObstacle
-from takeapart.world.sim import SimulatedCell
 from takeapart.world.transforms import pose
 
 SCHEMA_OF = {
@@ -46,18 +46,18 @@ def _pregrasp(cell, robot, cid):
 def recording():
     """A real short run: both robots reach across (their paths cross), a crate drifts by."""
     cell = Cell.load()
-    sim = SimulatedCell(cell)
+    sim = SimRuntime(cell)
     for r in cell.robots:
-        sim.set_joint_positions(r.name, r.observation)
+        sim.sim.set_joint_positions(r.name, r.observation)
     ex = ReactiveExecutor(
         cell, sim, make_planner(cell, "default", seed=1), count_planning_time=False
     )
     ex.set_known_objects([c.as_box() for c in cell.components])
     crate = Box("crate", pose((0.0, 0.7, 0.7)), np.array([0.1, 0.1, 0.1]), (0.9, 0.2, 0.1, 1))
     path = np.array([[0.0, 0.7, 0.7], [0.0, 0.5, 0.7]])
-    ex.add_obstacle(ScriptedObstacle(crate, np.array([0.0, 3.0]), path))
+    sim.add_obstacle(ScriptedObstacle(crate, np.array([0.0, 3.0]), path))
     ex.scan()
-    rec = Recorder(ex, meta={"planner": "default", "seed": 1, "case": "mcap-test"})
+    rec = Recorder(ex, world=sim, meta={"planner": "default", "seed": 1, "case": "mcap-test"})
     ids = [c.id for c in cell.components]
     rec.add_task_states({cid: TaskState.PENDING for cid in ids})
     ex.move("r1", _pregrasp(cell, "r1", "service_plug_1"), "service_plug_1")

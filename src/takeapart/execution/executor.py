@@ -11,8 +11,12 @@ driven by their joint states every cycle), collision monitor and planner. Every 
    avoid_collision (the tool velocity steered by eqs. 8-9, mapped to joint velocities by damped
    least squares) until the near-collision clears, then a controlled stop and a replan from the
    current configuration to the same target;
-3. the controllers step and the simulated world takes the new joint states;
-4. the simulated world reports real contacts (every `contact_check_every` cycles): the judge.
+3. the controllers step and each arm's command is written to its robot interface;
+4. the runtime advances its clock one cycle (`Runtime.step`).
+
+The executor sees the cell only through the runtime seam (`takeapart.runtime.interfaces`):
+joint states and commands, grippers, the fixed camera's frames, the clock. It never reads
+the simulated world's truth; the simulator's contact judge is read by experiments and tests.
 
 Planning costs simulated time: a robot that plans stands still for the planning wall time
 (the paper's end-to-end times include planning), while the others keep moving.
@@ -28,11 +32,9 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from takeapart.execution.avoidance import dls_joint_velocity, steer
 from takeapart.execution.controller import JointController, Mode
 from takeapart.execution.monitor import (
     CLEAR,
@@ -42,106 +44,47 @@ from takeapart.execution.monitor import (
     Decision,
     MonitorEvent,
 )
+from takeapart.execution.reactions import Reactions
+from takeapart.execution.records import (
+    ArmState,
+    GiveUp,
+    LoopTimes,
+    MotionRecord,
+    PlannerFn,
+    PlanRequest,
+)
 from takeapart.execution.trajectory import JointTrajectory
 from takeapart.perception.workspace import WorkspaceMap
 from takeapart.planning.scene import PlanningScene
 from takeapart.planning.sphere_scene import SphereScene
+from takeapart.runtime.interfaces import JointCommand, Runtime
 from takeapart.world.cell import Cell
-from takeapart.world.obstacles import ScriptedObstacle
-from takeapart.world.sim import SimulatedCell
+
+__all__ = ["GiveUp", "MotionRecord", "PlanRequest", "PlannerFn", "ReactiveExecutor"]
 
 
-@dataclass(frozen=True)
-class PlanRequest:
-    robot: str
-    q_start: np.ndarray
-    q_goal: np.ndarray
-    replan: bool  # False for the first plan of a motion
-    stage: str = "pick"  # which TP-GMM guides it: pick or place
-
-
-# A planner: (request, fast scene, exact scene) -> (trajectory or None, reason)
-PlannerFn = Callable[[PlanRequest, SphereScene, PlanningScene], tuple[JointTrajectory | None, str]]
-
-
-@dataclass(frozen=True)
-class GiveUp:
-    max_replans: int = 15
-    max_avoid_s: float = 4.0
-    singular_condition: float = 1e4
-    max_plan_failures: int = 10
-    retry_wait_s: float = 1.0
-    timeout_s: float = 120.0
-
-
-@dataclass
-class MotionRecord:
-    """What one motion did (for metrics, reports and replays)."""
-
-    robot: str
-    label: str
-    q_goal: np.ndarray
-    t_start: float
-    stage: str = "pick"
-    t_end: float | None = None
-    status: str = "running"  # running, done, failed
-    reason: str = ""
-    replans: int = 0
-    yield_replans: int = 0  # replans after yielding to another robot
-    near_collisions: int = 0
-    contacts_predicted: int = 0
-    planning_wall_s: float = 0.0
-    q_path: list[np.ndarray] = field(default_factory=list)
-    t_path: list[float] = field(default_factory=list)
-    planned_paths: list[np.ndarray] = field(default_factory=list)
-    straight: JointTrajectory | None = None  # a given (not planned) trajectory: `execute`
-
-
-@dataclass
-class _Runtime:
-    name: str
-    controller: JointController
-    monitor: CollisionMonitor
-    fast: SphereScene
-    exact: PlanningScene
-    state: str = "idle"  # idle, planning, executing, avoiding, stopping, waiting
-    motion: MotionRecord | None = None
-    busy_until: float = 0.0
-    pending_traj: JointTrajectory | None = None
-    avoid_since: float = 0.0
-    plan_failures: int = 0
-    last_d: float = float("inf")  # the near-collision distance of the previous cycle
-    prev_d: float = float("inf")
-    # the other robots' joint states when this robot's current trajectory was made
-    plan_others: dict = field(default_factory=dict)
-    yield_to: str = ""  # the robot this one yields to, while yielding
-    last_moving_t: float = 0.0  # when its controller last moved
-
-
-class ReactiveExecutor:
+class ReactiveExecutor(Reactions):
     def __init__(
         self,
         cell: Cell,
-        sim: SimulatedCell,
+        runtime: Runtime,
         planner: PlannerFn,
         wmap: WorkspaceMap | None = None,
         epsilon: float = 0.15,
-        rate_hz: float = 125.0,
-        give_up: GiveUp = GiveUp(),
-        contact_check_every: int = 1,
+        give_up: GiveUp | None = None,
         camera: str | None = None,
         count_planning_time: bool = True,
         retreat_s: float = 1.0,
         lookahead_s: float = 0.15,
         avoid_replan_s: float = 1.0,
         map_blind: tuple[str, ...] = (),
+        skip_same_frame: bool = True,
     ):
-        self.cell, self.sim, self.planner = cell, sim, planner
+        self.cell, self.runtime, self.planner = cell, runtime, planner
         self.wmap = wmap if wmap is not None else WorkspaceMap(cell)
-        self.dt = 1.0 / rate_hz
-        self.t = 0.0
-        self.give_up = give_up
-        self.contact_check_every = contact_check_every
+        self.dt = runtime.dt
+        rate_hz = runtime.rate_hz
+        self.give_up = give_up if give_up is not None else GiveUp()
         self.count_planning_time = count_planning_time
         self.retreat_s = retreat_s
         self.lookahead_s = lookahead_s
@@ -155,25 +98,30 @@ class ReactiveExecutor:
         self.yield_patience_s = 1.0  # a robot yielded to that stands this long is passed by
         self.hold_s = 1.0  # a held straight motion goes on after this long without closing in
         self.give_up_brake = 2.0  # a stop from avoidance brakes at twice the planned limit
-        cams = cell.cameras if camera is None else [c for c in cell.cameras if c.name == camera]
+        cams = list(runtime.cameras.values())
+        if camera is not None:
+            cams = [c for c in cams if c.name == camera]
         self.camera = cams[0] if cams else None
+        # the map fast path: a frame identical to the last one integrated, with the same
+        # self-filter bodies, changes nothing (last observation wins): it is skipped
+        self.skip_same_frame = skip_same_frame
+        self._last_integrated: tuple | None = None
         self._next_frame = 0.0
         self._cycle = 0
+        self.times = LoopTimes()
         self.events: list[MonitorEvent] = []
         self.log: list[tuple[float, str, str, str]] = []  # (t, robot, event, detail)
-        self.real_contacts: list[tuple[float, str, str, float]] = []
-        self.min_separation = np.inf
         self.records: list[MotionRecord] = []
-        self.obstacles: list[ScriptedObstacle] = []
         # called with the executor after every cycle (recorders for replays and metrics)
         self.step_hooks: list[Callable[[ReactiveExecutor], None]] = []
         self._known: list[str] = []
         self._known_boxes: list = []
-        self.robots: dict[str, _Runtime] = {}
+        self._held: dict[str, tuple[str, np.ndarray, np.ndarray]] = {}  # robot -> part, size, T
+        self.robots: dict[str, ArmState] = {}
         for r in cell.robots:
             fast, exact = SphereScene(cell, r.name), PlanningScene(cell, r.name)
             ctl = JointController(
-                sim.joint_positions(r.name),
+                runtime.robots[r.name].read().q,
                 r.params.lower,
                 r.params.upper,
                 r.params.velocity_limits,
@@ -181,8 +129,13 @@ class ReactiveExecutor:
                 rate_hz,
             )
             mon = CollisionMonitor(r.name, fast, exact, epsilon)
-            self.robots[r.name] = _Runtime(r.name, ctl, mon, fast, exact)
+            self.robots[r.name] = ArmState(r.name, ctl, mon, fast, exact)
         self._sync_replicas()
+
+    @property
+    def t(self) -> float:
+        """The runtime's clock (s)."""
+        return self.runtime.t
 
     # -- commands -----------------------------------------------------------------------------
     def move(
@@ -254,17 +207,12 @@ class ReactiveExecutor:
         self._next_frame = self.t
         self._camera_due()
 
-    def add_obstacle(self, obstacle: ScriptedObstacle) -> None:
-        """A scripted body that moves through the cell on the executor's clock; the robots
-        know of it only through the fixed depth camera."""
-        self.sim.add_obstacle(obstacle.box)
-        self.sim.set_body_pose(obstacle.box.name, obstacle.pose_at(self.t))
-        self.obstacles.append(obstacle)
-
     def attach(self, robot: str, part: str, size: np.ndarray) -> None:
-        """A grasp: in the simulated world and in every planning scene."""
-        self.sim.attach(part, robot)
-        T_tcp_part = np.linalg.inv(self.sim.link_pose(robot, "tcp")) @ self.sim.body_pose(part)
+        """A grasp: the gripper closes on `part`, which then rides in every planning scene
+        (and is filtered out of the map) at the pose the gripper reports."""
+        T_tcp_part = self.runtime.grippers[robot].grasp(part)
+        size = np.asarray(size, float)
+        self._held[robot] = (part, size, T_tcp_part)
         for name, rt in self.robots.items():
             if name == robot:
                 rt.fast.attach(part, size, T_tcp_part)
@@ -274,7 +222,8 @@ class ReactiveExecutor:
                 rt.exact.set_replica_attachment(robot, part, size, T_tcp_part)
 
     def detach(self, robot: str, part: str) -> None:
-        self.sim.detach(part)
+        self.runtime.grippers[robot].release(part)
+        self._held.pop(robot, None)
         for name, rt in self.robots.items():
             if name == robot:
                 rt.fast.detach()
@@ -282,6 +231,10 @@ class ReactiveExecutor:
             else:
                 rt.fast.set_replica_attachment(robot, None)
                 rt.exact.set_replica_attachment(robot, None)
+
+    def held_parts(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """robot -> (size, T_tcp_part) of what it holds (the map's self filter)."""
+        return {r: (size, T) for r, (_, size, T) in self._held.items()}
 
     def abort(self, robot: str, reason: str) -> None:
         """End `robot`'s running motion as failed (a controlled stop)."""
@@ -315,7 +268,7 @@ class ReactiveExecutor:
     def _note(self, robot: str, event: str, detail: str = "") -> None:
         self.log.append((self.t, robot, event, detail))
 
-    def _plan(self, rt: _Runtime, replan: bool) -> None:
+    def _plan(self, rt: ArmState, replan: bool) -> None:
         rec = rt.motion
         assert rec is not None
         req = PlanRequest(rt.name, rt.controller.q.copy(), rec.q_goal, replan, rec.stage)
@@ -324,6 +277,7 @@ class ReactiveExecutor:
         w0 = time.perf_counter()
         traj, reason = self.planner(req, rt.fast, rt.exact)
         wall = time.perf_counter() - w0
+        self.times.planning += wall
         rec.planning_wall_s += wall
         rt.busy_until = self.t + (wall if self.count_planning_time else 0.0)
         if traj is None:
@@ -343,12 +297,12 @@ class ReactiveExecutor:
         self._note(rt.name, "replan" if replan else "plan", f"{traj.duration:.2f} s")
         rt.pending_traj, rt.state = traj, "planning"
 
-    def _remember_others(self, rt: _Runtime) -> None:
+    def _remember_others(self, rt: ArmState) -> None:
         rt.plan_others = {
             n: o.controller.q.copy() for n, o in self.robots.items() if n != rt.name
         }
 
-    def _fail(self, rt: _Runtime, reason: str) -> None:
+    def _fail(self, rt: ArmState, reason: str) -> None:
         rec = rt.motion
         assert rec is not None
         rec.status, rec.reason, rec.t_end = "failed", reason, self.t
@@ -361,53 +315,72 @@ class ReactiveExecutor:
         if self.camera is None or self.t + 1e-12 < self._next_frame:
             return
         self._next_frame = self.t + 1.0 / self.camera.rate_hz
-        frame = self.sim.render_fixed_camera(self.camera.name, shadow=False)
-        self.wmap.integrate(
-            frame.depth,
-            frame.intrinsics,
-            frame.T_world_camera,
-            self._joint_states(),
-            self.sim.held_parts(),
+        times = self.times
+        w0 = time.perf_counter()
+        frame = self.camera.capture()
+        w1 = time.perf_counter()
+        times.camera += w1 - w0
+        times.frames += 1
+        if frame is None:  # an outage: the map (and the monitors') stay as they were
+            return
+        js = self._joint_states()
+        held = self.held_parts()
+        key = (
+            self.wmap.version,
+            self.map_blind,
+            tuple(q.tobytes() for q in js.values()),
+            tuple((r, s.tobytes(), T.tobytes()) for r, (s, T) in held.items()),
         )
+        last = self._last_integrated
+        if (
+            self.skip_same_frame
+            and last is not None
+            and last[2] == key
+            and (last[0] is frame.depth or np.array_equal(last[0], frame.depth))
+            and np.array_equal(last[1], frame.T_world_camera)
+        ):
+            return  # the same image, the same bodies filtered: the map would not change
+        self.wmap.integrate(frame.depth, frame.intrinsics, frame.T_world_camera, js, held)
+        self._last_integrated = (frame.depth, frame.T_world_camera, (self.wmap.version, *key[1:]))
         centers = self.wmap.occupied_centers()
         for rt in self.robots.values():
             if rt.name not in self.map_blind:
                 rt.monitor.update_map(self.wmap.field, centers, self.wmap.resolution)
+        times.integrated += 1
+        times.map += time.perf_counter() - w1
 
     def step(self) -> None:
-        for ob in self.obstacles:
-            self.sim.set_body_pose(ob.box.name, ob.pose_at(self.t))
+        """One control cycle: camera, decisions, commands, then the runtime's clock."""
+        times = self.times
         self._camera_due()
+        w0 = time.perf_counter()
+        plan0 = times.planning
         self._sync_replicas()
         for rt in self.robots.values():
             self._decide(rt)
+        dt = self.dt
+        t = self.t
         for name, rt in self.robots.items():
             if rt.controller.moving:
-                rt.last_moving_t = self.t
+                rt.last_moving_t = t
             st = rt.controller.step()
-            self.sim.set_joint_positions(name, st.q)
+            self.runtime.robots[name].write(JointCommand(st.q))
             rec = rt.motion
             if rec is not None and rec.status == "running":
                 rec.q_path.append(st.q.copy())
-                rec.t_path.append(self.t + self.dt)
-        self.t += self.dt
+                rec.t_path.append(t + dt)
+        w1 = time.perf_counter()
+        times.monitor += (w1 - w0) - (times.planning - plan0)
+        self.runtime.step()
         self._cycle += 1
-        if self._cycle % self.contact_check_every == 0:
-            self._judge()
+        w2 = time.perf_counter()
+        times.judge += w2 - w1
         for hook in self.step_hooks:
             hook(self)
+        if self.step_hooks:
+            times.recording += time.perf_counter() - w2
 
-    def _judge(self) -> None:
-        for c in self.sim.collisions():
-            self.real_contacts.append((self.t, c.a, c.b, c.distance))
-        names = list(self.robots)
-        for i, a in enumerate(names):
-            for b in names[i + 1 :]:
-                self.min_separation = min(
-                    self.min_separation, self.sim.min_distance_between_robots(a, b, 1.0)
-                )
-
-    def _decide(self, rt: _Runtime) -> None:
+    def _decide(self, rt: ArmState) -> None:
         rec = rt.motion
         if rec is None or rec.status != "running":
             return
@@ -539,158 +512,6 @@ class ReactiveExecutor:
                 return
             self._publish(rt, decision)
             self._avoid(rt, decision)
-
-    def _separation_speed(self, rt: _Runtime) -> None:
-        """Speed and separation monitoring: while another robot moves, and it (or anything
-        the map holds, such as what that robot carries unknown to the others) is within
-        `slow_m` of this one, this one's trajectory runs slower, down to `min_speed` at
-        epsilon, so that
-        two arms meet at the near-collision distance slowly enough to steer or stop (two arms
-        closing at full speed cross epsilon in well under a tenth of a second)."""
-        ctl = rt.controller
-        if not any(o.controller.moving for n, o in self.robots.items() if n != rt.name):
-            ctl.speed_target = 1.0
-            return
-        dist = rt.monitor.last_distances  # this cycle's check, at ctl.q
-        d = min(float(dist.d_robot[0]), float(dist.d_map[0]))  # the robot, or what it carries
-        eps = rt.monitor.epsilon
-        f = (d - eps) / max(self.slow_m - eps, 1e-6)
-        ctl.speed_target = float(np.clip(f, self.min_speed, 1.0))
-
-    def _obstacle_closing(self, rt: _Runtime, decision) -> bool:
-        """Whether the gap to a map obstacle shrinks faster than the arm's own motion explains."""
-        if not any(p.b == "octomap" for p in decision.pairs) or not np.isfinite(rt.prev_d):
-            return False
-        closing = (rt.prev_d - decision.d_min) / self.dt
-        robot = self.cell.robot(rt.name)
-        J = robot.kinematics.jacobian(rt.controller.q)
-        v = (J @ rt.controller.qd)[:3]
-        c = decision.vectors.sum(axis=0)
-        own = float(np.dot(v, c / np.linalg.norm(c))) if np.linalg.norm(c) > 1e-9 else 0.0
-        return closing > max(own, 0.0) + 0.02
-
-    def _threatening(self, rt: _Runtime, decision, last_d: float) -> bool:
-        """A near-collision calls for avoidance only while the gap is closing, and only with
-        something the plan did not know about: a robot that is moving or that has moved since
-        this trajectory was made (one standing where it stood then was in the scene, as a
-        replica, when the path was planned with its d_min), or the map."""
-        if decision.d_min >= last_d - 1e-5:
-            return False
-        for p in decision.pairs:
-            if p.b == "octomap":
-                return True
-            if p.kind == "robot":
-                name = p.b.split("/")[0]
-                other = self.robots.get(name)
-                if other is None:
-                    continue
-                if other.controller.moving:
-                    return True
-                # standing now, but not where it stood when this trajectory was made
-                then = rt.plan_others.get(name)
-                if then is None or np.max(np.abs(then - other.controller.q)) > 1e-3:
-                    return True
-        return False
-
-    def _yield_to(self, rt: _Runtime, decision) -> str | None:
-        """Right of way between robots: when the near-collision is with another robot that is
-        itself moving, the robot listed later in the cell yields (stops and waits until the
-        other has passed or stopped), so that two arms never steer around each other at once
-        (which only repeats the near-collision on both sides)."""
-        order = [r.name for r in self.cell.robots]
-        for p in decision.pairs:
-            if p.kind != "robot":
-                continue
-            other = p.b.split("/")[0]
-            ort = self.robots.get(other)
-            if ort is None or not ort.controller.moving:
-                continue
-            if order.index(rt.name) > order.index(other):
-                return other
-        return None
-
-    def _resume_straight(self, rt: _Runtime) -> None:
-        """Go on with a held straight motion from where the arm stands: the rest of the
-        given trajectory from its sample nearest to the current configuration, retimed at
-        the original pace."""
-        rec = rt.motion
-        assert rec is not None and rec.straight is not None
-        traj, q = rec.straight, rt.controller.q
-        i = int(np.argmin(np.max(np.abs(traj.q - q), axis=1)))
-        rest_q = np.vstack([q, traj.q[i + 1 :]]) if i + 1 < len(traj.q) else np.vstack([q, q])
-        rest_t = np.concatenate([[0.0], traj.t[i + 1 :] - traj.t[i]])
-        if len(rest_t) < 2 or np.any(np.diff(rest_t) <= 0):
-            rest_t = np.array([0.0, 0.2])
-        rest = JointTrajectory.from_positions(rest_t, rest_q)
-        rec.replans += 1
-        rt.controller.follow(rest)
-        rt.state = "executing"
-        self._note(rt.name, "resume", f"{rest.duration:.2f} s left")
-
-    def _retreat(self, rt: _Runtime) -> bool:
-        """Back off along the path the arm came by (known to have been clear when it was
-        driven) over the last `retreat_s` seconds, at a moderate speed; used when the arm is
-        too close to something to plan from where it stands (an obstacle ran into it)."""
-        rec = rt.motion
-        if rec is None or len(rec.q_path) < 2:
-            return False
-        n = max(2, int(self.retreat_s / self.dt))
-        back = np.array(rec.q_path[-n:][::-1])
-        keep = [0]
-        for i in range(1, len(back)):  # drop standstill samples
-            if np.max(np.abs(back[i] - back[keep[-1]])) > 1e-4:
-                keep.append(i)
-        back = back[keep]
-        if len(back) < 2 or np.max(np.abs(back[0] - rt.controller.q)) > 1e-3:
-            return False
-        step = np.max(np.abs(np.diff(back, axis=0)) / rt.controller.v_max, axis=1)
-        t = np.concatenate([[0.0], np.cumsum(np.maximum(step / 0.3, 1e-3))])  # 30 % speed
-        rt.controller.follow(JointTrajectory.from_positions(t, back))
-        rt.state = "retreating"
-        self._note(rt.name, "retreat", f"{t[-1]:.2f} s back along its path")
-        return True
-
-    def _avoid(self, rt: _Runtime, decision) -> None:
-        robot = self.cell.robot(rt.name)
-        T, J = robot.kinematics.fk_and_jacobian(rt.controller.q)
-        m = float(np.linalg.cond(J @ J.T))
-        if m > self.give_up.singular_condition:
-            self._fail(
-                rt, f"deadlock: avoidance reached a near-singular configuration (cond {m:.0f})"
-            )
-            return
-        v = (J @ rt.controller.qd)[:3]
-        s = steer(v, decision.vectors, retreat_speed=0.2)
-        v_out = s.v_out
-        if self._obstacle_closing(rt, decision):
-            # the obstacle itself comes at the arm (it is not the arm's own motion that closes
-            # the gap): turning v cannot help, the tool gets out of its way along -c
-            c = decision.vectors.sum(axis=0)
-            if np.linalg.norm(c) > 1e-9:
-                v_out = -self.flee_speed * c / np.linalg.norm(c)
-        twist = np.concatenate([v_out, np.zeros(3)])
-        qd = dls_joint_velocity(J, twist, damping=0.05, v_max=robot.params.velocity_limits)
-        # look ahead: where this velocity takes the arm in `lookahead_s` must stay clear of
-        # everything (the steering only knows the near pairs); otherwise slow down, then stop
-        # (the arm keeps part of its current velocity while it turns: both are looked at)
-        ctl = rt.controller
-        coast = ctl.q + ctl.qd * self.lookahead_s
-        for scale in (1.0, 0.5, 0.25, 0.0):
-            q_next = ctl.q + scale * qd * self.lookahead_s
-            Q = np.stack([q_next, 0.5 * (q_next + coast)])
-            if scale == 0.0 or float(rt.fast.distances_batch(Q).d_total.min()) > 0.02:
-                break
-        if scale == 0.0:
-            ctl.stop(self.give_up_brake)
-            return
-        ctl.command_velocity(scale * qd)
-
-    def _publish(self, rt: _Runtime, decision) -> None:
-        pairs = tuple(
-            (p.a, p.b, float(p.distance), tuple(p.point_a.tolist()), tuple(p.point_b.tolist()))
-            for p in decision.pairs
-        )
-        self.events.append(MonitorEvent(self.t, rt.name, decision.kind, decision.d_min, pairs))
 
     @property
     def modes(self) -> dict[str, Mode]:

@@ -19,8 +19,8 @@ from takeapart.execution.executor import ReactiveExecutor
 from takeapart.execution.replanner import make_planner
 from takeapart.experiments.metrics import deviation_profile, tcp_path_length, tcp_positions
 from takeapart.planning.queries import pick_goal
+from takeapart.runtime.simulated import SimRuntime
 from takeapart.world.cell import Cell
-from takeapart.world.sim import SimulatedCell
 
 # robot -> the component above which its crossing target lies
 TARGETS = {"r1": "service_plug_1", "r2": "leaf_cell_1"}
@@ -30,15 +30,15 @@ MAX_TIME_S = 60.0
 def fresh_executor(cell: Cell, planner: str, seed: int, count_planning_time: bool = True):
     """A simulated cell at the observation poses, with the pack's parts known, and its
     executor (the planning scenes, monitors and the first map)."""
-    sim = SimulatedCell(cell)
+    runtime = SimRuntime(cell)
     for r in cell.robots:
-        sim.set_joint_positions(r.name, r.observation)
+        runtime.sim.set_joint_positions(r.name, r.observation)
     ex = ReactiveExecutor(
-        cell, sim, make_planner(cell, planner, seed), count_planning_time=count_planning_time
+        cell, runtime, make_planner(cell, planner, seed), count_planning_time=count_planning_time
     )
     ex.set_known_objects([c.as_box() for c in cell.components])
     ex.scan()
-    return ex, sim
+    return ex, runtime
 
 
 def crossing_goals(cell: Cell) -> dict[str, np.ndarray]:
@@ -53,13 +53,13 @@ def crossing_goals(cell: Cell) -> dict[str, np.ndarray]:
 
 
 def _execute(cell, planner, seed, moving, goals, count_planning_time):
-    ex, sim = fresh_executor(cell, planner, seed, count_planning_time)
+    ex, runtime = fresh_executor(cell, planner, seed, count_planning_time)
     try:
         recs = {n: ex.move(n, goals[n], f"case1 {n}") for n in moving}
         ex.run(max_time=MAX_TIME_S)
         return recs, ex
     finally:
-        sim.close()
+        runtime.close()
 
 
 def run_trial(cell: Cell, planner: str, seed: int, count_planning_time: bool = True) -> dict:
@@ -97,8 +97,8 @@ def run_trial(cell: Cell, planner: str, seed: int, count_planning_time: bool = T
             "time_s": t_end,
             "replans": int(sum(m.replans for m in recs.values())),
             "near_collisions": int(sum(m.near_collisions for m in recs.values())),
-            "collisions": len(ex.real_contacts),
-            "min_separation_m": float(ex.min_separation),
+            "collisions": len(ex.runtime.real_contacts),
+            "min_separation_m": float(ex.runtime.min_separation),
             "planning_wall_s": float(sum(m.planning_wall_s for m in recs.values())),
             "profiles": {"deviation": profiles},
         }

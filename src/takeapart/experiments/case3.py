@@ -3,7 +3,8 @@ default pack, with the swept volume of each robot and their overlap on the 0.03 
 
 `run_case3` is what `takeapart run` does and what each trial of `takeapart compare --case 3`
 does: the loop's results (see `DisassemblyLoop.results`) plus `swept_volume_m3` (robot ->
-m^3), `overlap_m3`, `speedup` (simulated makespan / wall time) and `planning_wall_s`.
+m^3), `overlap_m3`, `speedup` (simulated makespan / wall time of the loop, `loop_wall_s`)
+and `planning_wall_s`.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from collections.abc import Callable
 
 from takeapart.experiments.swept import SweptSet, overlap_m3, run_swept_sets
 from takeapart.loop import DisassemblyLoop
+from takeapart.runtime.fast import FastPaths
 from takeapart.world.cell import Cell
 
 
@@ -24,12 +26,13 @@ def run_case3(
     record: bool = False,
     progress: Callable[[str], None] | None = None,
     goal_ik: str = "auto",
+    fast: FastPaths | None = None,
 ) -> tuple[dict, dict | None, dict[str, SweptSet]]:
     """(results, recording or None, swept sets per robot)."""
     wall0 = time.perf_counter()
     loop = DisassemblyLoop(
         cell, planner, seed, count_planning_time=count_planning_time, progress=progress,
-        record=record, goal_ik=goal_ik,
+        record=record, goal_ik=goal_ik, fast=fast,
     )
     try:
         initial = {r.name: r.observation for r in cell.robots}
@@ -46,7 +49,9 @@ def run_case3(
     finally:
         loop.close()
     res["wall_s"] = time.perf_counter() - wall0
-    res["speedup"] = res["makespan_s"] / res["wall_s"] if res["wall_s"] > 0 else None
+    # simulated makespan / wall time of the loop (first scan to last confirmation)
+    loop_wall = res["loop_wall_s"]
+    res["speedup"] = res["makespan_s"] / loop_wall if loop_wall > 0 else None
     return res, recording, swept
 
 

@@ -69,6 +69,7 @@ class Recorder:
     """Samples an executor's world for a replay (see the module docstring)."""
 
     executor: object
+    world: object = None  # the simulated runtime (`SimRuntime`): parts and obstacles
     rate_hz: float = 25.0
     map_every_s: float = 1.0
     meta: dict = field(default_factory=dict)
@@ -100,8 +101,8 @@ class Recorder:
         for name, rt in ex.robots.items():
             self.q[name].append(rt.controller.q.copy())
         for cid in self.part_poses:
-            self.part_poses[cid].append(pose7(ex.sim.body_pose(cid)))
-        for ob in ex.obstacles:
+            self.part_poses[cid].append(pose7(self.world.sim.body_pose(cid)))
+        for ob in self.world.obstacles:
             seq = self.obstacle_poses.setdefault(ob.box.name, [None] * (len(self.t) - 1))
             seq.append(pose7(ob.pose_at(ex.t)))
         for seq in self.obstacle_poses.values():
@@ -190,7 +191,7 @@ class Recorder:
             for c in cell.components
         ]
         obstacles = []
-        for ob in ex.obstacles:
+        for ob in self.world.obstacles:
             seq = self.obstacle_poses.get(ob.box.name, [])
             first = next((p for p in seq if p is not None), pose7(ob.pose_at(0.0)))
             seq = [first if p is None else p for p in seq]

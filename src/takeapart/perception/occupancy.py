@@ -209,6 +209,53 @@ class ExcludedBodies:
             out[:, j] = self.body_distance(p, j)
         return out
 
+    def bounding_spheres(self) -> tuple[np.ndarray, np.ndarray]:
+        """Centre (n_bodies,3) and radius (n_bodies,) of a sphere around each body."""
+        c = np.concatenate(
+            [
+                0.5 * (self.capsule_a + self.capsule_b),
+                self.sphere_center,
+                self.box_T_world_box[:, :3, 3],
+            ]
+        )
+        r = np.concatenate(
+            [
+                0.5 * np.linalg.norm(self.capsule_b - self.capsule_a, axis=1)
+                + self.capsule_radius,
+                self.sphere_radius,
+                np.linalg.norm(self.box_half_extents, axis=1),
+            ]
+        )
+        return c.reshape(-1, 3), r
+
+    def body_distances_near(self, points: np.ndarray, cutoff: float) -> np.ndarray:
+        """``body_distances``, exact wherever the distance can be at most ``cutoff`` and
+        +inf elsewhere (where a bounding sphere puts the body farther than ``cutoff``).
+        ``points`` sorted by x (as voxel keys are) make the pruning cheap: each body looks
+        only at the x slab it can reach."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        out = np.full((p.shape[0], self.n_bodies), np.inf)
+        if p.shape[0] == 0:
+            return out
+        c, r = self.bounding_spheres()
+        x = p[:, 0]
+        x_sorted = bool(np.all(x[1:] >= x[:-1]))
+        reach = r + cutoff + 1e-9  # a hair of slack: never prune a body on a rounding tie
+        for j in range(self.n_bodies):
+            if x_sorted:
+                i0 = np.searchsorted(x, c[j, 0] - reach[j], "left")
+                i1 = np.searchsorted(x, c[j, 0] + reach[j], "right")
+                sl = np.arange(i0, i1)
+            else:
+                sl = np.arange(p.shape[0])
+            if sl.size == 0:
+                continue
+            d = p[sl] - c[j]
+            sel = sl[np.einsum("ij,ij->i", d, d) <= reach[j] ** 2]
+            if sel.size:
+                out[sel, j] = self.body_distance(p[sel], j)
+        return out
+
     def body_distance(self, points: np.ndarray, j: int) -> np.ndarray:
         """Signed distance (N,) from each point to body ``j`` (no padding)."""
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
@@ -269,6 +316,7 @@ class OccupancyMap:
         clamp_min: float = 0.4,
         clamp_max: float = 0.58,
         occupancy_threshold: float = 0.5,
+        prune_filter: bool = False,
     ) -> None:
         if resolution <= 0:
             raise ValueError(f"resolution must be positive, got {resolution}")
@@ -299,6 +347,9 @@ class OccupancyMap:
         )
         self._occ = np.zeros(0, dtype=np.int64)  # sorted packed keys of occupied voxels
         self._inner_dirty = False
+        # the self filter's fast path: exact body distances only near each body (the same
+        # decisions; False is the baseline, every voxel against every body)
+        self.prune_filter = prune_filter
 
     # ---------------------------------------------------------------- keys
     @staticmethod
@@ -497,7 +548,10 @@ class OccupancyMap:
         model = np.zeros(vox.shape[0], dtype=bool)
         if exclude is not None and vox.shape[0]:
             pad, hd = exclude.padding, self._half_diag
-            dist = exclude.body_distances(centres)  # (voxels, bodies)
+            if self.prune_filter:  # exact only where it can decide (see body_distances_near)
+                dist = exclude.body_distances_near(centres, pad + hd)
+            else:
+                dist = exclude.body_distances(centres)  # (voxels, bodies)
             dv = dist.min(axis=1) - pad
             whole = dv <= -hd
             shell = ~whole & (dv <= hd)
@@ -551,7 +605,12 @@ class OccupancyMap:
         cand = prev[~_sorted_isin(prev, hit_packed)]
         if exclude is not None and cand.size:
             cc = self._centres(self._unpack(cand))
-            inside = exclude.surface_distance(cc) < exclude.padding - self._half_diag
+            cut = exclude.padding - self._half_diag
+            if self.prune_filter:
+                sd = exclude.body_distances_near(cc, max(cut, 0.0)).min(axis=1)
+            else:
+                sd = exclude.surface_distance(cc)
+            inside = sd < cut
             for c in cc[inside]:
                 tree.updateNode(c, self._free_update, True)
             cand = cand[~inside]

@@ -42,10 +42,13 @@ class WorkspaceMap:
         robot_padding: float = 0.04,
         static_padding: float = 0.02,
         max_distance: float = 0.3,
+        prune_filter: bool = True,
     ):
         self.cell = cell
         self.resolution = resolution
-        self.map = OccupancyMap(resolution=resolution, max_range=3.0, bounds=bounds)
+        self.map = OccupancyMap(
+            resolution=resolution, max_range=3.0, bounds=bounds, prune_filter=prune_filter
+        )
         self.field = DistanceField(
             bounds, voxel_size=resolution, cell_size=field_cell, max_distance=max_distance
         )
@@ -56,6 +59,7 @@ class WorkspaceMap:
         self.static_padding = static_padding
         self._known_T = np.zeros((0, 4, 4))
         self._known_h = np.zeros((0, 3))
+        self.version = 0  # bumped by every change of the map (a frame, the known objects)
 
     def set_known_objects(self, boxes) -> None:
         """Objects the planning scenes hold as boxes (components perception has localised, as
@@ -64,6 +68,7 @@ class WorkspaceMap:
         self._known_T = np.array([b.T_world_box for b in boxes]).reshape(-1, 4, 4)
         self._known_h = np.array([0.5 * np.asarray(b.size) + self.static_padding for b in boxes])
         self._known_h = self._known_h.reshape(-1, 3)
+        self.version += 1
         # voxels seen on them before are forgotten (the next frame rebuilds the map without
         # them: rays ending on a filtered surface never clear the voxel of that surface)
         self.map.clear()
@@ -114,6 +119,7 @@ class WorkspaceMap:
         update_field: bool = True,
     ) -> IntegrationStats:
         """One depth frame into the map (self-filtered, rays cleared), then the field."""
+        self.version += 1
         stats = self.map.integrate_depth(
             depth_m,
             intrinsics,

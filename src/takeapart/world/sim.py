@@ -31,6 +31,7 @@ from takeapart.robots.urdf import (
     disabled_collision_pairs,
     write_urdf,
 )
+from takeapart.runtime.interfaces import Frame
 from takeapart.world.cell import Box, Cell
 from takeapart.world.transforms import inverse, matrix_from_quaternion_xyzw, quaternion_xyzw
 
@@ -44,20 +45,6 @@ class Contact:
     distance: float  # <= 0
     point_a: tuple[float, float, float]
     point_b: tuple[float, float, float]
-
-
-@dataclass(frozen=True)
-class Frame:
-    """One camera image: RGB (H,W,3) uint8, depth in metres (H,W) (0 where nothing is seen
-    within range), segmentation (H,W) int32 body index into `labels` (-1 background)."""
-
-    camera: str
-    rgb: np.ndarray
-    depth: np.ndarray
-    segmentation: np.ndarray
-    labels: tuple[str, ...]
-    T_world_camera: np.ndarray
-    intrinsics: CameraIntrinsics
 
 
 class SimulatedCell:
@@ -76,6 +63,10 @@ class SimulatedCell:
         self._body_kind: dict[str, str] = {}
         self._unknown_attached: set[str] = set()
         self._obstacle_sizes: dict[str, np.ndarray] = {}
+        # bumped whenever anything a camera could see moves, appears or disappears
+        self.version = 0
+        self._poses_set: dict[str, np.ndarray] = {}  # the last pose given to each body
+        self.moved: dict[str, int] = {}  # per body: bumped whenever it moves
         for box in cell.static:
             self._add_box(box, kind="static")
         for comp in cell.components:
@@ -106,6 +97,7 @@ class SimulatedCell:
             baseOrientation=quaternion_xyzw(T[:3, :3]).tolist(),
             physicsClientId=self.client,
         )
+        self.version += 1
         self._bodies[box.name] = uid
         self._names[uid] = box.name
         self._body_kind[box.name] = kind
@@ -154,6 +146,9 @@ class SimulatedCell:
 
     def set_joint_positions(self, robot: str, q: np.ndarray) -> None:
         q = np.asarray(q, dtype=float)
+        if robot not in self._q or not np.array_equal(q, self._q[robot]):
+            self.version += 1
+            self.moved[robot] = self.moved.get(robot, 0) + 1
         uid = self._robot_uid[robot]
         for j, v in zip(self._joint_index[robot], q, strict=True):
             pb.resetJointState(uid, j, float(v), physicsClientId=self.client)
@@ -186,6 +181,11 @@ class SimulatedCell:
         return T
 
     def set_body_pose(self, name: str, T: np.ndarray) -> None:
+        last = self._poses_set.get(name)
+        if last is None or not np.array_equal(last, T):
+            self.version += 1
+            self.moved[name] = self.moved.get(name, 0) + 1
+            self._poses_set[name] = np.array(T, dtype=float)
         pb.resetBasePositionAndOrientation(
             self._bodies[name],
             np.asarray(T[:3, 3]).tolist(),
@@ -201,6 +201,8 @@ class SimulatedCell:
         self._obstacle_sizes[box.name] = np.asarray(box.size, float)
 
     def remove_body(self, name: str) -> None:
+        self.version += 1
+        self._poses_set.pop(name, None)
         uid = self._bodies.pop(name)
         self._names.pop(uid, None)
         self._body_kind.pop(name, None)
@@ -358,9 +360,13 @@ class SimulatedCell:
         """The contacts that count as collisions: any involving a robot or a carried part,
         except those by design (a base on its pedestal, a tool and the part it holds or is
         allowed to touch)."""
+        return self.collisions_among(self.contacts(margin))
+
+    def collisions_among(self, contacts: list[Contact]) -> list[Contact]:
+        """Those of `contacts` that count as collisions (see `collisions`)."""
         attached = set(self._attached)
         out = []
-        for c in self.contacts(margin):
+        for c in contacts:
             if frozenset((c.a, c.b)) in self._allowed:
                 continue
             involved = [c.a, c.b]

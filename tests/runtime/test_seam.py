@@ -1,0 +1,126 @@
+"""The runtime seam: the executor reaches the cell only through interfaces, and the simulated
+runtime implements them (clock, commands, joint states, grippers, cameras)."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from takeapart.runtime.interfaces import JointCommand
+from takeapart.runtime.simulated import SimRuntime
+from takeapart.world.cell import Cell
+from takeapart.world.transforms import pose
+
+SRC = Path(__file__).resolve().parents[2] / "src" / "takeapart"
+
+
+def test_execution_imports_no_pybullet_and_no_simulator():
+    code = (
+        "import sys, os\n"
+        "import takeapart.execution.executor, takeapart.execution.reactions\n"
+        "bad = [m for m in ('pybullet', 'takeapart.world.sim', 'takeapart.runtime.simulated')"
+        " if m in sys.modules]\n"
+        "print(','.join(bad))\n"
+        "sys.stdout.flush(); os._exit(0)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "", f"execution/ pulled in {out.stdout.strip()}"
+
+
+def test_execution_sources_name_no_simulator():
+    """No module of execution/ imports the simulator or the simulated runtime, even lazily."""
+    for path in sorted((SRC / "execution").glob("*.py")):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module]
+            for n in names:
+                assert not n.startswith(("pybullet", "takeapart.world.sim")), (path.name, n)
+                assert n not in ("takeapart.runtime.simulated", "takeapart.runtime.judge"), (
+                    path.name,
+                    n,
+                )
+
+
+@pytest.fixture(scope="module")
+def cell():
+    return Cell.load()
+
+
+def test_commands_take_effect_on_step_and_the_clock_advances(cell):
+    rt = SimRuntime(cell, rate_hz=125.0)
+    try:
+        r1 = rt.robots["r1"]
+        q0 = r1.read().q
+        q1 = q0 + 0.01
+        r1.write(JointCommand(q1))
+        np.testing.assert_array_equal(r1.read().q, q0)  # not before the cycle ends
+        t = rt.step()
+        assert t == pytest.approx(1 / 125.0) and rt.t == t
+        np.testing.assert_array_equal(r1.read().q, q1)
+        assert r1.read().stamp == t
+        np.testing.assert_allclose(
+            rt.sim.link_pose("r1", "tcp"), cell.robot("r1").kinematics.fk(q1), atol=1e-6
+        )
+        for _ in range(9):
+            rt.step()
+        assert rt.t == pytest.approx(10 / 125.0)
+    finally:
+        rt.close()
+
+
+def test_camera_gives_the_same_frame_only_while_nothing_moves(cell):
+    rt = SimRuntime(cell)
+    try:
+        cam = next(iter(rt.cameras.values()))
+        f0 = cam.capture()
+        assert cam.capture() is f0 and cam.renders == 1
+        rt.step()  # no command written: nothing moved
+        assert cam.capture() is f0
+        r2 = rt.robots["r2"]
+        r2.write(JointCommand(r2.read().q))  # the same position again: still nothing moved
+        rt.step()
+        assert cam.capture() is f0
+        r2.write(JointCommand(r2.read().q + np.array([0.3, 0, 0, 0, 0, 0])))
+        rt.step()
+        f1 = cam.capture()
+        assert f1 is not f0 and cam.renders == 2
+        assert np.any(f1.depth != f0.depth)  # the arm is seen where it went
+        # a body moved by the world (a part set down, an obstacle) is a change too
+        rt.sim.set_body_pose("leaf_cell_1", pose((0.0, 0.0, 0.9)))
+        assert cam.capture() is not f1
+        cam.fail = lambda: True
+        assert cam.capture() is None  # an outage
+    finally:
+        rt.close()
+
+
+def test_gripper_holds_the_part_at_the_pose_it_reports(cell):
+    rt = SimRuntime(cell)
+    try:
+        sim = rt.sim
+        r = cell.robot("r2")
+        T0 = sim.body_pose("leaf_cell_2")
+        q = r.ik.solve_nearest(pose(T0[:3, 3] + [0, 0, 0.0175], (np.pi, 0.0, 0.0)), r.home)
+        rt.robots["r2"].write(JointCommand(q))
+        rt.step()
+        T_tcp_part = rt.grippers["r2"].grasp("leaf_cell_2")
+        q2 = q + np.array([0.4, -0.2, 0.1, 0.0, 0.0, 0.3])
+        rt.robots["r2"].write(JointCommand(q2))
+        rt.step()
+        np.testing.assert_allclose(
+            sim.body_pose("leaf_cell_2"), r.kinematics.fk(q2) @ T_tcp_part, atol=1e-6
+        )
+        rt.grippers["r2"].release("leaf_cell_2")
+        assert "leaf_cell_2" not in sim.attached()
+    finally:
+        rt.close()
