@@ -12,28 +12,7 @@ from __future__ import annotations
 import json
 import sys
 
-WALL_KEYS = {"wall_s", "loop_wall_s", "wall_parts_s", "speedup", "planning_wall_s"}
-
-
-def differences(a, b, path: str = "") -> list[str]:
-    if isinstance(a, dict) and isinstance(b, dict):
-        out = []
-        for k in sorted(set(a) | set(b)):
-            if k in WALL_KEYS:
-                continue
-            if k not in a or k not in b:
-                out.append(f"{path}/{k}: only in {'after' if k in b else 'before'}")
-                continue
-            out += differences(a[k], b[k], f"{path}/{k}")
-        return out
-    if isinstance(a, list) and isinstance(b, list):
-        if len(a) != len(b):
-            return [f"{path}: {len(a)} items before, {len(b)} after"]
-        out = []
-        for i, (x, y) in enumerate(zip(a, b, strict=True)):
-            out += differences(x, y, f"{path}[{i}]")
-        return out
-    return [] if a == b else [f"{path}: {a!r} before, {b!r} after"]
+from takeapart.bench.loop import differences
 
 
 def main(argv: list[str]) -> int:

@@ -62,7 +62,9 @@ def test_fast_camera_map_and_judge_match_the_baseline_on_a_moving_obstacle_run(c
     rt = SimRuntime(cell)  # every fast path on
     for r in cell.robots:
         rt.sim.set_joint_positions(r.name, r.observation)
-    ex = ReactiveExecutor(cell, rt, make_planner(cell, "default", seed=3), count_planning_time=False)
+    ex = ReactiveExecutor(
+        cell, rt, make_planner(cell, "default", seed=3), count_planning_time=False
+    )
     assert ex.wmap.map.prune_filter and ex.skip_same_frame
     checked = CheckedCamera(ex, ex.camera, cell)
     ex.camera = checked
@@ -128,7 +130,9 @@ def test_pruned_judge_finds_every_contact_on_a_run_forced_into_contact(cell):
     tcp2 = cell.robot("r2").kinematics.fk(cell.robot("r2").observation)[:3, 3]
     box = Box("thrown", pose(tcp2 + [0.0, 0.6, 0.0]), np.array([0.1, 0.1, 0.1]))
     rt.add_obstacle(
-        ScriptedObstacle(box, np.array([0.0, 1.0]), np.array([tcp2 + [0, 0.6, 0], tcp2 - [0, 0.6, 0]]))
+        ScriptedObstacle(
+            box, np.array([0.0, 1.0]), np.array([tcp2 + [0, 0.6, 0], tcp2 - [0, 0.6, 0]])
+        )
     )
     for r in cell.robots:
         sim.set_joint_positions(r.name, r.observation)

@@ -11,7 +11,7 @@ import typer
 from takeapart.errors import UserError
 from takeapart.fileio import to_json
 
-GROUPS = ("kinematics", "scene", "occupancy", "learning", "execution", "planning")
+GROUPS = ("kinematics", "scene", "occupancy", "learning", "execution", "planning", "loop")
 
 
 def register(app: typer.Typer) -> None:

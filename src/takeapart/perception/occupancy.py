@@ -74,211 +74,23 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pyoctomap
 
-from takeapart.perception.camera import (
-    Box,
-    CameraIntrinsics,
-    Capsule,
-    Sphere,
-    depth_to_points,
-)
+from takeapart.perception.camera import CameraIntrinsics, depth_to_points
+from takeapart.perception.exclusion import ExcludedBodies
 from takeapart.perception.ray_kernels import clear_ray_ends, crossed_voxels
+from takeapart.perception.voxel_sets import decode_cells, member, sorted_isin, unique_cells
 
 __all__ = ["ExcludedBodies", "IntegrationStats", "OccupancyMap"]
 
 _KEY_OFFSET = 32768  # OctoMap's tree_max_val for its 16-level trees
-_DENSE_LIMIT = 1 << 25  # largest dense key box (cells) used for the numpy downsample
 
 
 def _logit(p: float) -> float:
     return math.log(p / (1.0 - p))
-
-
-def _empty3() -> np.ndarray:
-    return np.zeros((0, 3))
-
-
-def _empty1() -> np.ndarray:
-    return np.zeros(0)
-
-
-@dataclass(frozen=True, eq=False)
-class ExcludedBodies:
-    """Bodies whose points must never enter the map (robot links, attached parts).
-
-    Capsules (segments ``capsule_a``-``capsule_b``, (M,3) each, with ``capsule_radius``
-    (M,)), spheres, and oriented boxes (``box_T_world_box`` (B,4,4), ``box_half_extents``
-    (B,3)), all in the world frame. A point is excluded when its distance to a body is at
-    most ``padding`` (metres), MoveIt's self-filter padding.
-    """
-
-    capsule_a: np.ndarray = field(default_factory=_empty3)
-    capsule_b: np.ndarray = field(default_factory=_empty3)
-    capsule_radius: np.ndarray = field(default_factory=_empty1)
-    sphere_center: np.ndarray = field(default_factory=_empty3)
-    sphere_radius: np.ndarray = field(default_factory=_empty1)
-    box_T_world_box: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
-    box_half_extents: np.ndarray = field(default_factory=_empty3)
-    padding: float = 0.04
-
-    def __post_init__(self) -> None:
-        def arr(name: str, shape_tail: tuple[int, ...]) -> np.ndarray:
-            a = np.asarray(getattr(self, name), dtype=np.float64)
-            a = a.reshape((-1, *shape_tail)) if a.size else np.zeros((0, *shape_tail))
-            object.__setattr__(self, name, a)
-            return a
-
-        a = arr("capsule_a", (3,))
-        b = arr("capsule_b", (3,))
-        r = arr("capsule_radius", ())
-        c = arr("sphere_center", (3,))
-        s = arr("sphere_radius", ())
-        T = arr("box_T_world_box", (4, 4))
-        h = arr("box_half_extents", (3,))
-        if not (a.shape[0] == b.shape[0] == r.shape[0]):
-            raise ValueError("capsule_a, capsule_b and capsule_radius must have equal lengths")
-        if c.shape[0] != s.shape[0]:
-            raise ValueError("sphere_center and sphere_radius must have equal lengths")
-        if T.shape[0] != h.shape[0]:
-            raise ValueError("box_T_world_box and box_half_extents must have equal lengths")
-        if self.padding < 0:
-            raise ValueError(f"padding must be >= 0, got {self.padding}")
-
-    @classmethod
-    def from_shapes(
-        cls,
-        capsules: Sequence[Capsule] = (),
-        spheres: Sequence[Sphere] = (),
-        boxes: Sequence[Box] = (),
-        padding: float = 0.04,
-    ) -> ExcludedBodies:
-        return cls(
-            capsule_a=np.array([c.a for c in capsules], dtype=float).reshape(-1, 3),
-            capsule_b=np.array([c.b for c in capsules], dtype=float).reshape(-1, 3),
-            capsule_radius=np.array([c.radius for c in capsules], dtype=float),
-            sphere_center=np.array([s.center for s in spheres], dtype=float).reshape(-1, 3),
-            sphere_radius=np.array([s.radius for s in spheres], dtype=float),
-            box_T_world_box=np.array([b.T_world_box for b in boxes], dtype=float).reshape(-1, 4, 4),
-            box_half_extents=np.array([b.half_extents for b in boxes], dtype=float).reshape(-1, 3),
-            padding=padding,
-        )
-
-    def merged(self, other: ExcludedBodies) -> ExcludedBodies:
-        """Both sets of bodies; the larger padding."""
-        return ExcludedBodies(
-            np.concatenate([self.capsule_a, other.capsule_a]),
-            np.concatenate([self.capsule_b, other.capsule_b]),
-            np.concatenate([self.capsule_radius, other.capsule_radius]),
-            np.concatenate([self.sphere_center, other.sphere_center]),
-            np.concatenate([self.sphere_radius, other.sphere_radius]),
-            np.concatenate([self.box_T_world_box, other.box_T_world_box]),
-            np.concatenate([self.box_half_extents, other.box_half_extents]),
-            max(self.padding, other.padding),
-        )
-
-    @property
-    def empty(self) -> bool:
-        return (
-            self.capsule_radius.size == 0
-            and self.sphere_radius.size == 0
-            and self.box_half_extents.shape[0] == 0
-        )
-
-    @property
-    def n_bodies(self) -> int:
-        """Capsules, then spheres, then boxes."""
-        return self.capsule_radius.size + self.sphere_radius.size + self.box_half_extents.shape[0]
-
-    def surface_distance(self, points: np.ndarray) -> np.ndarray:
-        """Signed distance (N,) from each point to the union of the bodies (negative
-        inside, no padding); +inf when there are no bodies."""
-        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        if self.n_bodies == 0:
-            return np.full(p.shape[0], np.inf)
-        return self.body_distances(p).min(axis=1)
-
-    def body_distances(self, points: np.ndarray) -> np.ndarray:
-        """Signed distance (N, n_bodies) from each point to each body (no padding)."""
-        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        out = np.empty((p.shape[0], self.n_bodies))
-        for j in range(self.n_bodies):
-            out[:, j] = self.body_distance(p, j)
-        return out
-
-    def bounding_spheres(self) -> tuple[np.ndarray, np.ndarray]:
-        """Centre (n_bodies,3) and radius (n_bodies,) of a sphere around each body."""
-        c = np.concatenate(
-            [
-                0.5 * (self.capsule_a + self.capsule_b),
-                self.sphere_center,
-                self.box_T_world_box[:, :3, 3],
-            ]
-        )
-        r = np.concatenate(
-            [
-                0.5 * np.linalg.norm(self.capsule_b - self.capsule_a, axis=1)
-                + self.capsule_radius,
-                self.sphere_radius,
-                np.linalg.norm(self.box_half_extents, axis=1),
-            ]
-        )
-        return c.reshape(-1, 3), r
-
-    def body_distances_near(self, points: np.ndarray, cutoff: float) -> np.ndarray:
-        """``body_distances``, exact wherever the distance can be at most ``cutoff`` and
-        +inf elsewhere (where a bounding sphere puts the body farther than ``cutoff``).
-        ``points`` sorted by x (as voxel keys are) make the pruning cheap: each body looks
-        only at the x slab it can reach."""
-        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        out = np.full((p.shape[0], self.n_bodies), np.inf)
-        if p.shape[0] == 0:
-            return out
-        c, r = self.bounding_spheres()
-        x = p[:, 0]
-        x_sorted = bool(np.all(x[1:] >= x[:-1]))
-        reach = r + cutoff + 1e-9  # a hair of slack: never prune a body on a rounding tie
-        for j in range(self.n_bodies):
-            if x_sorted:
-                i0 = np.searchsorted(x, c[j, 0] - reach[j], "left")
-                i1 = np.searchsorted(x, c[j, 0] + reach[j], "right")
-                sl = np.arange(i0, i1)
-            else:
-                sl = np.arange(p.shape[0])
-            if sl.size == 0:
-                continue
-            d = p[sl] - c[j]
-            sel = sl[np.einsum("ij,ij->i", d, d) <= reach[j] ** 2]
-            if sel.size:
-                out[sel, j] = self.body_distance(p[sel], j)
-        return out
-
-    def body_distance(self, points: np.ndarray, j: int) -> np.ndarray:
-        """Signed distance (N,) from each point to body ``j`` (no padding)."""
-        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        nc, ns = self.capsule_radius.size, self.sphere_radius.size
-        if j < nc:
-            a, b = self.capsule_a[j], self.capsule_b[j]
-            ab = b - a
-            ap = p - a
-            ab2 = float(ab @ ab)
-            t = np.clip(ap @ ab / ab2, 0.0, 1.0) if ab2 > 0 else np.zeros(p.shape[0])
-            ap -= t[:, None] * ab
-            return np.sqrt(np.einsum("ij,ij->i", ap, ap)) - self.capsule_radius[j]
-        if j < nc + ns:
-            d = p - self.sphere_center[j - nc]
-            return np.sqrt(np.einsum("ij,ij->i", d, d)) - self.sphere_radius[j - nc]
-        T = self.box_T_world_box[j - nc - ns]
-        q = np.abs((p - T[:3, 3]) @ T[:3, :3]) - self.box_half_extents[j - nc - ns]
-        outside = np.sqrt(np.einsum("ij,ij->i", np.maximum(q, 0.0), np.maximum(q, 0.0)))
-        return outside + np.minimum(q.max(axis=1), 0.0)
-
-    def contains(self, points: np.ndarray) -> np.ndarray:
-        """True for points within ``padding`` of a body (the points the filter removes)."""
-        return self.surface_distance(points) <= self.padding
 
 
 @dataclass(frozen=True)
@@ -539,8 +351,8 @@ class OccupancyMap:
         if idx.size and np.abs(idx).max() >= _KEY_OFFSET - 1:  # beyond OctoMap's key range
             ok = np.all(np.abs(idx) < _KEY_OFFSET - 1, axis=0)
             P, idx = P[:, ok], idx[:, ok]
-        vox_lin, lin, base, dims, dense = _unique_cells(idx)
-        vox = _decode(vox_lin, base, dims)
+        vox_lin, lin, base, dims, dense = unique_cells(idx)
+        vox = decode_cells(vox_lin, base, dims)
         centres = self._centres(vox)
 
         # 3. self filter
@@ -556,13 +368,13 @@ class OccupancyMap:
             whole = dv <= -hd
             shell = ~whole & (dv <= hd)
             model = whole.copy()
-            n_filtered += int(_member(lin, vox_lin[whole], dims, dense).sum())
+            n_filtered += int(member(lin, vox_lin[whole], dims, dense).sum())
             if shell.any():
                 # raw points of the shell voxels, each tested only against the bodies that
                 # come within padding + hd of its voxel's centre (1-Lipschitz distances)
                 shell_idx = np.flatnonzero(shell)
                 shell_lin = vox_lin[shell_idx]
-                raw = np.flatnonzero(_member(lin, shell_lin, dims, dense))
+                raw = np.flatnonzero(member(lin, shell_lin, dims, dense))
                 which = np.searchsorted(shell_lin, lin[raw])  # shell voxel of each raw point
                 near = dist[shell_idx] <= pad + hd  # (shell voxels, bodies)
                 pr = P[:, raw].T
@@ -602,7 +414,7 @@ class OccupancyMap:
 
         # 6. stale voxels inside the excluded bodies, and the occupied set
         prev = self._occ
-        cand = prev[~_sorted_isin(prev, hit_packed)]
+        cand = prev[~sorted_isin(prev, hit_packed)]
         if exclude is not None and cand.size:
             cc = self._centres(self._unpack(cand))
             cut = exclude.padding - self._half_diag
@@ -620,8 +432,8 @@ class OccupancyMap:
         else:
             both = np.union1d(cand, hit_packed)
             new_occ = both[self._query_occupied(both)]
-        n_added = int(new_occ.size - np.count_nonzero(_sorted_isin(new_occ, prev)))
-        n_removed = int(prev.size - np.count_nonzero(_sorted_isin(prev, new_occ)))
+        n_added = int(new_occ.size - np.count_nonzero(sorted_isin(new_occ, prev)))
+        n_removed = int(prev.size - np.count_nonzero(sorted_isin(prev, new_occ)))
         self._occ = new_occ
         self._inner_dirty = True
         return IntegrationStats(
@@ -670,56 +482,3 @@ class OccupancyMap:
 
 
 # ------------------------------------------------------------------ helpers
-def _unique_cells(
-    idx: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
-    """Distinct integer cells of ``idx`` (3,N rows): their sorted linear codes within the
-    cells' bounding box, each point's code, the box origin and size, and whether the box was
-    small enough for the dense path (a flag array instead of a sort)."""
-    if idx.shape[1] == 0:
-        z = np.zeros(0, dtype=np.int64)
-        return z, z, np.zeros(3, dtype=np.int64), np.ones(3, dtype=np.int64), True
-    base = idx.min(axis=1)
-    dims = idx.max(axis=1) - base + 1
-    lin = idx[0] - base[0]
-    lin *= dims[1]
-    lin += idx[1]
-    lin -= base[1]
-    lin *= dims[2]
-    lin += idx[2]
-    lin -= base[2]
-    total = int(dims[0] * dims[1] * dims[2])
-    if total <= _DENSE_LIMIT:
-        flags = np.zeros(total, dtype=bool)
-        flags[lin] = True
-        return np.flatnonzero(flags), lin, base, dims, True
-    return np.unique(lin), lin, base, dims, False
-
-
-def _decode(lin: np.ndarray, base: np.ndarray, dims: np.ndarray) -> np.ndarray:
-    out = np.empty((lin.shape[0], 3), dtype=np.int64)
-    yz = dims[1] * dims[2]
-    out[:, 0] = lin // yz
-    rem = lin - out[:, 0] * yz
-    out[:, 1] = rem // dims[2]
-    out[:, 2] = rem - out[:, 1] * dims[2]
-    return out + base
-
-
-def _member(lin: np.ndarray, subset: np.ndarray, dims: np.ndarray, dense: bool) -> np.ndarray:
-    """Which of ``lin`` are in ``subset`` (both linear codes of the same box)."""
-    if subset.size == 0:
-        return np.zeros(lin.shape[0], dtype=bool)
-    if dense:
-        flags = np.zeros(int(dims[0] * dims[1] * dims[2]), dtype=bool)
-        flags[subset] = True
-        return flags[lin]
-    return np.isin(lin, subset)
-
-
-def _sorted_isin(a: np.ndarray, sorted_b: np.ndarray) -> np.ndarray:
-    """``np.isin(a, sorted_b)`` for a sorted ``sorted_b``."""
-    if sorted_b.size == 0 or a.size == 0:
-        return np.zeros(a.shape[0], dtype=bool)
-    pos = np.minimum(np.searchsorted(sorted_b, a), sorted_b.size - 1)
-    return sorted_b[pos] == a

@@ -130,9 +130,7 @@ class ContactJudge:
             for k in near:
                 la, lb = pairs[k]
                 self.queries += 1
-                for p in pb.getClosestPoints(
-                    uid, uid, margin, idx[la], idx[lb], physicsClientId=c
-                ):
+                for p in pb.getClosestPoints(uid, uid, margin, idx[la], idx[lb], physicsClientId=c):
                     out.append(sim._contact(p))
         return out
 
