@@ -149,19 +149,31 @@ class ContactJudge:
     def robot_distance_below(
         self, a: str, b: str, below: float, max_distance: float = 1.0
     ) -> float | None:
-        """`SimulatedCell.min_distance_between_robots(a, b, max_distance)` when it can be
-        less than `below`; None when the bound shows it cannot."""
-        if self.prune and np.isfinite(below):
-            sim = self.sim
-            self._refresh()
-            ua, ub = sim._robot_uid[a], sim._robot_uid[b]
-            ra = slice(self._row[ua], self._row[ua] + len(self._links[ua]))
-            rb = slice(self._row[ub], self._row[ub] + len(self._links[ub]))
-            bound = self._gaps(self._lo[ra], self._hi[ra], self._lo[rb], self._hi[rb]).min()
-            if bound - self.safety >= below:
-                return None
-        self.queries += 1
-        return self.sim.min_distance_between_robots(a, b, max_distance)
+        """min(below, `SimulatedCell.min_distance_between_robots(a, b, max_distance)`),
+        or None when the link boxes show that the distance cannot be less than `below`.
+
+        Pruned, PyBullet is asked only about the link pairs whose boxes are nearer than
+        `below`: the pair that attains a distance below `below` is among them (its boxes
+        are nearer still), so the minimum of those pairs' distances is the same answer."""
+        if not (self.prune and np.isfinite(below)):
+            self.queries += 1
+            return min(below, self.sim.min_distance_between_robots(a, b, max_distance))
+        sim, c = self.sim, self.sim.client
+        self._refresh()
+        ua, ub = sim._robot_uid[a], sim._robot_uid[b]
+        ra = slice(self._row[ua], self._row[ua] + len(self._links[ua]))
+        rb = slice(self._row[ub], self._row[ub] + len(self._links[ub]))
+        gap = self._gaps(self._lo[ra], self._hi[ra], self._lo[rb], self._hi[rb])
+        near = np.argwhere(gap - self.safety < below)
+        if near.size == 0:
+            return None
+        d = below
+        la, lb = self._links[ua], self._links[ub]
+        for i, j in near:
+            self.queries += 1
+            for p in pb.getClosestPoints(ua, ub, max_distance, la[i], lb[j], physicsClientId=c):
+                d = min(d, float(p[8]))
+        return d
 
     def judge(self, robots: list[str]) -> list[Contact]:
         """One cycle of judging: the collisions now, and `separation` brought up to date
