@@ -140,7 +140,7 @@ class DisassemblyLoop:
             self.runtime,
             make_planner(cell, planner, seed),
             count_planning_time=count_planning_time,
-            wmap=WorkspaceMap(cell, prune_filter=fast.filter),
+            wmap=WorkspaceMap(cell, prune_filter=fast.filter, reuse_rays=fast.map),
             skip_same_frame=fast.map,
         )
         self.service = service if service is not None else DetectionService()

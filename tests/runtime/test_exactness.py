@@ -35,7 +35,7 @@ class CheckedCamera:
 
     def __init__(self, ex: ReactiveExecutor, fast_cam, cell):
         self.ex, self.fast, self.name, self.rate_hz = ex, fast_cam, fast_cam.name, fast_cam.rate_hz
-        self.ref = WorkspaceMap(cell, prune_filter=False)
+        self.ref = WorkspaceMap(cell, prune_filter=False, reuse_rays=False)
         self.frames = 0
         self.worst_depth = 0.0
 
@@ -65,7 +65,7 @@ def test_fast_camera_map_and_judge_match_the_baseline_on_a_moving_obstacle_run(c
     ex = ReactiveExecutor(
         cell, rt, make_planner(cell, "default", seed=3), count_planning_time=False
     )
-    assert ex.wmap.map.prune_filter and ex.skip_same_frame
+    assert ex.wmap.map.prune_filter and ex.wmap.map.reuse_rays and ex.skip_same_frame
     checked = CheckedCamera(ex, ex.camera, cell)
     ex.camera = checked
     known = [c.as_box() for c in cell.components][:3]  # the rest stay in the map
@@ -154,3 +154,35 @@ def test_pruned_judge_finds_every_contact_on_a_run_forced_into_contact(cell):
     thrown = [c for c in rt.real_contacts if "thrown" in (c[1], c[2])]
     rt.close()
     assert found > 0 and table and thrown  # it did touch: the table and the thrown box
+
+
+def test_reused_no_return_rays_give_the_same_map(cell):
+    """Frames whose no-return pixels are the last frame's reuse its clear rays: the same map
+    as computing them again."""
+    rt = SimRuntime(cell)
+    try:
+        sim = rt.sim
+        js = {r.name: r.observation for r in cell.robots}
+        for name, q in js.items():
+            sim.set_joint_positions(name, q)
+        fast = WorkspaceMap(cell, reuse_rays=True)
+        full = WorkspaceMap(cell, prune_filter=False, reuse_rays=False)
+        masks = []
+        T = sim.body_pose("leaf_cell_1")
+        for step in range(3):
+            if step == 1:  # a part slides on the pack: returns change, not the sky
+                T[:3, 3] += [0.03, 0.02, 0.0]
+                sim.set_body_pose("leaf_cell_1", T)
+            if step == 2:  # the arm swings up: the sky changes too
+                js = {**js, "r2": js["r2"] + np.array([0.8, -0.6, 0.0, 0.0, 0.0, 0.0])}
+                sim.set_joint_positions("r2", js["r2"])
+            f = sim.render_fixed_camera(shadow=False)
+            masks.append(f.depth == 0)
+            for m in (fast, full):
+                m.integrate(f.depth, f.intrinsics, f.T_world_camera, js)
+            assert _keys(fast) == _keys(full)
+        same = [np.array_equal(masks[i], masks[i + 1]) for i in range(2)]
+        assert same == [True, False]
+        assert fast.map.rays_reused == 1
+    finally:
+        rt.close()

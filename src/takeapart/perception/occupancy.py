@@ -129,6 +129,7 @@ class OccupancyMap:
         clamp_max: float = 0.58,
         occupancy_threshold: float = 0.5,
         prune_filter: bool = False,
+        reuse_rays: bool = False,
     ) -> None:
         if resolution <= 0:
             raise ValueError(f"resolution must be positive, got {resolution}")
@@ -162,6 +163,12 @@ class OccupancyMap:
         # the self filter's fast path: exact body distances only near each body (the same
         # decisions; False is the baseline, every voxel against every body)
         self.prune_filter = prune_filter
+        # and the no-return rays of a frame whose no-return pixels are the last frame's are
+        # the last frame's rays (computed once; False is the baseline)
+        self.reuse_rays = reuse_rays
+        self._rays_cache: tuple | None = None
+        self._free_cache: tuple | None = None
+        self.rays_reused = 0  # frames whose no-return rays were the last frame's
 
     # ---------------------------------------------------------------- keys
     @staticmethod
@@ -268,14 +275,20 @@ class OccupancyMap:
                 none = (zs == 0) | (zs > K.far)  # NaN compares False: unknown, not cleared
                 if mask is not None:
                     none &= np.asarray(mask, dtype=bool)[::s, ::s]
-                vs, us = np.nonzero(none)
-                if vs.size:
-                    # the rays to the far plane (depth far), in the world frame
-                    d = np.empty((vs.size, 3))
-                    d[:, 0] = (us * s - K.cx) * (K.far / K.fx)
-                    d[:, 1] = (vs * s - K.cy) * (K.far / K.fy)
-                    d[:, 2] = K.far
-                    free_rays = d @ T[:3, :3].T + T[:3, 3]
+                key = (T.tobytes(), K, s)
+                c = self._rays_cache
+                if self.reuse_rays and c is not None and c[0] == key and np.array_equal(c[1], none):
+                    free_rays = c[2]  # the same pixels without a return: the same rays
+                else:
+                    vs, us = np.nonzero(none)
+                    if vs.size:
+                        # the rays to the far plane (depth far), in the world frame
+                        d = np.empty((vs.size, 3))
+                        d[:, 0] = (us * s - K.cx) * (K.far / K.fx)
+                        d[:, 1] = (vs * s - K.cy) * (K.far / K.fy)
+                        d[:, 2] = K.far
+                        free_rays = d @ T[:3, :3].T + T[:3, 3]
+                    self._rays_cache = (key, none, free_rays)
         rows = depth_to_points(
             depth_m,
             intrinsics,
@@ -323,12 +336,29 @@ class OccupancyMap:
             if far.any():
                 dirs = rel[:, far] / np.sqrt(r2[far])
                 ends = (o[:, None] + dirs * self.max_range).T
-                end_idx = np.unique(self._voxel_index(ends), axis=0)
+                # distinct voxels, in the lexicographic order np.unique(axis=0) gives (the
+                # packed keys sort the same way), without its slow row sort
+                ei = self._voxel_index(ends)
+                if np.abs(ei).max() < _KEY_OFFSET:
+                    end_idx = self._unpack(np.unique(self._pack(ei)))
+                else:
+                    end_idx = np.unique(ei, axis=0)
                 clear_targets.append(self._centres(end_idx))
                 clear_lengths.append(np.full(end_idx.shape[0], self.max_range))
                 P = P[:, ~far]
         n_in_range = P.shape[1]
-        if free_rays is not None:
+        fc = self._free_cache
+        if (
+            free_rays is not None
+            and self.reuse_rays
+            and fc is not None
+            and fc[0] is free_rays
+            and np.array_equal(fc[1], o)
+        ):
+            self.rays_reused += 1
+            clear_targets.append(fc[2])  # the same rays from the same origin (above)
+            clear_lengths.append(fc[3])
+        elif free_rays is not None:
             F = np.asarray(free_rays, dtype=np.float64).reshape(-1, 3)
             F = F[np.isfinite(F).all(axis=1)]
             if F.shape[0]:
@@ -345,6 +375,7 @@ class OccupancyMap:
                 _, first = np.unique(self._pack(ei[ok]), return_index=True)
                 clear_targets.append(ends[ok][first])
                 clear_lengths.append(ln[ok][first])
+                self._free_cache = (free_rays, o.copy(), clear_targets[-1], clear_lengths[-1])
 
         # 2. voxel downsample
         idx = np.floor(P * self._inv_h).astype(np.int64)

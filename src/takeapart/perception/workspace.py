@@ -43,11 +43,16 @@ class WorkspaceMap:
         static_padding: float = 0.02,
         max_distance: float = 0.3,
         prune_filter: bool = True,
+        reuse_rays: bool = True,
     ):
         self.cell = cell
         self.resolution = resolution
         self.map = OccupancyMap(
-            resolution=resolution, max_range=3.0, bounds=bounds, prune_filter=prune_filter
+            resolution=resolution,
+            max_range=3.0,
+            bounds=bounds,
+            prune_filter=prune_filter,
+            reuse_rays=reuse_rays,
         )
         self.field = DistanceField(
             bounds, voxel_size=resolution, cell_size=field_cell, max_distance=max_distance

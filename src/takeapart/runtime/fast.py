@@ -13,7 +13,8 @@ class FastPaths:
     # last frame (otherwise the image is the same: the same frame is returned)
     camera: bool = True
     # the workspace map skips a frame identical to the last one integrated with the same
-    # self-filter bodies (the map's last-observation-wins update is idempotent)
+    # self-filter bodies (the map's last-observation-wins update is idempotent), and reuses
+    # the no-return rays of a frame whose no-return pixels are the last one's
     map: bool = True
     # the self filter computes exact point-to-body distances only for the bodies that a
     # bounding-sphere test puts within reach of a voxel (the others cannot filter it)
