@@ -233,8 +233,14 @@ class ReactiveExecutor(Reactions):
                 rt.exact.set_replica_attachment(robot, None)
 
     def held_parts(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """robot -> (size, T_tcp_part) of what it holds (the map's self filter)."""
-        return {r: (size, T) for r, (_, size, T) in self._held.items()}
+        """robot -> (size, T_tcp_part) of what it holds (the map's self filter), at the pose
+        its gripper reports holding it in."""
+        out = {}
+        for r, (part, size, _) in self._held.items():
+            held = self.runtime.grippers[r].held()
+            if held is not None and held[0] == part:
+                out[r] = (size, held[1])
+        return out
 
     def abort(self, robot: str, reason: str) -> None:
         """End `robot`'s running motion as failed (a controlled stop)."""

@@ -63,6 +63,10 @@ class GripperInterface(Protocol):
 
     def release(self, part: str) -> None: ...
 
+    def held(self) -> tuple[str, np.ndarray] | None:
+        """What the tool holds now and its T_tcp_part, or None."""
+        ...
+
 
 class CameraInterface(Protocol):
     name: str

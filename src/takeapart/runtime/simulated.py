@@ -51,7 +51,15 @@ class SimGripper:
 
     def grasp(self, part: str, known: bool = True) -> np.ndarray:
         self.sim.attach(part, self.robot, known=known)
-        return self.sim._attached[part][1].copy()
+        # the part's pose in the TCP frame as measured at the grasp (TCP and part poses)
+        return np.linalg.inv(self.sim.link_pose(self.robot, "tcp")) @ self.sim.body_pose(part)
+
+    def held(self) -> tuple[str, np.ndarray] | None:
+        """What the tool holds and the pose it holds it in (the world's own record)."""
+        for part, (robot, T) in self.sim._attached.items():
+            if robot == self.robot and part not in self.sim._unknown_attached:
+                return part, T.copy()
+        return None
 
     def release(self, part: str) -> None:
         self.sim.detach(part)
