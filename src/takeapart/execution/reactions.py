@@ -1,4 +1,6 @@
-"""The executor's reactions to what the monitor reports: speed and separation monitoring,
+"""The executor's reactions to what the monitor reports: each arm's decision every cycle
+(`_decide`: contact -> stop, near-collision -> hold, yield or avoid, then replan; the give-up
+rule), speed and separation monitoring,
 whether a near-collision threatens, right of way between robots, resuming a held straight
 motion, retreating along the path come by, avoid_collision (the paper's eqs. 8-9 mapped to
 joint velocities by damped least squares, with a look-ahead) and publishing monitor events.
@@ -11,12 +13,145 @@ from __future__ import annotations
 import numpy as np
 
 from takeapart.execution.avoidance import dls_joint_velocity, steer
-from takeapart.execution.monitor import MonitorEvent
+from takeapart.execution.monitor import CLEAR, CONTACT, NEAR, Decision, MonitorEvent
 from takeapart.execution.records import ArmState
 from takeapart.execution.trajectory import JointTrajectory
 
 
 class Reactions:
+    def _decide(self, rt: ArmState) -> None:
+        rec = rt.motion
+        if rec is None or rec.status != "running":
+            return
+        ctl = rt.controller
+        if self.t - rec.t_start > self.give_up.timeout_s:
+            self._fail(rt, f"timeout after {self.give_up.timeout_s:.0f} s")
+            return
+        if rt.state in ("planning", "waiting"):
+            if self.t + 1e-12 < rt.busy_until:
+                return
+            if rt.state == "waiting":
+                self._plan(rt, replan=True)
+                return
+            traj = rt.pending_traj
+            assert traj is not None
+            # the arm may have drifted while braking: start from where it is
+            if np.max(np.abs(traj.q[0] - ctl.q)) > 1e-3:
+                self._plan(rt, replan=True)
+                return
+            ctl.follow(traj)
+            rt.pending_traj, rt.state = None, "executing"
+            return
+        if rt.state == "retreating":
+            if not ctl.moving:
+                self._plan(rt, replan=True)
+            return
+        if rt.state == "stopping":
+            if not ctl.moving:
+                rec.replans += 1
+                if rec.replans - rec.yield_replans > self.give_up.max_replans:
+                    self._fail(rt, f"gave up after {self.give_up.max_replans} replans")
+                    return
+                # still (nearly) touching something: back off first, a plan from here would
+                # be stopped again at once
+                if rt.monitor.check(ctl.q).kind == CONTACT and self._retreat(rt):
+                    return
+                self._plan(rt, replan=True)
+            return
+        decision = rt.monitor.check(ctl.q)
+        last_d, rt.last_d = rt.last_d, decision.d_min
+        rt.prev_d = last_d
+        raw, raw_kind = decision, decision.kind
+        if decision.kind == NEAR and not self._threatening(rt, decision, last_d):
+            decision = Decision(CLEAR, decision.d_min, decision.d_self)
+        if rt.state == "holding":
+            # on again once nothing is within epsilon, or after a second without closing in
+            held_s = self.t - rt.avoid_since
+            clear = raw_kind == CLEAR or (decision.kind == CLEAR and held_s > self.hold_s)
+            if clear and not ctl.moving:
+                self._resume_straight(rt)
+            elif self.t - rt.avoid_since > self.give_up.timeout_s / 2:
+                self._fail(rt, f"held {self.t - rt.avoid_since:.0f} s for a near-collision")
+            return
+        if decision.kind == CONTACT:
+            rec.contacts_predicted += 1
+            self._publish(rt, decision)
+            ctl.halt()
+            # a given straight motion holds (see below) instead of replanning
+            rt.state = "stopping" if rec.straight is None else "holding"
+            rt.avoid_since = self.t
+            self._note(rt.name, "stop", f"predicted contact d={decision.d_min:.3f}")
+            return
+        if rt.state == "executing":
+            self._separation_speed(rt)
+            if ctl.finished and not ctl.moving:
+                rec.status, rec.t_end = "done", self.t
+                rt.state = "idle"
+                self._note(rt.name, "done", rec.label)
+                return
+            if decision.kind == NEAR:
+                rec.near_collisions += 1
+                self._publish(rt, decision)
+                self._note(rt.name, "near_collision", f"d={decision.d_min:.3f}")
+                if rec.straight is not None:
+                    # a short given motion (a descent, a lift) inside the part's approach
+                    # volume: replanning from there starts in contact with the part or its
+                    # support; it holds still until the way is clear, then goes on
+                    ctl.stop(self.give_up_brake)
+                    rt.state, rt.avoid_since = "holding", self.t
+                    self._note(rt.name, "hold", "until the near-collision clears")
+                    return
+                other = self._yield_to(rt, decision)
+                if other is not None:
+                    ctl.stop(self.give_up_brake)
+                    rt.state, rt.avoid_since, rt.yield_to = "yielding", self.t, other
+                    self._note(rt.name, "yield", f"waits for {other}")
+                    return
+                rt.state, rt.avoid_since = "avoiding", self.t
+                self._avoid(rt, decision)
+            return
+        if rt.state == "yielding":
+            # wait until the robot given way to is out of reach (nothing within epsilon), has
+            # ended its motion, or has stood still for `yield_patience_s` (a robot that
+            # stops only to replan is still on its way through)
+            other = self.robots.get(rt.yield_to)
+            blocker = rt.yield_to
+            in_reach = raw_kind != CLEAR and any(
+                p.kind == "robot" and p.b.split("/")[0] == blocker for p in raw.pairs
+            )
+            if (
+                not in_reach
+                or other is None
+                or other.motion is None
+                or other.motion.status != "running"
+                or self.t - other.last_moving_t > self.yield_patience_s
+            ):
+                if not ctl.moving:
+                    # a replan after waiting for another robot to pass counts as a replan
+                    # but not towards giving up (the wait is bounded by `timeout_s`)
+                    rec.replans += 1
+                    rec.yield_replans += 1
+                    self._plan(rt, replan=True)
+            elif self.t - rt.avoid_since > self.give_up.timeout_s / 2:
+                self._fail(rt, f"waited {self.t - rt.avoid_since:.0f} s for {blocker}")
+            return
+        if rt.state == "avoiding":
+            if decision.kind != NEAR:
+                ctl.stop()
+                rt.state = "stopping"
+                return
+            if self.t - rt.avoid_since > self.give_up.max_avoid_s:
+                self._fail(rt, f"avoidance did not clear within {self.give_up.max_avoid_s} s")
+                return
+            if self.t - rt.avoid_since > self.avoid_replan_s:
+                # still near after a while (the other robot parked there): replan around it
+                ctl.stop()
+                rt.state = "stopping"
+                self._note(rt.name, "avoid_timeout", f"replanning after {self.avoid_replan_s} s")
+                return
+            self._publish(rt, decision)
+            self._avoid(rt, decision)
+
     def _separation_speed(self, rt: ArmState) -> None:
         """Speed and separation monitoring: while another robot moves, and it (or anything
         the map holds, such as what that robot carries unknown to the others) is within
