@@ -74,164 +74,23 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pyoctomap
 
-from takeapart.perception.camera import (
-    Box,
-    CameraIntrinsics,
-    Capsule,
-    Sphere,
-    depth_to_points,
-)
+from takeapart.perception.camera import CameraIntrinsics, depth_to_points
+from takeapart.perception.exclusion import ExcludedBodies
 from takeapart.perception.ray_kernels import clear_ray_ends, crossed_voxels
+from takeapart.perception.voxel_sets import decode_cells, member, sorted_isin, unique_cells
 
 __all__ = ["ExcludedBodies", "IntegrationStats", "OccupancyMap"]
 
 _KEY_OFFSET = 32768  # OctoMap's tree_max_val for its 16-level trees
-_DENSE_LIMIT = 1 << 25  # largest dense key box (cells) used for the numpy downsample
 
 
 def _logit(p: float) -> float:
     return math.log(p / (1.0 - p))
-
-
-def _empty3() -> np.ndarray:
-    return np.zeros((0, 3))
-
-
-def _empty1() -> np.ndarray:
-    return np.zeros(0)
-
-
-@dataclass(frozen=True, eq=False)
-class ExcludedBodies:
-    """Bodies whose points must never enter the map (robot links, attached parts).
-
-    Capsules (segments ``capsule_a``-``capsule_b``, (M,3) each, with ``capsule_radius``
-    (M,)), spheres, and oriented boxes (``box_T_world_box`` (B,4,4), ``box_half_extents``
-    (B,3)), all in the world frame. A point is excluded when its distance to a body is at
-    most ``padding`` (metres), MoveIt's self-filter padding.
-    """
-
-    capsule_a: np.ndarray = field(default_factory=_empty3)
-    capsule_b: np.ndarray = field(default_factory=_empty3)
-    capsule_radius: np.ndarray = field(default_factory=_empty1)
-    sphere_center: np.ndarray = field(default_factory=_empty3)
-    sphere_radius: np.ndarray = field(default_factory=_empty1)
-    box_T_world_box: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
-    box_half_extents: np.ndarray = field(default_factory=_empty3)
-    padding: float = 0.04
-
-    def __post_init__(self) -> None:
-        def arr(name: str, shape_tail: tuple[int, ...]) -> np.ndarray:
-            a = np.asarray(getattr(self, name), dtype=np.float64)
-            a = a.reshape((-1, *shape_tail)) if a.size else np.zeros((0, *shape_tail))
-            object.__setattr__(self, name, a)
-            return a
-
-        a = arr("capsule_a", (3,))
-        b = arr("capsule_b", (3,))
-        r = arr("capsule_radius", ())
-        c = arr("sphere_center", (3,))
-        s = arr("sphere_radius", ())
-        T = arr("box_T_world_box", (4, 4))
-        h = arr("box_half_extents", (3,))
-        if not (a.shape[0] == b.shape[0] == r.shape[0]):
-            raise ValueError("capsule_a, capsule_b and capsule_radius must have equal lengths")
-        if c.shape[0] != s.shape[0]:
-            raise ValueError("sphere_center and sphere_radius must have equal lengths")
-        if T.shape[0] != h.shape[0]:
-            raise ValueError("box_T_world_box and box_half_extents must have equal lengths")
-        if self.padding < 0:
-            raise ValueError(f"padding must be >= 0, got {self.padding}")
-
-    @classmethod
-    def from_shapes(
-        cls,
-        capsules: Sequence[Capsule] = (),
-        spheres: Sequence[Sphere] = (),
-        boxes: Sequence[Box] = (),
-        padding: float = 0.04,
-    ) -> ExcludedBodies:
-        return cls(
-            capsule_a=np.array([c.a for c in capsules], dtype=float).reshape(-1, 3),
-            capsule_b=np.array([c.b for c in capsules], dtype=float).reshape(-1, 3),
-            capsule_radius=np.array([c.radius for c in capsules], dtype=float),
-            sphere_center=np.array([s.center for s in spheres], dtype=float).reshape(-1, 3),
-            sphere_radius=np.array([s.radius for s in spheres], dtype=float),
-            box_T_world_box=np.array([b.T_world_box for b in boxes], dtype=float).reshape(-1, 4, 4),
-            box_half_extents=np.array([b.half_extents for b in boxes], dtype=float).reshape(-1, 3),
-            padding=padding,
-        )
-
-    def merged(self, other: ExcludedBodies) -> ExcludedBodies:
-        """Both sets of bodies; the larger padding."""
-        return ExcludedBodies(
-            np.concatenate([self.capsule_a, other.capsule_a]),
-            np.concatenate([self.capsule_b, other.capsule_b]),
-            np.concatenate([self.capsule_radius, other.capsule_radius]),
-            np.concatenate([self.sphere_center, other.sphere_center]),
-            np.concatenate([self.sphere_radius, other.sphere_radius]),
-            np.concatenate([self.box_T_world_box, other.box_T_world_box]),
-            np.concatenate([self.box_half_extents, other.box_half_extents]),
-            max(self.padding, other.padding),
-        )
-
-    @property
-    def empty(self) -> bool:
-        return (
-            self.capsule_radius.size == 0
-            and self.sphere_radius.size == 0
-            and self.box_half_extents.shape[0] == 0
-        )
-
-    @property
-    def n_bodies(self) -> int:
-        """Capsules, then spheres, then boxes."""
-        return self.capsule_radius.size + self.sphere_radius.size + self.box_half_extents.shape[0]
-
-    def surface_distance(self, points: np.ndarray) -> np.ndarray:
-        """Signed distance (N,) from each point to the union of the bodies (negative
-        inside, no padding); +inf when there are no bodies."""
-        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        if self.n_bodies == 0:
-            return np.full(p.shape[0], np.inf)
-        return self.body_distances(p).min(axis=1)
-
-    def body_distances(self, points: np.ndarray) -> np.ndarray:
-        """Signed distance (N, n_bodies) from each point to each body (no padding)."""
-        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        out = np.empty((p.shape[0], self.n_bodies))
-        for j in range(self.n_bodies):
-            out[:, j] = self.body_distance(p, j)
-        return out
-
-    def body_distance(self, points: np.ndarray, j: int) -> np.ndarray:
-        """Signed distance (N,) from each point to body ``j`` (no padding)."""
-        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        nc, ns = self.capsule_radius.size, self.sphere_radius.size
-        if j < nc:
-            a, b = self.capsule_a[j], self.capsule_b[j]
-            ab = b - a
-            ap = p - a
-            ab2 = float(ab @ ab)
-            t = np.clip(ap @ ab / ab2, 0.0, 1.0) if ab2 > 0 else np.zeros(p.shape[0])
-            ap -= t[:, None] * ab
-            return np.sqrt(np.einsum("ij,ij->i", ap, ap)) - self.capsule_radius[j]
-        if j < nc + ns:
-            d = p - self.sphere_center[j - nc]
-            return np.sqrt(np.einsum("ij,ij->i", d, d)) - self.sphere_radius[j - nc]
-        T = self.box_T_world_box[j - nc - ns]
-        q = np.abs((p - T[:3, 3]) @ T[:3, :3]) - self.box_half_extents[j - nc - ns]
-        outside = np.sqrt(np.einsum("ij,ij->i", np.maximum(q, 0.0), np.maximum(q, 0.0)))
-        return outside + np.minimum(q.max(axis=1), 0.0)
-
-    def contains(self, points: np.ndarray) -> np.ndarray:
-        """True for points within ``padding`` of a body (the points the filter removes)."""
-        return self.surface_distance(points) <= self.padding
 
 
 @dataclass(frozen=True)
@@ -269,6 +128,8 @@ class OccupancyMap:
         clamp_min: float = 0.4,
         clamp_max: float = 0.58,
         occupancy_threshold: float = 0.5,
+        prune_filter: bool = False,
+        reuse_rays: bool = False,
     ) -> None:
         if resolution <= 0:
             raise ValueError(f"resolution must be positive, got {resolution}")
@@ -299,6 +160,15 @@ class OccupancyMap:
         )
         self._occ = np.zeros(0, dtype=np.int64)  # sorted packed keys of occupied voxels
         self._inner_dirty = False
+        # the self filter's fast path: exact body distances only near each body (the same
+        # decisions; False is the baseline, every voxel against every body)
+        self.prune_filter = prune_filter
+        # and the no-return rays of a frame whose no-return pixels are the last frame's are
+        # the last frame's rays (computed once; False is the baseline)
+        self.reuse_rays = reuse_rays
+        self._rays_cache: tuple | None = None
+        self._free_cache: tuple | None = None
+        self.rays_reused = 0  # frames whose no-return rays were the last frame's
 
     # ---------------------------------------------------------------- keys
     @staticmethod
@@ -405,14 +275,20 @@ class OccupancyMap:
                 none = (zs == 0) | (zs > K.far)  # NaN compares False: unknown, not cleared
                 if mask is not None:
                     none &= np.asarray(mask, dtype=bool)[::s, ::s]
-                vs, us = np.nonzero(none)
-                if vs.size:
-                    # the rays to the far plane (depth far), in the world frame
-                    d = np.empty((vs.size, 3))
-                    d[:, 0] = (us * s - K.cx) * (K.far / K.fx)
-                    d[:, 1] = (vs * s - K.cy) * (K.far / K.fy)
-                    d[:, 2] = K.far
-                    free_rays = d @ T[:3, :3].T + T[:3, 3]
+                key = (T.tobytes(), K, s)
+                c = self._rays_cache
+                if self.reuse_rays and c is not None and c[0] == key and np.array_equal(c[1], none):
+                    free_rays = c[2]  # the same pixels without a return: the same rays
+                else:
+                    vs, us = np.nonzero(none)
+                    if vs.size:
+                        # the rays to the far plane (depth far), in the world frame
+                        d = np.empty((vs.size, 3))
+                        d[:, 0] = (us * s - K.cx) * (K.far / K.fx)
+                        d[:, 1] = (vs * s - K.cy) * (K.far / K.fy)
+                        d[:, 2] = K.far
+                        free_rays = d @ T[:3, :3].T + T[:3, 3]
+                    self._rays_cache = (key, none, free_rays)
         rows = depth_to_points(
             depth_m,
             intrinsics,
@@ -460,12 +336,29 @@ class OccupancyMap:
             if far.any():
                 dirs = rel[:, far] / np.sqrt(r2[far])
                 ends = (o[:, None] + dirs * self.max_range).T
-                end_idx = np.unique(self._voxel_index(ends), axis=0)
+                # distinct voxels, in the lexicographic order np.unique(axis=0) gives (the
+                # packed keys sort the same way), without its slow row sort
+                ei = self._voxel_index(ends)
+                if np.abs(ei).max() < _KEY_OFFSET:
+                    end_idx = self._unpack(np.unique(self._pack(ei)))
+                else:
+                    end_idx = np.unique(ei, axis=0)
                 clear_targets.append(self._centres(end_idx))
                 clear_lengths.append(np.full(end_idx.shape[0], self.max_range))
                 P = P[:, ~far]
         n_in_range = P.shape[1]
-        if free_rays is not None:
+        fc = self._free_cache
+        if (
+            free_rays is not None
+            and self.reuse_rays
+            and fc is not None
+            and fc[0] is free_rays
+            and np.array_equal(fc[1], o)
+        ):
+            self.rays_reused += 1
+            clear_targets.append(fc[2])  # the same rays from the same origin (above)
+            clear_lengths.append(fc[3])
+        elif free_rays is not None:
             F = np.asarray(free_rays, dtype=np.float64).reshape(-1, 3)
             F = F[np.isfinite(F).all(axis=1)]
             if F.shape[0]:
@@ -482,14 +375,15 @@ class OccupancyMap:
                 _, first = np.unique(self._pack(ei[ok]), return_index=True)
                 clear_targets.append(ends[ok][first])
                 clear_lengths.append(ln[ok][first])
+                self._free_cache = (free_rays, o.copy(), clear_targets[-1], clear_lengths[-1])
 
         # 2. voxel downsample
         idx = np.floor(P * self._inv_h).astype(np.int64)
         if idx.size and np.abs(idx).max() >= _KEY_OFFSET - 1:  # beyond OctoMap's key range
             ok = np.all(np.abs(idx) < _KEY_OFFSET - 1, axis=0)
             P, idx = P[:, ok], idx[:, ok]
-        vox_lin, lin, base, dims, dense = _unique_cells(idx)
-        vox = _decode(vox_lin, base, dims)
+        vox_lin, lin, base, dims, dense = unique_cells(idx)
+        vox = decode_cells(vox_lin, base, dims)
         centres = self._centres(vox)
 
         # 3. self filter
@@ -497,18 +391,21 @@ class OccupancyMap:
         model = np.zeros(vox.shape[0], dtype=bool)
         if exclude is not None and vox.shape[0]:
             pad, hd = exclude.padding, self._half_diag
-            dist = exclude.body_distances(centres)  # (voxels, bodies)
+            if self.prune_filter:  # exact only where it can decide (see body_distances_near)
+                dist = exclude.body_distances_near(centres, pad + hd)
+            else:
+                dist = exclude.body_distances(centres)  # (voxels, bodies)
             dv = dist.min(axis=1) - pad
             whole = dv <= -hd
             shell = ~whole & (dv <= hd)
             model = whole.copy()
-            n_filtered += int(_member(lin, vox_lin[whole], dims, dense).sum())
+            n_filtered += int(member(lin, vox_lin[whole], dims, dense).sum())
             if shell.any():
                 # raw points of the shell voxels, each tested only against the bodies that
                 # come within padding + hd of its voxel's centre (1-Lipschitz distances)
                 shell_idx = np.flatnonzero(shell)
                 shell_lin = vox_lin[shell_idx]
-                raw = np.flatnonzero(_member(lin, shell_lin, dims, dense))
+                raw = np.flatnonzero(member(lin, shell_lin, dims, dense))
                 which = np.searchsorted(shell_lin, lin[raw])  # shell voxel of each raw point
                 near = dist[shell_idx] <= pad + hd  # (shell voxels, bodies)
                 pr = P[:, raw].T
@@ -548,10 +445,15 @@ class OccupancyMap:
 
         # 6. stale voxels inside the excluded bodies, and the occupied set
         prev = self._occ
-        cand = prev[~_sorted_isin(prev, hit_packed)]
+        cand = prev[~sorted_isin(prev, hit_packed)]
         if exclude is not None and cand.size:
             cc = self._centres(self._unpack(cand))
-            inside = exclude.surface_distance(cc) < exclude.padding - self._half_diag
+            cut = exclude.padding - self._half_diag
+            if self.prune_filter:
+                sd = exclude.body_distances_near(cc, max(cut, 0.0)).min(axis=1)
+            else:
+                sd = exclude.surface_distance(cc)
+            inside = sd < cut
             for c in cc[inside]:
                 tree.updateNode(c, self._free_update, True)
             cand = cand[~inside]
@@ -561,8 +463,8 @@ class OccupancyMap:
         else:
             both = np.union1d(cand, hit_packed)
             new_occ = both[self._query_occupied(both)]
-        n_added = int(new_occ.size - np.count_nonzero(_sorted_isin(new_occ, prev)))
-        n_removed = int(prev.size - np.count_nonzero(_sorted_isin(prev, new_occ)))
+        n_added = int(new_occ.size - np.count_nonzero(sorted_isin(new_occ, prev)))
+        n_removed = int(prev.size - np.count_nonzero(sorted_isin(prev, new_occ)))
         self._occ = new_occ
         self._inner_dirty = True
         return IntegrationStats(
@@ -611,56 +513,3 @@ class OccupancyMap:
 
 
 # ------------------------------------------------------------------ helpers
-def _unique_cells(
-    idx: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
-    """Distinct integer cells of ``idx`` (3,N rows): their sorted linear codes within the
-    cells' bounding box, each point's code, the box origin and size, and whether the box was
-    small enough for the dense path (a flag array instead of a sort)."""
-    if idx.shape[1] == 0:
-        z = np.zeros(0, dtype=np.int64)
-        return z, z, np.zeros(3, dtype=np.int64), np.ones(3, dtype=np.int64), True
-    base = idx.min(axis=1)
-    dims = idx.max(axis=1) - base + 1
-    lin = idx[0] - base[0]
-    lin *= dims[1]
-    lin += idx[1]
-    lin -= base[1]
-    lin *= dims[2]
-    lin += idx[2]
-    lin -= base[2]
-    total = int(dims[0] * dims[1] * dims[2])
-    if total <= _DENSE_LIMIT:
-        flags = np.zeros(total, dtype=bool)
-        flags[lin] = True
-        return np.flatnonzero(flags), lin, base, dims, True
-    return np.unique(lin), lin, base, dims, False
-
-
-def _decode(lin: np.ndarray, base: np.ndarray, dims: np.ndarray) -> np.ndarray:
-    out = np.empty((lin.shape[0], 3), dtype=np.int64)
-    yz = dims[1] * dims[2]
-    out[:, 0] = lin // yz
-    rem = lin - out[:, 0] * yz
-    out[:, 1] = rem // dims[2]
-    out[:, 2] = rem - out[:, 1] * dims[2]
-    return out + base
-
-
-def _member(lin: np.ndarray, subset: np.ndarray, dims: np.ndarray, dense: bool) -> np.ndarray:
-    """Which of ``lin`` are in ``subset`` (both linear codes of the same box)."""
-    if subset.size == 0:
-        return np.zeros(lin.shape[0], dtype=bool)
-    if dense:
-        flags = np.zeros(int(dims[0] * dims[1] * dims[2]), dtype=bool)
-        flags[subset] = True
-        return flags[lin]
-    return np.isin(lin, subset)
-
-
-def _sorted_isin(a: np.ndarray, sorted_b: np.ndarray) -> np.ndarray:
-    """``np.isin(a, sorted_b)`` for a sorted ``sorted_b``."""
-    if sorted_b.size == 0 or a.size == 0:
-        return np.zeros(a.shape[0], dtype=bool)
-    pos = np.minimum(np.searchsorted(sorted_b, a), sorted_b.size - 1)
-    return sorted_b[pos] == a

@@ -1,0 +1,305 @@
+"""The executor's reactions to what the monitor reports: each arm's decision every cycle
+(`_decide`: contact -> stop, near-collision -> hold, yield or avoid, then replan; the give-up
+rule), speed and separation monitoring,
+whether a near-collision threatens, right of way between robots, resuming a held straight
+motion, retreating along the path come by, avoid_collision (the paper's eqs. 8-9 mapped to
+joint velocities by damped least squares, with a look-ahead) and publishing monitor events.
+
+A mixin of `ReactiveExecutor` (it reads the executor's arms, clock and parameters).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from takeapart.execution.avoidance import dls_joint_velocity, steer
+from takeapart.execution.monitor import CLEAR, CONTACT, NEAR, Decision, MonitorEvent
+from takeapart.execution.records import ArmState
+from takeapart.execution.trajectory import JointTrajectory
+
+
+class Reactions:
+    def _decide(self, rt: ArmState) -> None:
+        rec = rt.motion
+        if rec is None or rec.status != "running":
+            return
+        ctl = rt.controller
+        if self.t - rec.t_start > self.give_up.timeout_s:
+            self._fail(rt, f"timeout after {self.give_up.timeout_s:.0f} s")
+            return
+        if rt.state in ("planning", "waiting"):
+            if self.t + 1e-12 < rt.busy_until:
+                return
+            if rt.state == "waiting":
+                self._plan(rt, replan=True)
+                return
+            traj = rt.pending_traj
+            assert traj is not None
+            # the arm may have drifted while braking: start from where it is
+            if np.max(np.abs(traj.q[0] - ctl.q)) > 1e-3:
+                self._plan(rt, replan=True)
+                return
+            ctl.follow(traj)
+            rt.pending_traj, rt.state = None, "executing"
+            return
+        if rt.state == "retreating":
+            if not ctl.moving:
+                self._plan(rt, replan=True)
+            return
+        if rt.state == "stopping":
+            if not ctl.moving:
+                rec.replans += 1
+                if rec.replans - rec.yield_replans > self.give_up.max_replans:
+                    self._fail(rt, f"gave up after {self.give_up.max_replans} replans")
+                    return
+                # still (nearly) touching something: back off first, a plan from here would
+                # be stopped again at once
+                if rt.monitor.check(ctl.q).kind == CONTACT and self._retreat(rt):
+                    return
+                self._plan(rt, replan=True)
+            return
+        decision = rt.monitor.check(ctl.q)
+        last_d, rt.last_d = rt.last_d, decision.d_min
+        rt.prev_d = last_d
+        raw, raw_kind = decision, decision.kind
+        if decision.kind == NEAR and not self._threatening(rt, decision, last_d):
+            decision = Decision(CLEAR, decision.d_min, decision.d_self)
+        if rt.state == "holding":
+            # on again once nothing is within epsilon, or after a second without closing in
+            held_s = self.t - rt.avoid_since
+            clear = raw_kind == CLEAR or (decision.kind == CLEAR and held_s > self.hold_s)
+            if clear and not ctl.moving:
+                self._resume_straight(rt)
+            elif self.t - rt.avoid_since > self.give_up.timeout_s / 2:
+                self._fail(rt, f"held {self.t - rt.avoid_since:.0f} s for a near-collision")
+            return
+        if decision.kind == CONTACT:
+            rec.contacts_predicted += 1
+            self._publish(rt, decision)
+            ctl.halt()
+            # a given straight motion holds (see below) instead of replanning
+            rt.state = "stopping" if rec.straight is None else "holding"
+            rt.avoid_since = self.t
+            self._note(rt.name, "stop", f"predicted contact d={decision.d_min:.3f}")
+            return
+        if rt.state == "executing":
+            self._separation_speed(rt)
+            if ctl.finished and not ctl.moving:
+                rec.status, rec.t_end = "done", self.t
+                rt.state = "idle"
+                self._note(rt.name, "done", rec.label)
+                return
+            if decision.kind == NEAR:
+                rec.near_collisions += 1
+                self._publish(rt, decision)
+                self._note(rt.name, "near_collision", f"d={decision.d_min:.3f}")
+                if rec.straight is not None:
+                    # a short given motion (a descent, a lift) inside the part's approach
+                    # volume: replanning from there starts in contact with the part or its
+                    # support; it holds still until the way is clear, then goes on
+                    ctl.stop(self.give_up_brake)
+                    rt.state, rt.avoid_since = "holding", self.t
+                    self._note(rt.name, "hold", "until the near-collision clears")
+                    return
+                other = self._yield_to(rt, decision)
+                if other is not None:
+                    ctl.stop(self.give_up_brake)
+                    rt.state, rt.avoid_since, rt.yield_to = "yielding", self.t, other
+                    self._note(rt.name, "yield", f"waits for {other}")
+                    return
+                rt.state, rt.avoid_since = "avoiding", self.t
+                self._avoid(rt, decision)
+            return
+        if rt.state == "yielding":
+            # wait until the robot given way to is out of reach (nothing within epsilon), has
+            # ended its motion, or has stood still for `yield_patience_s` (a robot that
+            # stops only to replan is still on its way through)
+            other = self.robots.get(rt.yield_to)
+            blocker = rt.yield_to
+            in_reach = raw_kind != CLEAR and any(
+                p.kind == "robot" and p.b.split("/")[0] == blocker for p in raw.pairs
+            )
+            if (
+                not in_reach
+                or other is None
+                or other.motion is None
+                or other.motion.status != "running"
+                or self.t - other.last_moving_t > self.yield_patience_s
+            ):
+                if not ctl.moving:
+                    # a replan after waiting for another robot to pass counts as a replan
+                    # but not towards giving up (the wait is bounded by `timeout_s`)
+                    rec.replans += 1
+                    rec.yield_replans += 1
+                    self._plan(rt, replan=True)
+            elif self.t - rt.avoid_since > self.give_up.timeout_s / 2:
+                self._fail(rt, f"waited {self.t - rt.avoid_since:.0f} s for {blocker}")
+            return
+        if rt.state == "avoiding":
+            if decision.kind != NEAR:
+                ctl.stop()
+                rt.state = "stopping"
+                return
+            if self.t - rt.avoid_since > self.give_up.max_avoid_s:
+                self._fail(rt, f"avoidance did not clear within {self.give_up.max_avoid_s} s")
+                return
+            if self.t - rt.avoid_since > self.avoid_replan_s:
+                # still near after a while (the other robot parked there): replan around it
+                ctl.stop()
+                rt.state = "stopping"
+                self._note(rt.name, "avoid_timeout", f"replanning after {self.avoid_replan_s} s")
+                return
+            self._publish(rt, decision)
+            self._avoid(rt, decision)
+
+    def _separation_speed(self, rt: ArmState) -> None:
+        """Speed and separation monitoring: while another robot moves, and it (or anything
+        the map holds, such as what that robot carries unknown to the others) is within
+        `slow_m` of this one, this one's trajectory runs slower, down to `min_speed` at
+        epsilon, so that
+        two arms meet at the near-collision distance slowly enough to steer or stop (two arms
+        closing at full speed cross epsilon in well under a tenth of a second)."""
+        ctl = rt.controller
+        if not any(o.controller.moving for n, o in self.robots.items() if n != rt.name):
+            ctl.speed_target = 1.0
+            return
+        dist = rt.monitor.last_distances  # this cycle's check, at ctl.q
+        d = min(float(dist.d_robot[0]), float(dist.d_map[0]))  # the robot, or what it carries
+        eps = rt.monitor.epsilon
+        f = (d - eps) / max(self.slow_m - eps, 1e-6)
+        ctl.speed_target = float(np.clip(f, self.min_speed, 1.0))
+
+    def _obstacle_closing(self, rt: ArmState, decision) -> bool:
+        """Whether the gap to a map obstacle shrinks faster than the arm's own motion explains."""
+        if not any(p.b == "octomap" for p in decision.pairs) or not np.isfinite(rt.prev_d):
+            return False
+        closing = (rt.prev_d - decision.d_min) / self.dt
+        robot = self.cell.robot(rt.name)
+        J = robot.kinematics.jacobian(rt.controller.q)
+        v = (J @ rt.controller.qd)[:3]
+        c = decision.vectors.sum(axis=0)
+        own = float(np.dot(v, c / np.linalg.norm(c))) if np.linalg.norm(c) > 1e-9 else 0.0
+        return closing > max(own, 0.0) + 0.02
+
+    def _threatening(self, rt: ArmState, decision, last_d: float) -> bool:
+        """A near-collision calls for avoidance only while the gap is closing, and only with
+        something the plan did not know about: a robot that is moving or that has moved since
+        this trajectory was made (one standing where it stood then was in the scene, as a
+        replica, when the path was planned with its d_min), or the map."""
+        if decision.d_min >= last_d - 1e-5:
+            return False
+        for p in decision.pairs:
+            if p.b == "octomap":
+                return True
+            if p.kind == "robot":
+                name = p.b.split("/")[0]
+                other = self.robots.get(name)
+                if other is None:
+                    continue
+                if other.controller.moving:
+                    return True
+                # standing now, but not where it stood when this trajectory was made
+                then = rt.plan_others.get(name)
+                if then is None or np.max(np.abs(then - other.controller.q)) > 1e-3:
+                    return True
+        return False
+
+    def _yield_to(self, rt: ArmState, decision) -> str | None:
+        """Right of way between robots: when the near-collision is with another robot that is
+        itself moving, the robot listed later in the cell yields (stops and waits until the
+        other has passed or stopped), so that two arms never steer around each other at once
+        (which only repeats the near-collision on both sides)."""
+        order = [r.name for r in self.cell.robots]
+        for p in decision.pairs:
+            if p.kind != "robot":
+                continue
+            other = p.b.split("/")[0]
+            ort = self.robots.get(other)
+            if ort is None or not ort.controller.moving:
+                continue
+            if order.index(rt.name) > order.index(other):
+                return other
+        return None
+
+    def _resume_straight(self, rt: ArmState) -> None:
+        """Go on with a held straight motion from where the arm stands: the rest of the
+        given trajectory from its sample nearest to the current configuration, retimed at
+        the original pace."""
+        rec = rt.motion
+        assert rec is not None and rec.straight is not None
+        traj, q = rec.straight, rt.controller.q
+        i = int(np.argmin(np.max(np.abs(traj.q - q), axis=1)))
+        rest_q = np.vstack([q, traj.q[i + 1 :]]) if i + 1 < len(traj.q) else np.vstack([q, q])
+        rest_t = np.concatenate([[0.0], traj.t[i + 1 :] - traj.t[i]])
+        if len(rest_t) < 2 or np.any(np.diff(rest_t) <= 0):
+            rest_t = np.array([0.0, 0.2])
+        rest = JointTrajectory.from_positions(rest_t, rest_q)
+        rec.replans += 1
+        rt.controller.follow(rest)
+        rt.state = "executing"
+        self._note(rt.name, "resume", f"{rest.duration:.2f} s left")
+
+    def _retreat(self, rt: ArmState) -> bool:
+        """Back off along the path the arm came by (known to have been clear when it was
+        driven) over the last `retreat_s` seconds, at a moderate speed; used when the arm is
+        too close to something to plan from where it stands (an obstacle ran into it)."""
+        rec = rt.motion
+        if rec is None or len(rec.q_path) < 2:
+            return False
+        n = max(2, int(self.retreat_s / self.dt))
+        back = np.array(rec.q_path[-n:][::-1])
+        keep = [0]
+        for i in range(1, len(back)):  # drop standstill samples
+            if np.max(np.abs(back[i] - back[keep[-1]])) > 1e-4:
+                keep.append(i)
+        back = back[keep]
+        if len(back) < 2 or np.max(np.abs(back[0] - rt.controller.q)) > 1e-3:
+            return False
+        step = np.max(np.abs(np.diff(back, axis=0)) / rt.controller.v_max, axis=1)
+        t = np.concatenate([[0.0], np.cumsum(np.maximum(step / 0.3, 1e-3))])  # 30 % speed
+        rt.controller.follow(JointTrajectory.from_positions(t, back))
+        rt.state = "retreating"
+        self._note(rt.name, "retreat", f"{t[-1]:.2f} s back along its path")
+        return True
+
+    def _avoid(self, rt: ArmState, decision) -> None:
+        robot = self.cell.robot(rt.name)
+        T, J = robot.kinematics.fk_and_jacobian(rt.controller.q)
+        m = float(np.linalg.cond(J @ J.T))
+        if m > self.give_up.singular_condition:
+            self._fail(
+                rt, f"deadlock: avoidance reached a near-singular configuration (cond {m:.0f})"
+            )
+            return
+        v = (J @ rt.controller.qd)[:3]
+        s = steer(v, decision.vectors, retreat_speed=0.2)
+        v_out = s.v_out
+        if self._obstacle_closing(rt, decision):
+            # the obstacle itself comes at the arm (it is not the arm's own motion that closes
+            # the gap): turning v cannot help, the tool gets out of its way along -c
+            c = decision.vectors.sum(axis=0)
+            if np.linalg.norm(c) > 1e-9:
+                v_out = -self.flee_speed * c / np.linalg.norm(c)
+        twist = np.concatenate([v_out, np.zeros(3)])
+        qd = dls_joint_velocity(J, twist, damping=0.05, v_max=robot.params.velocity_limits)
+        # look ahead: where this velocity takes the arm in `lookahead_s` must stay clear of
+        # everything (the steering only knows the near pairs); otherwise slow down, then stop
+        # (the arm keeps part of its current velocity while it turns: both are looked at)
+        ctl = rt.controller
+        coast = ctl.q + ctl.qd * self.lookahead_s
+        for scale in (1.0, 0.5, 0.25, 0.0):
+            q_next = ctl.q + scale * qd * self.lookahead_s
+            Q = np.stack([q_next, 0.5 * (q_next + coast)])
+            if scale == 0.0 or float(rt.fast.distances_batch(Q).d_total.min()) > 0.02:
+                break
+        if scale == 0.0:
+            ctl.stop(self.give_up_brake)
+            return
+        ctl.command_velocity(scale * qd)
+
+    def _publish(self, rt: ArmState, decision) -> None:
+        pairs = tuple(
+            (p.a, p.b, float(p.distance), tuple(p.point_a.tolist()), tuple(p.point_b.tolist()))
+            for p in decision.pairs
+        )
+        self.events.append(MonitorEvent(self.t, rt.name, decision.kind, decision.d_min, pairs))
