@@ -25,23 +25,13 @@ PKG = SRC / "takeapart"
 # Edges (importing module, imported top-level unit) that close a cycle and whose fix needs a
 # file another engineer owns in issue 13; the integrator removes each entry with its fix
 # (the exact change is in /work/notes/note13-structure.md).
-KNOWN_CYCLE_EDGES: dict[tuple[str, str], str] = {
-    # commands/demos.py still imports the generator from its old place; the re-export goes
-    # when it imports `takeapart.demos`
-    ("takeapart.learning.generate", "demos"): "re-export for commands/demos.py",
-    # perception/workspace.py: `from takeapart.perception.distance_field import DistanceField`
-    ("takeapart.perception.workspace", "planning"): "DistanceField now in perception",
-    # CameraIntrinsics belongs with the cell description (world), not in perception/camera.py
-    ("takeapart.world.cell", "perception"): "CameraIntrinsics lives in perception/camera.py",
-    ("takeapart.world.sim", "perception"): "CameraIntrinsics lives in perception/camera.py",
-    # the loop records through experiments/recording.py: move it below the loop
-    ("takeapart.loop", "experiments"): "Recorder lives in experiments/recording.py",
-}
+KNOWN_CYCLE_EDGES: dict[tuple[str, str], str] = {}
 
 # Modules over the size limit that another engineer is splitting in issue 13 (the runtime).
 KNOWN_LARGE: dict[str, str] = {
-    "takeapart/execution/executor.py": "the runtime seam splits it (issue 13, runtime part)",
-    "takeapart/perception/occupancy.py": "the runtime's fast camera path (issue 13)",
+    # 515 lines: the map, its ray clearing and its self filter with the runtime's exact fast
+    # paths (issue 13); split by concern when the next fast path lands there
+    "takeapart/perception/occupancy.py": "the map and its fast paths (issue 13)",
 }
 MAX_LINES = 500
 

@@ -28,18 +28,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from takeapart.cell_checks import top_down_grasp
 from takeapart.execution.executor import ReactiveExecutor
 from takeapart.execution.replanner import make_planner
 from takeapart.execution.trajectory import JointTrajectory
-from takeapart.experiments.recording import Recorder
+from takeapart.grasping import top_down_grasp
 from takeapart.perception.detection import Detection
 from takeapart.perception.service import DetectionService
 from takeapart.perception.workspace import WorkspaceMap
+from takeapart.planning import goals
 from takeapart.planning.queries import lifted
-from takeapart.robots.batch_fk import BatchFK
+from takeapart.recording import Recorder
+from takeapart.robots.tcp import tcp_path_length
 from takeapart.runtime.fast import FastPaths
-from takeapart.runtime.simulated import SimRuntime
+from takeapart.sim.runtime import SimRuntime
 from takeapart.tasks.allocation import RobotCapability
 from takeapart.tasks.lookup import LookupTable
 from takeapart.tasks.objects import TaskState
@@ -97,16 +98,6 @@ class ObjectRecord:
             "status": self.status,
             "reason": self.reason,
         }
-
-
-def tcp_path_length(cell: Cell, robot: str, qs: list[np.ndarray]) -> float:
-    """Cumulative Euclidean distance of TCP positions (the paper's path length)."""
-    if len(qs) < 2:
-        return 0.0
-    r = cell.robot(robot)
-    Q = np.asarray(qs)
-    P = BatchFK(r.params, r.T_world_base).link_poses(Q)[:, 7] @ r.tool.T_flange_tcp
-    return float(np.linalg.norm(np.diff(P[:, :3, 3], axis=0), axis=1).sum())
 
 
 class DisassemblyLoop:
@@ -212,23 +203,18 @@ class DisassemblyLoop:
         rec.motions.append(m)
         rec.replans += m.replans
         rec.near_collisions += m.near_collisions
-        rec.path_length_m += tcp_path_length(self.cell, robot, m.q_path)
+        rec.path_length_m += tcp_path_length(self.cell.robot(robot), np.asarray(m.q_path))
         if m.status != "done":
             raise RuntimeError(f"{label}: {m.reason}")
 
     def _goal_q(self, robot: str, T_world_tcp: np.ndarray, q_ref: np.ndarray):
-        """The joint goal for a pose goal, by the loop's goal policy (`default_goal_ik`)."""
-        r = self.cell.robot(robot)
-        if self.goal_ik == "nearest":
-            return r.ik.solve_nearest(T_world_tcp, q_ref)
-        # one solution per analytic branch (its 2 pi shift nearest the start); a random
-        # branch valid in the planning scene
-        fast = self.ex.robots[robot].fast
-        cand = r.ik.solve_sorted(T_world_tcp, q_ref)
-        ok = [q for q in cand if float(fast.distances_batch(q).d_total[0]) > 0.02]
-        if not ok:
-            return cand[0] if len(cand) else None
-        return ok[int(self.goal_rng.integers(len(ok)))]
+        """The joint goal for a pose goal, by the loop's goal policy (`default_goal_ik`):
+        the rules live in `planning.goals`; validity is checked in this robot's executor scene
+        with the loop's 0.02 m margin."""
+        check = goals.SceneCheck(self.ex.robots[robot].fast)
+        return goals.goal_configuration(
+            self.goal_ik, self.cell.robot(robot), check, T_world_tcp, q_ref, self.goal_rng
+        )
 
     def _move_to_pose(self, robot, T, q_ref, label, stage, rec, unreachable: str) -> None:
         """A motion to a pose goal. With sampled goals a goal that no plan reaches is
@@ -280,7 +266,7 @@ class DisassemblyLoop:
         m = self.ex.execute(robot, traj, "straight", allowed_region=region)
         self._wait(robot, 60.0)
         rec.motions.append(m)
-        rec.path_length_m += tcp_path_length(self.cell, robot, m.q_path)
+        rec.path_length_m += tcp_path_length(self.cell.robot(robot), np.asarray(m.q_path))
         if m.status != "done":
             raise RuntimeError(f"straight motion: {m.reason}")
 
@@ -388,7 +374,7 @@ class DisassemblyLoop:
             self.recorder.add_task_states(self.book.states())
 
     def recording(self) -> dict | None:
-        """The run's recording (experiments.recording), for replays and swept volumes."""
+        """The run's recording (takeapart.recording), for replays and swept volumes."""
         return None if self.recorder is None else self.recorder.to_dict()
 
     def _confirmed_at_destination(self) -> tuple[str, ...]:

@@ -7,7 +7,7 @@ from takeapart.execution.controller import Mode
 from takeapart.execution.executor import GiveUp, ReactiveExecutor
 from takeapart.execution.replanner import make_planner
 from takeapart.planning.queries import pick_goal
-from takeapart.runtime.simulated import SimRuntime
+from takeapart.sim.runtime import SimRuntime
 from takeapart.world.cell import Box, Cell
 from takeapart.world.transforms import pose
 

@@ -30,9 +30,9 @@ ALLOWED_URLS = {"http://www.w3.org/1999/xhtml", "https://github.com/mrdoob/three
 def recording():
     from takeapart.execution.executor import ReactiveExecutor
     from takeapart.execution.replanner import make_planner
-    from takeapart.experiments.recording import Recorder
     from takeapart.planning.queries import pick_goal
-    from takeapart.runtime.simulated import SimRuntime
+    from takeapart.recording import Recorder
+    from takeapart.sim.runtime import SimRuntime
     from takeapart.world.cell import Box, Cell
     from takeapart.world.obstacles import ScriptedObstacle
     from takeapart.world.transforms import pose

@@ -14,12 +14,12 @@ from mcap.reader import make_reader
 from takeapart.execution.executor import ReactiveExecutor
 from takeapart.execution.replanner import make_planner
 from takeapart.experiments import replay_mcap
-from takeapart.experiments.recording import Recorder
 from takeapart.experiments.replay_mcap import write_mcap
 from takeapart.perception.detection import Detection
 from takeapart.planning.queries import pick_goal
+from takeapart.recording import Recorder
 from takeapart.robots.ur_params import JOINT_NAMES
-from takeapart.runtime.simulated import SimRuntime
+from takeapart.sim.runtime import SimRuntime
 from takeapart.tasks.objects import TaskState
 from takeapart.world.cell import Box, Cell
 from takeapart.world.obstacles import ScriptedObstacle

@@ -71,16 +71,14 @@ def test_every_path_length_is_the_one_function(cell) -> None:
     assert experiment_metrics.tcp_path_length is tcp_path_length
     assert planning_metrics.tcp_path_length is tcp_path_length
     assert experiment_metrics.tcp_positions is tcp_positions
-    # the loop's own copy (loop.py, to be replaced by this one) gives the same bits
+    # the loop uses the same function (its former copy is gone)
     from takeapart import loop
 
     rng = np.random.default_rng(3)
     r = cell.robot("r2")
     Q = r.observation + np.cumsum(rng.normal(0.0, 0.02, (200, 6)), axis=0)
-    own = getattr(loop, "tcp_path_length", tcp_path_length)
-    if own is not tcp_path_length:  # loop.py's own copy, until it calls robots.tcp's
-        assert own(cell, "r2", list(Q)) == tcp_path_length(r, Q)
-        assert own(cell, "r2", list(Q[:1])) == tcp_path_length(r, Q[:1]) == 0.0
+    assert loop.tcp_path_length is tcp_path_length
+    assert tcp_path_length(r, Q[:1]) == 0.0
     # the TCP positions are those of the flange pose times the tool's flange-to-TCP pose
     L = BatchFK(r.params, r.T_world_base).link_poses(Q)[:, 7]
     np.testing.assert_array_equal(tcp_positions(r, Q), (L @ r.tool.T_flange_tcp)[:, :3, 3])

@@ -18,8 +18,8 @@ from takeapart.execution.replanner import make_planner
 from takeapart.perception.workspace import WorkspaceMap
 from takeapart.planning.queries import pick_goal
 from takeapart.runtime.interfaces import JointCommand
-from takeapart.runtime.judge import ContactJudge
-from takeapart.runtime.simulated import SimRuntime
+from takeapart.sim.judge import ContactJudge
+from takeapart.sim.runtime import SimRuntime
 from takeapart.world.cell import Box, Cell
 from takeapart.world.obstacles import ScriptedObstacle
 from takeapart.world.transforms import pose

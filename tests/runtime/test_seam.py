@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from takeapart.runtime.interfaces import JointCommand
-from takeapart.runtime.simulated import SimRuntime
+from takeapart.sim.runtime import SimRuntime
 from takeapart.world.cell import Cell
 from takeapart.world.transforms import pose
 
@@ -23,7 +23,7 @@ def test_execution_imports_no_pybullet_and_no_simulator():
     code = (
         "import sys, os\n"
         "import takeapart.execution.executor, takeapart.execution.reactions\n"
-        "bad = [m for m in ('pybullet', 'takeapart.world.sim', 'takeapart.runtime.simulated')"
+        "bad = [m for m in ('pybullet', 'takeapart.world.sim', 'takeapart.sim.runtime')"
         " if m in sys.modules]\n"
         "print(','.join(bad))\n"
         "sys.stdout.flush(); os._exit(0)\n"
@@ -45,7 +45,7 @@ def test_execution_sources_name_no_simulator():
                 names = [node.module]
             for n in names:
                 assert not n.startswith(("pybullet", "takeapart.world.sim")), (path.name, n)
-                assert n not in ("takeapart.runtime.simulated", "takeapart.runtime.judge"), (
+                assert n not in ("takeapart.sim.runtime", "takeapart.sim.judge"), (
                     path.name,
                     n,
                 )

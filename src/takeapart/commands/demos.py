@@ -6,7 +6,7 @@ Robot R is the expert (it goes from a start to a pick or place goal) while the o
 the cell moves at random through the shared workspace; every demonstration is checked
 collision-free (exact planning scene with the other robot's replica at its state at each time,
 motion bound between samples, the simulator) and within the joint limits
-(`takeapart.learning.generate`). The file is written atomically, as NPZ or CSV by the suffix of
+(`takeapart.demos`). The file is written atomically, as NPZ or CSV by the suffix of
 FILE (`takeapart.learning.demos`, docs/demonstrations.md). Without --json a short summary is
 printed; with --json stdout holds one JSON object: `count`, `robot`, `stage`, `seed`,
 `rejected` (rejected attempts), `rejected_by_reason`, `attempts`, `mean_duration_s`,
@@ -24,10 +24,10 @@ import numpy as np
 import typer
 from rich.console import Console
 
+from takeapart.demos import GeneratedDemo, generate_demonstrations
 from takeapart.errors import UserError
 from takeapart.fileio import to_json
 from takeapart.learning.demos import STAGES, save_demonstrations
-from takeapart.learning.generate import GeneratedDemo, generate_demonstrations
 from takeapart.world.cell import Cell
 
 SUFFIXES = (".npz", ".csv")

@@ -19,7 +19,7 @@ from takeapart.execution.executor import ReactiveExecutor
 from takeapart.execution.replanner import make_planner
 from takeapart.experiments.metrics import deviation_profile, tcp_path_length, tcp_positions
 from takeapart.planning.queries import pick_goal
-from takeapart.runtime.simulated import SimRuntime
+from takeapart.sim.runtime import SimRuntime
 from takeapart.world.cell import Cell
 
 # robot -> the component above which its crossing target lies

@@ -1,4 +1,4 @@
-"""A recorded run (`takeapart.experiments.recording`) as one self-contained HTML page that replays
+"""A recorded run (`takeapart.recording`) as one self-contained HTML page that replays
 it in 3-D in any browser with WebGL: open the file, no server, no internet.
 
 The page draws the cell (table, pedestals, tray: semi-transparent grey), both arms as their

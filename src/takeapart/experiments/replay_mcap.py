@@ -1,4 +1,4 @@
-"""A recorded run (`takeapart.experiments.recording`) as an MCAP file for Foxglove.
+"""A recorded run (`takeapart.recording`) as an MCAP file for Foxglove.
 
 `write_mcap(path, recording)` writes one MCAP file whose messages are JSON with JSON-Schema
 schemas (`message_encoding="json"`, schema `encoding="jsonschema"`), named after Foxglove's

@@ -20,8 +20,8 @@ import numpy as np
 
 from takeapart.perception.camera import Box as CamBox
 from takeapart.perception.camera import CameraIntrinsics
+from takeapart.perception.distance_field import DistanceField
 from takeapart.perception.occupancy import ExcludedBodies, IntegrationStats, OccupancyMap
-from takeapart.planning.distance_field import DistanceField
 from takeapart.world.cell import Cell
 
 # The shared working volume (world): the table and the space above it where both arms work

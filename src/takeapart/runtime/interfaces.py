@@ -4,7 +4,7 @@ The executor sees a cell only through these: one `RobotInterface` per arm (read 
 state, write this cycle's command), one `GripperInterface` per arm (close on a part, let it
 go), the `CameraInterface` of each fixed camera (a frame, or None for an outage), and the
 `Runtime` that owns the clock and advances it one control cycle at a time. The simulated
-cell implements all of them (`takeapart.runtime.simulated`); a real UR driver, gripper and
+cell implements all of them (`takeapart.sim.runtime`); a real UR driver, gripper and
 depth camera can implement them later. Nothing here imports a simulator.
 """
 
@@ -16,7 +16,7 @@ from typing import Protocol
 
 import numpy as np
 
-from takeapart.perception.camera import CameraIntrinsics
+from takeapart.runtime.intrinsics import CameraIntrinsics
 
 
 @dataclass(frozen=True)

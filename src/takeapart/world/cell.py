@@ -16,12 +16,12 @@ import numpy as np
 
 from takeapart.config.schema import CellSpec, load_cell_spec
 from takeapart.errors import ConfigError
-from takeapart.perception.camera import CameraIntrinsics
 from takeapart.robots.geometry import ArmGeometry
 from takeapart.robots.ik import AnalyticIK
 from takeapart.robots.kinematics import RobotKinematics
 from takeapart.robots.tools import Tool, tool_by_name, with_camera_housing
 from takeapart.robots.ur_params import UR10E, URParameters
+from takeapart.runtime.intrinsics import CameraIntrinsics
 from takeapart.world.transforms import inverse, look_at_optical, pose
 
 

@@ -22,7 +22,6 @@ from takeapart.world.quiet import quiet_stdout
 with quiet_stdout():  # pybullet prints its build time on stdout (C level) when imported
     import pybullet as pb
 
-from takeapart.perception.camera import CameraIntrinsics
 from takeapart.robots.ur_params import JOINT_NAMES
 from takeapart.robots.urdf import (
     MOUNT_LINKS,
@@ -32,6 +31,7 @@ from takeapart.robots.urdf import (
     write_urdf,
 )
 from takeapart.runtime.interfaces import Frame
+from takeapart.runtime.intrinsics import CameraIntrinsics
 from takeapart.world.cell import Box, Cell
 from takeapart.world.transforms import inverse, matrix_from_quaternion_xyzw, quaternion_xyzw
 

@@ -1,6 +1,6 @@
 /* takeapart replay viewer.
  *
- * Replays a recording ("takeapart.recording/1", see takeapart/experiments/recording.py) that the
+ * Replays a recording ("takeapart.recording/1", see takeapart/recording.py) that the
  * page carries inline, as JSON in the script element with id "recording". Needs three.js r147
  * (global THREE) and its non-module OrbitControls (THREE.OrbitControls), both inlined before
  * this script. Plain ES2017, no modules, no network.

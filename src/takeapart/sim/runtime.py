@@ -17,7 +17,7 @@ import numpy as np
 
 from takeapart.runtime.fast import FastPaths
 from takeapart.runtime.interfaces import Frame, JointCommand, JointState
-from takeapart.runtime.judge import ContactJudge
+from takeapart.sim.judge import ContactJudge
 from takeapart.world.cell import Cell, FixedCamera
 from takeapart.world.obstacles import ScriptedObstacle
 from takeapart.world.sim import SimulatedCell
