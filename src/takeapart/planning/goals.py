@@ -22,6 +22,15 @@ Policies:
   draw (MoveIt's behaviour for a pose goal: IK seeded from a random state, and RRTConnect
   connects to the first goal state it is given); `sampled_goal` falls back to the nearest
   candidate when none is valid (the planner then says why) and draws nothing then;
+- `moveit_goal_states`: every valid candidate, in a random order (one `rng.permutation`),
+  at most `MOVEIT_MAX_GOAL_SAMPLES` (10): the goal states MoveIt's `ConstrainedGoalSampler`
+  hands OMPL for a pose goal (IK from random seeds, each valid solution a goal state, up to
+  `max_goal_samples` = 10 within `max_goal_sampling_attempts` = 1000). The planner
+  (`ompl_planner`, `ob.GoalStates`) adds them as goal-tree roots while RRTConnect runs; the
+  first connection wins. The candidates are one per analytic branch at its 2 pi shift nearest
+  the start: MoveIt's random-seed IK also returns the other 2 pi shifts of a branch (joints
+  with +-2 pi limits), which only lengthen joint paths, so leaving them out favours the
+  baseline, not the GMM;
 - `nearest_goal`: the nearest candidate, unchecked (the loop's "nearest" policy: the
   planner checks the goal and reports `goal_in_collision`).
 """
@@ -120,6 +129,22 @@ def sampled_valid(b: Branches, rng: np.random.Generator) -> int | None:
     return int(idx[int(rng.integers(len(idx)))])
 
 
+MOVEIT_MAX_GOAL_SAMPLES = 10
+"""MoveIt's `max_goal_samples` default (ompl_interface's planning context)."""
+
+
+def moveit_goal_states(
+    b: Branches, rng: np.random.Generator, max_goal_samples: int = MOVEIT_MAX_GOAL_SAMPLES
+) -> np.ndarray:
+    """Indices of the valid candidates in a random order (one `rng.permutation` draw, none
+    when nothing is valid), at most `max_goal_samples`: the goal states of a pose goal as
+    MoveIt's goal sampler gives them to OMPL."""
+    idx = np.flatnonzero(b.valid)
+    if len(idx) == 0:
+        return idx
+    return idx[rng.permutation(len(idx))][: int(max_goal_samples)]
+
+
 def choice(b: Branches, i: int, q_ref: np.ndarray) -> GoalChoice:
     q = b.q[i]
     return GoalChoice(
@@ -127,9 +152,7 @@ def choice(b: Branches, i: int, q_ref: np.ndarray) -> GoalChoice:
     )
 
 
-def nearest_goal(
-    robot: CellRobot, T_world_tcp: np.ndarray, q_ref: np.ndarray
-) -> np.ndarray | None:
+def nearest_goal(robot: CellRobot, T_world_tcp: np.ndarray, q_ref: np.ndarray) -> np.ndarray | None:
     """The candidate nearest `q_ref`, unchecked (None when the pose has no IK solution)."""
     return robot.ik.solve_nearest(T_world_tcp, q_ref)
 

@@ -10,6 +10,21 @@ state validity checker (fast scene, d_total >= d_min) and the same motion valida
 shared/STACK.md: the motion validator and the planner are set before `ss.setup()`, every
 Python object OMPL calls is kept referenced by this class.
 
+Goals. A single joint goal is an `ob.GoalState`, as before. Several joint goals (a pose goal
+under the MoveIt-like policy, `takeapart.planning.goals.moveit_goal_states`) are an
+`ob.GoalStates` holding them in the order given (the caller draws that order from the query's
+seeded rng). This follows MoveIt's ompl_interface: a pose goal becomes a
+`ConstrainedGoalSampler` (an OMPL `GoalLazySamples`) whose IK samples become goal states,
+and OMPL's RRTConnect takes goal states as roots of its goal tree while it runs (`solve`: when
+the goal tree is empty or `pis_.getSampledGoalsCount() < tGoal_->size() / 2` it calls
+`pis_.nextGoal()`; `GoalStates::sampleGoal` hands the states out in order). The first tree
+connection wins, whichever root it reached. `GoalStates` rather than `GoalLazySamples`: the
+lazy sampler runs its sampling function on a second thread that calls back into Python
+(non-deterministic interleaving with the planner's thread, and the GIL round trips); with the
+IK solutions known analytically up front, the states and their order are the same as the
+lazy sampler's would be, without the thread. `goal_roots` (from the planner data) and
+`reached_goal` say which roots the tree had and which one the path ends at.
+
 Simplification is MoveIt's default: `SimpleSetup::simplifySolution` (OMPL's
 `PathSimplifier::simplify`: reduceVertices, collapseCloseVertices, shortcutPath, then
 smoothBSpline and checkAndRepair), with every motion it tries checked by the same motion
@@ -116,12 +131,29 @@ class RRTConnectQuery:
         if planner_range is not None:
             self.planner.setRange(float(planner_range))
         self.ss.setPlanner(self.planner)
-        start, goal = ob.State(space), ob.State(space)
+        goals_q = np.atleast_2d(np.asarray(q_goal, dtype=float))
+        if goals_q.ndim != 2 or goals_q.shape[1] != 6 or len(goals_q) == 0:
+            raise ValueError(f"q_goal must be (6,) or (n, 6), got {np.shape(q_goal)}")
+        self.goals_q = goals_q
+        start = ob.State(space)
         for i in range(6):
             start[i] = float(q_start[i])
-            goal[i] = float(q_goal[i])
-        self.ss.setStartAndGoalStates(start, goal)
-        self._states = (start, goal)
+        states = [start]
+        for qg in goals_q:
+            g = ob.State(space)
+            for i in range(6):
+                g[i] = float(qg[i])
+            states.append(g)
+        if len(goals_q) == 1:
+            self.ss.setStartAndGoalStates(start, states[1])
+            self.goal = None
+        else:
+            self.ss.setStartState(start)
+            self.goal = ob.GoalStates(si)
+            for g in states[1:]:
+                self.goal.addState(g)  # copied by OMPL, in the order given
+            self.ss.setGoal(self.goal)
+        self._states = states
         self.ss.setup()
         # after setup: the space's sanity checks in setup draw about 100 states from OMPL's
         # own sampler; RRTConnect allocates its sampler at the first solve, from this one
@@ -140,6 +172,18 @@ class RRTConnectQuery:
         exact = bool(status) and self.ss.haveExactSolutionPath()
         path = path_to_numpy(self.ss.getSolutionPath()) if exact else np.zeros((0, 6))
         return SolveResult(exact, str(status.asString()), path, dt)
+
+    def goal_roots(self) -> int:
+        """How many goal states are roots of RRTConnect's goal tree (its planner data)."""
+        pd = ob.PlannerData(self.ss.getSpaceInformation())
+        self.planner.getPlannerData(pd)
+        return int(pd.numGoalVertices())
+
+    def goal_index(self, q: np.ndarray, tol: float = 1e-9) -> int | None:
+        """Index of the given goal state that configuration q is (None if none)."""
+        d = np.abs(self.goals_q - np.asarray(q, dtype=float)).max(axis=1)
+        i = int(np.argmin(d))
+        return i if d[i] <= tol else None
 
     def simplify(self, time_limit_s: float) -> tuple[np.ndarray, float]:
         """MoveIt's default simplification of the solution; (waypoints, seconds)."""

@@ -26,6 +26,7 @@ Reproducibility: from `seed` (numpy Generator for the samplers, OMPL re-seeded p
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -37,11 +38,18 @@ from takeapart.learning.tpgmm import TPGMM
 from takeapart.planning.guidance import choose_model, query_frames, region_for
 from takeapart.planning.metrics import PathMetrics, fraction_in_region, path_metrics
 from takeapart.planning.ompl_planner import RRTConnectQuery
-from takeapart.planning.problem import PlanningProblem, ProblemError, make_problem
+from takeapart.planning.problem import (
+    GOAL_POLICIES,
+    PlanningProblem,
+    ProblemError,
+    make_problem,
+)
+from takeapart.planning.q_constraint import ConstrainedValidity, RegionConstraint
 from takeapart.planning.queries import QueryScenes
 from takeapart.planning.samplers import (
     DEFAULT_UNIFORM_SHARE,
     EfficientSampler,
+    RegionSampler,
     RejectionSampler,
     UniformSampler,
 )
@@ -50,7 +58,12 @@ from takeapart.planning.validity import DEFAULT_D_MIN, FastValidity
 from takeapart.world.cell import Cell
 
 PLANNERS = ("gmm", "default")
-SAMPLER_MODES = ("efficient", "rejection")
+SAMPLER_MODES = ("efficient", "rejection", "region")
+ALGORITHM1_SAMPLER = "region"
+"""Algorithm 1 as the paper has it: samples in Q, edges and shortcuts kept in Q
+(`q_constraint`). `plan_motion`'s default stays "efficient" (our joint-interpolation variant)
+so that the loop's results do not change until it asks for this one."""
+Q_CONSTRAINED_SHARE = 0.5  # of the time limit for the search in Q' before it is relaxed
 Q_DROP_TOLERANCE = 0.02  # in-Q share lost by simplification before it is reported
 
 
@@ -126,6 +139,8 @@ class PlanResult:
         if p is not None:
             d["q_start"] = p.q_start.tolist()
             d["q_goal"] = p.q_goal.tolist()
+            d["goal_policy"] = p.goal_policy
+            d["goal_states"] = int(len(p.goal_states))
             if p.goal is not None:
                 d["goal"] = {
                     "ik_branches": p.goal.n_candidates,
@@ -179,17 +194,23 @@ def plan_motion(
     uniform_share: float = DEFAULT_UNIFORM_SHARE,
     exact_check: bool = True,
     time_parameterise_path: bool = True,
+    goal_policy: str = "nearest",
 ) -> PlanResult:
     """Plan robot `robot` from `q_start` to the TCP pose `T_goal` (or the configuration
     `q_goal`) in `scenes` (the exact and the fast scene of that robot, kept in step by the
     caller). `planner` 'default' (uniform sampler) or 'gmm' (`sampler` 'efficient' or
     'rejection'; the region Q from `region`, else from `model`, else from the store's model
-    for (robot, stage) with the synthetic stand-in as fallback). Never raises for a bad
+    for (robot, stage) with the synthetic stand-in as fallback). `goal_policy` turns a pose
+    goal into joint goals (`problem.GOAL_POLICIES`: "nearest", "sampled", or "moveit":
+    MoveIt's goal states, several goal-tree roots, the first connection wins; the result's
+    problem then holds the goal state the accepted path ends at). Never raises for a bad
     query: the result says why (`reason`)."""
     if planner not in PLANNERS:
         raise ValueError(f"planner {planner!r}: expected one of {PLANNERS}")
     if planner == "gmm" and sampler not in SAMPLER_MODES:
         raise ValueError(f"sampler {sampler!r}: expected one of {SAMPLER_MODES}")
+    if goal_policy not in GOAL_POLICIES:
+        raise ValueError(f"goal policy {goal_policy!r}: expected one of {GOAL_POLICIES}")
     if rng is None:
         rng = np.random.default_rng(seed)
     ompl_seed = int(seed) if seed is not None else int(rng.integers(1, 2**31 - 2))
@@ -209,7 +230,7 @@ def plan_motion(
     try:
         problem = make_problem(
             r, validity, q_start, stage=stage, T_world_goal=T_goal, q_goal=q_goal,
-            exact=scenes.exact,
+            exact=scenes.exact, goal_policy=goal_policy, rng=rng,
         )  # fmt: skip
     except ProblemError as exc:
         return failed(f"{exc.reason}: {exc.message}")
@@ -241,26 +262,45 @@ def plan_motion(
                 return RejectionSampler(space, r, region, rng, uniform_share)
 
         else:
+            cls = RegionSampler if sampler == "region" else EfficientSampler
 
             def make(space):
-                return EfficientSampler(
+                return cls(
                     space, r, region, validity, problem.q_start, problem.q_goal, rng,
                     uniform_share,
                 )  # fmt: skip
 
+    plan_validity = validity
+    constrained = None
+    if planner == "gmm" and sampler == "region":
+        constraint = RegionConstraint(r, region, problem.q_start, problem.q_goal)
+        constrained = plan_validity = ConstrainedValidity(validity, constraint)
     guidance_s = time.perf_counter() - tg
-    query = RRTConnectQuery(validity, problem.q_start, problem.q_goal, make, ompl_seed)
-    solved = query.solve(time_limit_s)
+    budget = time_limit_s * (Q_CONSTRAINED_SHARE if constrained is not None else 1.0)
+    query = RRTConnectQuery(plan_validity, problem.q_start, problem.goal_states, make, ompl_seed)
+    solved = query.solve(budget)
+    q_relaxed = False
+    if constrained is not None and not solved.solved:
+        # no path in Q' within its share: search again without the constraint ("as far as
+        # validity allows"), the same sampler, the rest of the time limit
+        q_relaxed = True
+        constrained = None
+        query = RRTConnectQuery(validity, problem.q_start, problem.goal_states, make, ompl_seed)
+        solved = query.solve(max(time_limit_s - budget, 1e-3))
     planning_s = time.perf_counter() - t0
     planning_cpu_s = time.process_time() - c0
     stats = {
         "checks_planning": vars(validity.stats).copy(),
         "motion_validator_calls_planning": query.motion_validator.calls,
+        "goal_policy": problem.goal_policy,
+        "goal_states": int(len(problem.goal_states)),
+        "goal_roots": query.goal_roots(),
+        "q_constrained": sampler == "region" and planner == "gmm",
+        "q_relaxed": q_relaxed,
     }
     if not solved.solved:
         res = failed(
-            f"no_solution: RRTConnect found no path within {time_limit_s} s "
-            f"({solved.status})",
+            f"no_solution: RRTConnect found no path within {time_limit_s} s ({solved.status})",
             problem,
             planning_s=planning_s,
             guidance_s=guidance_s,
@@ -276,12 +316,22 @@ def plan_motion(
     simplify_cpu_s = time.process_time() - c1
     tv = time.perf_counter()
     ok, _ = validity.check_path(path)
+    if ok and constrained is not None and not constrained.in_q(path):
+        ok = False  # the simplified path left Q' (B-spline smoothing): keep the raw one
+        stats["simplified_left_q"] = True
     rejected = False
     if not ok:
         rejected = True
         path = solved.path
         ok, _ = validity.check_path(path)
     verify_s = time.perf_counter() - tv
+    if problem.q_goals is not None:
+        # several goal states: the problem's goal is the one the accepted path ends at (the
+        # simplifier may move the end to another goal state, OMPL's findBetterGoal)
+        reached = query.goal_index(path[-1])
+        stats["reached_goal"] = reached
+        if reached is not None:
+            problem = dataclasses.replace(problem, q_goal=problem.q_goals[reached])
     stats["checks_total"] = vars(validity.stats).copy()
     stats["motion_validator_calls"] = query.motion_validator.calls
     stats["validity_calls"] = query.validity_calls

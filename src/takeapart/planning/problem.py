@@ -28,6 +28,10 @@ from takeapart.planning.validity import FastValidity
 from takeapart.world.cell import CellRobot
 
 STAGES = ("pick", "place")
+GOAL_POLICIES = ("nearest", "sampled", "moveit")
+"""How a pose goal becomes joint goals: the valid branch nearest the start (the default),
+one uniformly drawn valid branch (one goal state per attempt), or MoveIt's goal states
+(every valid branch in a random order, added to RRTConnect's goal tree while it runs)."""
 
 
 class ProblemError(Exception):
@@ -51,12 +55,25 @@ class PlanningProblem:
     T_world_goal: np.ndarray  # TCP
     d_min: float
     goal: GoalChoice | None = None
+    q_goals: np.ndarray | None = None  # (n, 6) goal states in the planner's order (q_goal first)
+    goal_policy: str = "nearest"
 
     def __post_init__(self) -> None:
-        for name in ("q_start", "q_goal", "T_world_start", "T_world_goal"):
+        for name in ("q_start", "q_goal", "T_world_start", "T_world_goal", "q_goals"):
+            if getattr(self, name) is None:
+                continue
             a = np.array(getattr(self, name), dtype=np.float64, copy=True)
             a.setflags(write=False)
             object.__setattr__(self, name, a)
+        if self.q_goals is not None and (
+            self.q_goals.ndim != 2 or self.q_goals.shape[1:] != (6,) or len(self.q_goals) == 0
+        ):
+            raise ValueError(f"q_goals must be (n >= 1, 6), got {self.q_goals.shape}")
+
+    @property
+    def goal_states(self) -> np.ndarray:
+        """The goal configurations handed to the planner (n, 6): `q_goals`, else `q_goal`."""
+        return self.q_goals if self.q_goals is not None else self.q_goal[None]
 
 
 def _describe(exact: PlanningScene | None, q: np.ndarray) -> str:
@@ -91,8 +108,42 @@ def select_goal(
     T_world_goal: np.ndarray,
     q_start: np.ndarray,
     exact: PlanningScene | None = None,
+    policy: str = "nearest",
+    rng: np.random.Generator | None = None,
 ) -> GoalChoice:
-    """The goal configuration by the rule `goals.nearest_valid`, or a `ProblemError`."""
+    """The goal configuration by `policy` ("nearest": `goals.nearest_valid`; "sampled": one
+    uniform valid branch, `goals.sampled_valid`), or a `ProblemError`."""
+    b = _branches(robot, validity, T_world_goal, q_start, exact)
+    if policy == "sampled":
+        if rng is None:
+            raise ValueError("the sampled goal policy needs an rng")
+        rank = goals.sampled_valid(b, rng)
+    else:
+        rank = goals.nearest_valid(b)
+    if rank is None:
+        _all_collide(b, validity, exact)
+    return goals.choice(b, rank, q_start)
+
+
+def select_goal_states(
+    robot: CellRobot,
+    validity: FastValidity,
+    T_world_goal: np.ndarray,
+    q_start: np.ndarray,
+    rng: np.random.Generator,
+    exact: PlanningScene | None = None,
+    max_goal_samples: int = goals.MOVEIT_MAX_GOAL_SAMPLES,
+) -> tuple[GoalChoice, np.ndarray]:
+    """MoveIt's goal states for a pose goal (`goals.moveit_goal_states`): the choice of the
+    first and all of them in order (n, 6), or a `ProblemError`."""
+    b = _branches(robot, validity, T_world_goal, q_start, exact)
+    idx = goals.moveit_goal_states(b, rng, max_goal_samples)
+    if len(idx) == 0:
+        _all_collide(b, validity, exact)
+    return goals.choice(b, int(idx[0]), q_start), b.q[idx]
+
+
+def _branches(robot, validity, T_world_goal, q_start, exact) -> goals.Branches:
     b = goals.branches(robot, validity, T_world_goal, q_start)
     if len(b) == 0:
         p = np.asarray(T_world_goal)[:3, 3]
@@ -103,15 +154,16 @@ def select_goal(
             f"{np.round(p, 3).tolist()} (world), {np.linalg.norm(p - base):.3f} m from "
             f"{robot.name}'s base",
         )
-    rank = goals.nearest_valid(b)
-    if rank is None:
-        best = int(np.argmax(b.d_total))
-        raise ProblemError(
-            "goal_in_collision",
-            f"all {len(b)} IK branches of the goal violate d_min = {validity.d_min} m "
-            f"(best fast-scene d_total {b.d_total[best]:.3f} m){_describe(exact, b.q[best])}",
-        )
-    return goals.choice(b, rank, q_start)
+    return b
+
+
+def _all_collide(b: goals.Branches, validity: FastValidity, exact) -> None:
+    best = int(np.argmax(b.d_total))
+    raise ProblemError(
+        "goal_in_collision",
+        f"all {len(b)} IK branches of the goal violate d_min = {validity.d_min} m "
+        f"(best fast-scene d_total {b.d_total[best]:.3f} m){_describe(exact, b.q[best])}",
+    )
 
 
 def make_problem(
@@ -123,9 +175,14 @@ def make_problem(
     T_world_goal: np.ndarray | None = None,
     q_goal: np.ndarray | None = None,
     exact: PlanningScene | None = None,
+    goal_policy: str = "nearest",
+    rng: np.random.Generator | None = None,
 ) -> PlanningProblem:
     """Build and check a query (start valid, goal reachable and valid) or raise
-    `ProblemError`. Exactly one of `T_world_goal` and `q_goal` is given."""
+    `ProblemError`. Exactly one of `T_world_goal` and `q_goal` is given. A pose goal becomes
+    joint goals by `goal_policy` (`GOAL_POLICIES`; "moveit" and "sampled" draw from `rng`)."""
+    if goal_policy not in GOAL_POLICIES:
+        raise ValueError(f"goal policy {goal_policy!r}: expected one of {GOAL_POLICIES}")
     if stage not in STAGES:
         raise ProblemError("bad_stage", f"stage {stage!r}: expected one of {'|'.join(STAGES)}")
     if (T_world_goal is None) == (q_goal is None):
@@ -133,8 +190,14 @@ def make_problem(
     q_start = np.asarray(q_start, dtype=float)
     check_start(robot, validity, q_start, exact)
     choice = None
+    q_goals = None
     if T_world_goal is not None:
-        choice = select_goal(robot, validity, T_world_goal, q_start, exact)
+        if goal_policy == "moveit":
+            if rng is None:
+                raise ValueError("the moveit goal policy needs an rng")
+            choice, q_goals = select_goal_states(robot, validity, T_world_goal, q_start, rng, exact)
+        else:
+            choice = select_goal(robot, validity, T_world_goal, q_start, exact, goal_policy, rng)
         qg = choice.q_goal
         T_goal = np.asarray(T_world_goal, dtype=float)
     else:
@@ -158,4 +221,6 @@ def make_problem(
         T_goal,
         validity.d_min,
         choice,
+        q_goals,
+        goal_policy if T_world_goal is not None else "given",
     )

@@ -337,7 +337,37 @@ class EfficientSampler(_BaseSampler):
         return Q
 
 
-SAMPLERS = ("rejection", "efficient")
+class RegionSampler(EfficientSampler):
+    """Algorithm 1's sampler, exact: a point p in Q, the orientation on the start-goal
+    geodesic at p's phase, and of the IK branches (2 pi shifts included, within limits) the
+    one nearest a tree root, q_s or q_g drawn at random for each sample, kept when FK(q) is p
+    (to 1e-6 m) and q is valid. Every sample's TCP lies in Q. Unlike `EfficientSampler` it
+    has no joint-interpolation prior: RRTConnect grows its trees from q_s and q_g, and a
+    sample on another branch than both could only be joined by a path through a singular
+    configuration, so the roots' branches are the ones worth sampling."""
+
+    def _draw_informed(self) -> np.ndarray:
+        P = self.region.sample(self._size, self.rng)
+        T, _ = self.poses(P)
+        use_goal = self.rng.random(len(P)) < 0.5
+        out, idx = [], []
+        for i in range(len(P)):
+            q = self.ik_nearest(T[i], self.q_goal if use_goal[i] else self.q_start)
+            if q is not None:
+                out.append(q)
+                idx.append(i)
+        self.stats.drawn += len(P)
+        if not out:
+            return np.zeros((0, 6))
+        Q = np.asarray(out)
+        err = np.linalg.norm(self.frame.tcp(Q) - P[idx], axis=1)
+        Q = Q[err <= IK_TOLERANCE_M]
+        Q = Q[self.validity.valid(Q)]
+        self.stats.accepted += len(Q)
+        return Q
+
+
+SAMPLERS = ("rejection", "efficient", "region")
 
 
 class SamplerAllocator:
