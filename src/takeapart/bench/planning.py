@@ -17,6 +17,10 @@ process CPU time beside the wall time (a shared machine's load inflates wall tim
 length (Cartesian TCP), duration (toppra, limits verified) and their medians are over the
 successful runs. The exact clearance re-check is not run here
 (the tests do it); the fast scene's lower bound is used.
+
+The group also runs the cluttered query set (`takeapart.bench.clutter`, figures `clutter_*`
+from `takeapart.bench.clutter_run`): a 2 x 2 factorial of sampler and goal policy on scenes
+where the straight joint path is blocked.
 """
 
 from __future__ import annotations
@@ -154,6 +158,12 @@ def _total(rows: list[dict], other: list[dict], key: str) -> float:
 
 
 def figures(quick: bool) -> list[Figure]:
+    from takeapart.bench import clutter_run
+
+    return _fixed_set_figures(quick) + clutter_run.figures(quick)
+
+
+def _fixed_set_figures(quick: bool) -> list[Figure]:
     data = run_benchmark(quick)
     g, d, rj = data["runs"]["gmm"], data["runs"]["default"], data["runs"]["rejection"]
     d1 = [r for r in d if r["seed"] == data["seeds"][0]]  # the rejection runs' baseline

@@ -46,6 +46,7 @@ from takeapart.planning.problem import (
 )
 from takeapart.planning.q_constraint import ConstrainedValidity, RegionConstraint
 from takeapart.planning.queries import QueryScenes
+from takeapart.planning.reach import densify
 from takeapart.planning.samplers import (
     DEFAULT_UNIFORM_SHARE,
     EfficientSampler,
@@ -353,6 +354,10 @@ def plan_motion(
         in_q_raw = fraction_in_region(r, region, solved.path, validity.R)
         in_q_simp = fraction_in_region(r, region, path, validity.R)
         left_q = bool(in_q_simp < in_q_raw - Q_DROP_TOLERANCE)
+    if constrained is not None:
+        # the share in the planning constraint Q' (Q, the GMR tube and the entry balls)
+        dense = densify(path, validity.R, 0.01)
+        stats["in_q_constraint"] = float(constrained.constraint.contains(dense).mean())
 
     # -- time parameterisation --------------------------------------------------------------
     tt = time.perf_counter()

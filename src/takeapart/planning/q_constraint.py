@@ -5,17 +5,23 @@ not give that: RRTConnect joins samples by straight joint-space edges and steps 
 whose TCP can swing out of Q (the issue measured 1-12 % of a path in Q). So the GMM planner's
 default (`sampler="region"`) also constrains the edges. `RegionConstraint` is the set
 
-    Q' = Q  U  B(p_start, r_start)  U  B(p_goal, r_goal)        (TCP positions, base frame)
+    Q' = Q  U  T  U  B(p_start, r_start)  U  B(p_goal, r_goal)   (TCP positions, base frame)
 
-where a ball is present only when its end lies outside Q, with the radius the distance from
-that end to Q (to the nearest component's ellipsoid, exact, plus `ENTRY_MARGIN_M`):
-the start and the goal poses are given, Q is learned, and the path must be allowed to enter
-and leave it. `ConstrainedValidity` wraps the planner's `FastValidity`: a state is valid when
-it is collision-free and its TCP is in Q', an edge when it is collision-free and its TCP,
-sampled every `step_m` (1 cm) of the arm's motion (`reach.densify`), stays in Q'. Everything
-OMPL checks goes through it, the simplifier's shortcuts included (`simplifySolution` checks
-each shortcut with the same motion validator), so a simplified path stays in Q' as well; the
-planner re-checks it densely (`path_ok`) and falls back to the raw path if not.
+T is the tube of the reproduced trajectory: the union over the phase of the GMR Gaussians
+N(mu_t, Sigma_t) (`RegionQ.reference_path`, `TUBE_POINTS` phases) with Q's bound. The union
+of the time-marginal components alone need not be connected (at the 95 % bound, neighbouring
+ellipsoids can leave a gap), so a path from start to goal inside Q alone may not exist even
+in an empty cell; the GMR tube joins them along the demonstrated motion (it is the
+high-likelihood region of the reproduced trajectory distribution over time). A ball is
+present only when its end lies outside Q, with the radius the distance from that end to Q
+(to the nearest component's ellipsoid, exact, plus `ENTRY_MARGIN_M`): the start and the
+goal poses are given, Q is learned, and the path must be allowed to enter and leave it.
+`ConstrainedValidity` wraps the planner's `FastValidity`: a state is valid when it is
+collision-free and its TCP is in Q', an edge when it is collision-free and its TCP, sampled
+every `step_m` (1 cm) of the arm's motion (`reach.densify`), stays in Q'. Everything OMPL
+checks goes through it, the simplifier's shortcuts included (`simplifySolution` checks each
+shortcut with the same motion validator), so a simplified path stays in Q' as well; the
+planner re-checks it densely (`in_q`) and falls back to the raw path if not.
 
 "As far as validity allows": when no path in Q' is found within its share of the time limit
 (Q blocked by an obstacle, or out of reach), the planner searches again without the
@@ -34,6 +40,7 @@ from takeapart.world.cell import CellRobot
 
 ENTRY_MARGIN_M = 0.03
 STEP_M = 0.01
+TUBE_POINTS = 60
 
 
 class TCPFrame:
@@ -77,11 +84,11 @@ def ellipsoid_distance(p: np.ndarray, mean: np.ndarray, cov: np.ndarray, bound_s
     return float(np.linalg.norm(y - x))
 
 
-def entry_radius(region: RegionQ, p: np.ndarray) -> float:
-    """0 when p is in Q, else the distance from p to Q (the nearest component ellipsoid,
-    exact) plus the margin."""
+def entry_radius(region: RegionQ, p: np.ndarray, tube: RegionQ | None = None) -> float:
+    """0 when p is in Q (or the tube), else the distance from p to Q (the nearest component
+    ellipsoid, exact) plus the margin."""
     p = np.asarray(p, dtype=float)
-    if region.contains(p):
+    if region.contains(p) or (tube is not None and tube.contains(p)):
         return 0.0
     d = min(
         ellipsoid_distance(p, m, c, region.bound_sq)
@@ -95,14 +102,21 @@ class RegionConstraint:
 
     def __init__(self, robot: CellRobot, region: RegionQ, q_start: np.ndarray, q_goal: np.ndarray):
         self.region = region
+        self.tube = None
+        if region.gmm is not None:
+            ref = region.reference_path(TUBE_POINTS)
+            self.tube = RegionQ(np.full(len(ref.means), 1.0 / len(ref.means)), ref.means,
+                                ref.covariances, region.bound_sq)  # fmt: skip
         self.frame = TCPFrame(robot)
         ends = self.frame.tcp(np.stack([np.asarray(q_start, float), np.asarray(q_goal, float)]))
         self.centres = ends
-        self.radii = np.array([entry_radius(region, ends[0]), entry_radius(region, ends[1])])
+        self.radii = np.array([entry_radius(region, e, self.tube) for e in ends])
 
     def contains_points(self, P: np.ndarray) -> np.ndarray:
         P = np.atleast_2d(P)
         ok = np.asarray(self.region.contains(P), dtype=bool)
+        if self.tube is not None:
+            ok |= np.asarray(self.tube.contains(P), dtype=bool)
         for c, r in zip(self.centres, self.radii, strict=True):
             if r > 0:
                 ok |= np.linalg.norm(P - c, axis=1) <= r
