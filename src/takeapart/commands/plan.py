@@ -1,7 +1,7 @@
 """`takeapart plan`: one planning query in the built-in cell (or a cell file).
 
     takeapart plan --robot R --target ID --stage pick|place --planner gmm|default
-                   [--sampler efficient|rejection] [--seed N] [--time-limit S]
+                   [--sampler efficient|rejection|region] [--seed N] [--time-limit S]
                    [--models DIR] [--config FILE] [--json]
 
 The query is the standard one of `takeapart.planning.queries`: for `pick` from the robot's
@@ -70,7 +70,12 @@ def plan(
     stage: Annotated[str, typer.Option("--stage", help="pick or place.")] = "pick",
     planner: Annotated[str, typer.Option("--planner", help="gmm or default.")] = "gmm",
     sampler: Annotated[
-        str, typer.Option("--sampler", help="GMM sampler: efficient or rejection.")
+        str,
+        typer.Option(
+            "--sampler",
+            help="GMM sampler: efficient (our joint-interpolation variant), rejection, "
+            "or region (Algorithm 1: samples and path kept in Q).",
+        ),
     ] = "efficient",
     seed: Annotated[int, seed_option()] = 0,
     time_limit: Annotated[
