@@ -314,13 +314,18 @@ class EfficientSampler(_BaseSampler):
         best = best[ok]
         return best[int(np.argmin(np.linalg.norm(best - q_ref, axis=1)))]
 
+    def _references(self, s: np.ndarray) -> np.ndarray:
+        """The IK reference of each drawn point (n, 6): the straight joint line at the
+        point's phase (the joint-interpolation prior)."""
+        return self.q_start + s[:, None] * (self.q_goal - self.q_start)
+
     def _draw_informed(self) -> np.ndarray:
         P = self.region.sample(self._size, self.rng)
         T, s = self.poses(P)
+        refs = self._references(np.asarray(s, dtype=float))
         out, idx = [], []
         for i in range(len(P)):
-            q_ref = self.q_start + s[i] * (self.q_goal - self.q_start)
-            q = self.ik_nearest(T[i], q_ref)
+            q = self.ik_nearest(T[i], refs[i])
             if q is not None:
                 out.append(q)
                 idx.append(i)
@@ -346,25 +351,10 @@ class RegionSampler(EfficientSampler):
     sample on another branch than both could only be joined by a path through a singular
     configuration, so the roots' branches are the ones worth sampling."""
 
-    def _draw_informed(self) -> np.ndarray:
-        P = self.region.sample(self._size, self.rng)
-        T, _ = self.poses(P)
-        use_goal = self.rng.random(len(P)) < 0.5
-        out, idx = [], []
-        for i in range(len(P)):
-            q = self.ik_nearest(T[i], self.q_goal if use_goal[i] else self.q_start)
-            if q is not None:
-                out.append(q)
-                idx.append(i)
-        self.stats.drawn += len(P)
-        if not out:
-            return np.zeros((0, 6))
-        Q = np.asarray(out)
-        err = np.linalg.norm(self.frame.tcp(Q) - P[idx], axis=1)
-        Q = Q[err <= IK_TOLERANCE_M]
-        Q = Q[self.validity.valid(Q)]
-        self.stats.accepted += len(Q)
-        return Q
+    def _references(self, s: np.ndarray) -> np.ndarray:
+        """q_s or q_g, drawn at random for each point (one `rng.random` per point)."""
+        use_goal = self.rng.random(len(s)) < 0.5
+        return np.where(use_goal[:, None], self.q_goal, self.q_start)
 
 
 SAMPLERS = ("rejection", "efficient", "region")
