@@ -18,6 +18,7 @@ import importlib
 import os
 import signal
 import sys
+import threading
 import time
 import traceback
 from pathlib import Path
@@ -155,8 +156,49 @@ class Terminated(BaseException):
     they do for Ctrl-C (KeyboardInterrupt)."""
 
 
+#: How long a signal's clean-up may take before the process leaves anyway (the contract: a
+#: signalled command stops within 5 s).
+SIGNAL_GRACE_S = 4.0
+_leaving = threading.Event()
+_watchdog: list[threading.Timer] = []
+
+
+def _arm_watchdog(code: int, line: str) -> None:
+    """Make a signal's stop certain. The handler's exception can be lost: raised while C++
+    is calling back into Python (OMPL's validity checker, state sampler or motion validator
+    during a solve), it is caught by the bindings and the planner carries on, so a `run`
+    would finish its job instead of stopping. The first signal therefore also starts a
+    timer: if the process has not left SIGNAL_GRACE_S later, the timer prints the one line
+    and leaves with the signal's status. Nothing is half written by that: results are written
+    atomically and last, and trial processes die with their parent (PR_SET_PDEATHSIG)."""
+    if _watchdog:
+        return
+
+    def fire() -> None:
+        if _leaving.is_set():
+            return
+        print(f"takeapart: {line}", file=sys.stderr)
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except Exception:
+                pass
+        os._exit(code)
+
+    timer = threading.Timer(SIGNAL_GRACE_S, fire)
+    timer.daemon = True
+    _watchdog.append(timer)
+    timer.start()
+
+
 def _on_sigterm(signum: int, frame: Any) -> None:
+    _arm_watchdog(EXIT_SIGTERM, "terminated (SIGTERM)")
     raise Terminated()
+
+
+def _on_sigint(signum: int, frame: Any) -> None:
+    _arm_watchdog(EXIT_SIGINT, "interrupted (SIGINT)")
+    raise KeyboardInterrupt
 
 
 def log_dir() -> Path:
@@ -203,7 +245,7 @@ def run(argv: list[str] | None = None) -> int:
         # SIGTERM -> Terminated; SIGINT -> KeyboardInterrupt even where the parent ignored it
         # (a shell's background job): a signal sent to takeapart always stops it, status 130
         previous[signal.SIGTERM] = signal.signal(signal.SIGTERM, _on_sigterm)
-        previous[signal.SIGINT] = signal.signal(signal.SIGINT, signal.default_int_handler)
+        previous[signal.SIGINT] = signal.signal(signal.SIGINT, _on_sigint)
     except ValueError:
         pass
     try:
@@ -259,6 +301,7 @@ def main() -> None:
     except BaseException:  # a second Ctrl-C while cleaning up, or an error in the handlers
         code = EXIT_SIGINT if sys.exc_info()[0] is KeyboardInterrupt else EXIT_INTERNAL
     finally:
+        _leaving.set()  # a signal's watchdog must not add its line now
         for stream in (sys.stdout, sys.stderr):
             try:
                 stream.flush()

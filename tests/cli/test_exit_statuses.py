@@ -298,3 +298,51 @@ def test_signal_during_a_run(signum, status, word, tmp_path):
     assert took <= 5.0
     assert "Traceback" not in err and f"takeapart: {word}" in err
     assert not (tmp_path / "o").exists()  # nothing half written
+
+
+STUBBORN = """\
+import sys, time
+import ompl.base  # its exit-time crash is what os._exit avoids
+import takeapart.tasks.planner as p
+def stubborn(*a, **k):
+    print("test: in the stubborn part", file=sys.stderr, flush=True)
+    end = time.monotonic() + 60
+    while time.monotonic() < end:
+        try:
+            time.sleep(0.01)
+        except BaseException:
+            pass  # what C++ bindings do with an exception raised in a Python callback
+    raise RuntimeError("the signal did not stop the command")
+p.plan_tasks = stubborn
+"""
+
+
+@pytest.mark.parametrize("signum,status,word", [(signal.SIGINT, 130, "interrupted"),
+                                                (signal.SIGTERM, 143, "terminated")])
+def test_a_signal_whose_exception_is_swallowed_still_stops(signum, status, word, tmp_path):
+    """A signal's exception raised while C++ calls back into Python (OMPL's validity checker
+    during a solve) is caught by the bindings. Injected here as code that swallows every
+    exception: the command still stops within 5 s with the signal's status and one line."""
+    inject = tmp_path / "inject"
+    inject.mkdir()
+    (inject / "sitecustomize.py").write_text(STUBBORN)
+    p = start("tasks", cwd=tmp_path, PYTHONPATH=str(inject))
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(p.stderr), daemon=True)
+    reader.start()
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not any("stubborn" in line for line in lines):
+        assert p.poll() is None, "".join(lines)
+        time.sleep(0.05)
+    p.send_signal(signum)
+    t0 = time.monotonic()
+    p.wait(timeout=30)
+    took = time.monotonic() - t0
+    reader.join(timeout=10)
+    err = "".join(lines)
+    assert p.returncode == status, err[-2000:]
+    assert took <= 5.0
+    assert "Traceback" not in err
+    assert [line for line in err.splitlines() if line.startswith("takeapart:")] == [
+        f"takeapart: {word} ({'SIGINT' if status == 130 else 'SIGTERM'})"
+    ]
