@@ -163,6 +163,15 @@ _leaving = threading.Event()
 _watchdog: list[threading.Timer] = []
 
 
+def _flush_streams() -> None:
+    """Flush stdout and stderr before `os._exit` (which skips Python's own flushing)."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:  # a closed pipe: nothing more can reach it
+            pass
+
+
 def _arm_watchdog(code: int, line: str) -> None:
     """Make a signal's stop certain. The handler's exception can be lost: raised while C++
     is calling back into Python (OMPL's validity checker, state sampler or motion validator
@@ -178,11 +187,7 @@ def _arm_watchdog(code: int, line: str) -> None:
         if _leaving.is_set():
             return
         print(f"takeapart: {line}", file=sys.stderr)
-        for stream in (sys.stdout, sys.stderr):
-            try:
-                stream.flush()
-            except Exception:
-                pass
+        _flush_streams()
         os._exit(code)
 
     timer = threading.Timer(SIGNAL_GRACE_S, fire)
@@ -302,9 +307,5 @@ def main() -> None:
         code = EXIT_SIGINT if sys.exc_info()[0] is KeyboardInterrupt else EXIT_INTERNAL
     finally:
         _leaving.set()  # a signal's watchdog must not add its line now
-        for stream in (sys.stdout, sys.stderr):
-            try:
-                stream.flush()
-            except Exception:
-                pass
+        _flush_streams()
         os._exit(code)

@@ -272,15 +272,31 @@ def test_run_completed_is_0(tmp_path):
     assert r.rc == 0, (res["failed"], res["collisions"])
 
 
+def _read_stderr(p) -> tuple[list[str], threading.Thread]:
+    """The list that `p`'s stderr lines are read into as they come, and its reader thread."""
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(p.stderr), daemon=True)
+    reader.start()
+    return lines, reader
+
+
+def _signal_and_wait(p, reader, lines: list[str], signum, timeout: float) -> tuple[float, str]:
+    """Send `signum`, wait for the exit: (seconds it took, all of stderr)."""
+    p.send_signal(signum)
+    t0 = time.monotonic()
+    p.wait(timeout=timeout)
+    took = time.monotonic() - t0
+    reader.join(timeout=10)
+    return took, "".join(lines)
+
+
 @pytest.mark.parametrize("signum,status,word", [(signal.SIGINT, 130, "interrupted"),
                                                 (signal.SIGTERM, 143, "terminated")])
 def test_signal_during_a_run(signum, status, word, tmp_path):
     """Ctrl-C or SIGTERM in the middle of the main job: its status, one line, no traceback,
     no half-written results, within 5 s."""
     p = start("run", "--out", str(tmp_path / "o"), cwd=tmp_path)
-    lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.extend(p.stderr), daemon=True)
-    reader.start()
+    lines, reader = _read_stderr(p)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and p.poll() is None:
         if any(line.startswith("takeapart run: ") for line in lines):
@@ -288,12 +304,7 @@ def test_signal_during_a_run(signum, status, word, tmp_path):
         time.sleep(0.1)
     time.sleep(2.0)
     assert p.poll() is None
-    p.send_signal(signum)
-    t0 = time.monotonic()
-    p.wait(timeout=60)
-    took = time.monotonic() - t0
-    reader.join(timeout=10)
-    err = "".join(lines)
+    took, err = _signal_and_wait(p, reader, lines, signum, timeout=60)
     assert p.returncode == status, err[-2000:]
     assert took <= 5.0
     assert "Traceback" not in err and f"takeapart: {word}" in err
@@ -327,19 +338,12 @@ def test_a_signal_whose_exception_is_swallowed_still_stops(signum, status, word,
     inject.mkdir()
     (inject / "sitecustomize.py").write_text(STUBBORN)
     p = start("tasks", cwd=tmp_path, PYTHONPATH=str(inject))
-    lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.extend(p.stderr), daemon=True)
-    reader.start()
+    lines, reader = _read_stderr(p)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not any("stubborn" in line for line in lines):
         assert p.poll() is None, "".join(lines)
         time.sleep(0.05)
-    p.send_signal(signum)
-    t0 = time.monotonic()
-    p.wait(timeout=30)
-    took = time.monotonic() - t0
-    reader.join(timeout=10)
-    err = "".join(lines)
+    took, err = _signal_and_wait(p, reader, lines, signum, timeout=30)
     assert p.returncode == status, err[-2000:]
     assert took <= 5.0
     assert "Traceback" not in err

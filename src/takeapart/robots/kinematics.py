@@ -24,12 +24,10 @@ from takeapart.robots.urdf import CAMERA_LINK, FLANGE_LINK, TCP_LINK, write_urdf
 @dataclass(frozen=True)
 class Manipulability:
     """Yoshikawa's w = sqrt(det(J J^T)) and the condition number lambda_max / lambda_min of
-    J J^T (the paper's w_lambda, "Comparison Metrics"), with the singular values of J they
-    come from (descending)."""
+    J J^T (the paper's w_lambda, "Comparison Metrics")."""
 
     yoshikawa: float
     condition_number: float
-    singular_values: tuple[float, ...] = ()
 
 
 def manipulability_of(J: np.ndarray) -> Manipulability:
@@ -52,8 +50,7 @@ def manipulability_of(J: np.ndarray) -> Manipulability:
         cond = (s_max / s_min) ** 2
     else:
         cond = float("inf")
-    return Manipulability(yoshikawa=w, condition_number=cond,
-                          singular_values=tuple(float(x) for x in s))
+    return Manipulability(yoshikawa=w, condition_number=cond)
 
 
 class RobotKinematics:

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Collection, Iterable, Mapping
+from collections.abc import Callable, Collection, Iterable, Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -289,14 +289,7 @@ class LookupTable:
         """Every class that must be completed before `label` by explicit precedence
         (transitive)."""
         by_label = {r.label: r for r in self.rows}
-        out: set[str] = set()
-        stack = list(by_label[label].after)
-        while stack:
-            c = stack.pop()
-            if c not in out:
-                out.add(c)
-                stack.extend(by_label[c].after)
-        return frozenset(out)
+        return _closure(label, lambda c: by_label[c].after)
 
     def class_level_closure(self, label: str) -> frozenset[str]:
         """Every class whose every instance must be completed before `label` when the
@@ -309,14 +302,7 @@ class LookupTable:
             row = by_label[c]
             return tuple(a for a in row.after if a not in row.held_by_labels)
 
-        out: set[str] = set()
-        stack = list(direct(label))
-        while stack:
-            c = stack.pop()
-            if c not in out:
-                out.add(c)
-                stack.extend(direct(c))
-        return frozenset(out)
+        return _closure(label, direct)
 
     def predecessors(
         self, label: str, *, priority_gates: bool, object_level: bool = False
@@ -339,6 +325,19 @@ class LookupTable:
             "classes": [r.to_dict() for r in self.rows],
             "release": self.release.to_dict(),
         }
+
+
+def _closure(label: str, direct: Callable[[str], Iterable[str]]) -> frozenset[str]:
+    """Every class reachable from `label` through `direct` (not `label` itself, unless a
+    cycle leads back to it; the table's validation rules cycles out)."""
+    out: set[str] = set()
+    stack = list(direct(label))
+    while stack:
+        c = stack.pop()
+        if c not in out:
+            out.add(c)
+            stack.extend(direct(c))
+    return frozenset(out)
 
 
 def _parse_row(raw: Any, i: int, source: str) -> LookupRow:
