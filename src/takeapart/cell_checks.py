@@ -2,6 +2,14 @@
 
 Where the simulated world and the planner's models meet, so it lives beside `loop.py`, not in
 either layer. Each check is a name, a verdict and a sentence that says what was measured.
+
+The checks are meant to predict the run: a cell that passes and then fails in `takeapart run`
+is a bug here. So they ask what the run will ask: each part reachable (and free of collision)
+by a robot that carries the lookup table's tool for its class, every drop-off able to hold its
+class side by side (`takeapart.tasks.placement.plan_slots`) and reachable at each slot, each
+part found by the real detector (not the simulator's segmentation) from some observation
+pose, and the replicas' distances right for every pair of robots. The checks may read the
+cell's truth: they check the cell, not the loop.
 """
 
 from __future__ import annotations
@@ -13,9 +21,18 @@ import numpy as np
 from takeapart.grasping import top_down_grasp  # re-exported: loop.py imports it from here
 from takeapart.planning.scene import PlanningScene
 from takeapart.robots.urdf import TCP_LINK
-from takeapart.world.cell import Cell
+from takeapart.tasks.lookup import LookupTable
+from takeapart.tasks.placement import AreaFull, SlotPlan, plan_slots
+from takeapart.world.cell import Cell, CellRobot
 from takeapart.world.sim import Frame, SimulatedCell
 from takeapart.world.transforms import pose
+
+# the loop's approach geometry (takeapart.loop; a test keeps the two equal): importing the
+# loop here would load the planners for a command that plans nothing
+APPROACH_M = 0.10  # pre-grasp (and the pose above a slot) above the grasp
+FINGER_STANDOFF_M = 0.012  # a finger gripper's TCP above the part's top when it closes
+GRASP_CLEARANCE_M = 0.015  # the held part's bottom above its support at the set-down
+DETECTION_MATCH_M = 0.05  # a detection of the label within this (xy) of the true centre
 
 
 @dataclass(frozen=True)
@@ -25,8 +42,21 @@ class Check:
     detail: str
 
 
-def run_checks(cell: Cell, sim: SimulatedCell, frames: dict[str, Frame]) -> list[Check]:
+def run_checks(
+    cell: Cell,
+    sim: SimulatedCell,
+    frames: dict[str, Frame],
+    table: LookupTable | None = None,
+    service=None,
+    detector: bool = True,
+) -> list[Check]:
+    """All the checks. `frames`: every camera rendered with each robot at its observation
+    pose. `table`: the lookup table (default: the built-in one, for the cell's tools).
+    `service`: a `DetectionService` (default: a new one); `detector=False` leaves the
+    detector check out (the random-cell generator runs it last, on survivors only)."""
     checks: list[Check] = []
+    if table is None:
+        table = LookupTable.default(known_tools={r.tool.name for r in cell.robots})
 
     # the planner's FK (Pinocchio) and the simulator's (PyBullet) read the same URDF frames
     worst = 0.0
@@ -73,24 +103,7 @@ def run_checks(cell: Cell, sim: SimulatedCell, frames: dict[str, Frame]) -> list
             )
         )
 
-    # the exact scene's robot-robot distance agrees with the simulator's
-    if len(cell.robots) >= 2:
-        a, b = cell.robots[0], cell.robots[1]
-        scene = PlanningScene(cell, a.name)
-        scene.set_joint_state(b.name, b.observation if b.observation is not None else b.home)
-        qa = a.observation if a.observation is not None else a.home
-        sim.set_joint_positions(a.name, qa)
-        sim.set_joint_positions(b.name, b.observation if b.observation is not None else b.home)
-        d_scene = scene.distances(qa).d_robot
-        d_sim = sim.min_distance_between_robots(a.name, b.name)
-        checks.append(
-            Check(
-                "replica_distance_matches_simulator",
-                abs(d_scene - d_sim) < 2e-3,
-                f"planning scene {d_scene:.4f} m, simulator {d_sim:.4f} m",
-            )
-        )
-
+    checks.append(_replicas(cell, sim))
     # every enabled component can be grasped from above by at least one robot
     unreachable = []
     for c in cell.components:
@@ -116,6 +129,11 @@ def run_checks(cell: Cell, sim: SimulatedCell, frames: dict[str, Frame]) -> list
             f"unreachable: {', '.join(bad_drop)}" if bad_drop else "every drop-off has IK",
         )
     )
+
+    checks.append(components_reachable_by_their_tool(cell, table))
+    plans, held = dropoffs_hold_their_parts(cell)
+    checks.append(held)
+    checks.append(dropoffs_reachable_by_their_tool(cell, table, plans))
 
     # the eye-in-hand cameras at their observation poses see every component
     seen: set[str] = set()
@@ -147,4 +165,208 @@ def run_checks(cell: Cell, sim: SimulatedCell, frames: dict[str, Frame]) -> list
                 f"not seen: {', '.join(missing_r)}" if missing_r else "all robots in view",
             )
         )
+    if detector:
+        checks.append(detector_sees_every_component(cell, frames, service))
     return checks
+
+
+def _q_ref(r: CellRobot) -> np.ndarray:
+    return r.observation if r.observation is not None else r.home
+
+
+def _replicas(cell: Cell, sim: SimulatedCell) -> Check:
+    """The exact scene's robot-robot distance agrees with the simulator's, pair by pair: in
+    robot a's scene only b's replica (the others' would hide b's distance behind theirs)."""
+    if len(cell.robots) < 2:
+        return Check("replica_distance_matches_simulator", True, "one robot: no replica")
+    for r in cell.robots:
+        sim.set_joint_positions(r.name, _q_ref(r))
+    worst, where, ok = -1.0, "", True
+    bad = []
+    for i, a in enumerate(cell.robots):
+        for b in cell.robots[i + 1 :]:
+            scene = PlanningScene(cell, a.name)
+            scene.replicas = {b.name: scene.replicas[b.name]}
+            scene.set_joint_state(b.name, _q_ref(b))
+            d_scene = scene.distances(_q_ref(a)).d_robot
+            d_sim = sim.min_distance_between_robots(a.name, b.name)
+            err = abs(d_scene - d_sim)
+            if err >= 2e-3:
+                ok = False
+                bad.append(f"{a.name}-{b.name}: scene {d_scene:.4f} m, simulator {d_sim:.4f} m")
+            if err > worst:
+                worst = err
+                where = f"{a.name}-{b.name}: scene {d_scene:.4f} m, simulator {d_sim:.4f} m"
+    n = len(cell.robots) * (len(cell.robots) - 1) // 2
+    detail = "; ".join(bad) if bad else f"{n} pair(s), worst {where}"
+    return Check("replica_distance_matches_simulator", ok, detail)
+
+
+def _scene_at_observation(cell: Cell, robot: str) -> PlanningScene:
+    scene = PlanningScene(cell, robot)
+    for other in cell.robots:
+        if other.name != robot:
+            scene.set_joint_state(other.name, _q_ref(other))
+    return scene
+
+
+def grasp_poses(robot: CellRobot, T_world_part: np.ndarray, size: np.ndarray):
+    """The loop's grasp and pre-grasp TCP poses for `robot`'s tool on a part."""
+    T_grasp = top_down_grasp(T_world_part, size)
+    if robot.tool.grasp == "fingers":
+        T_grasp[2, 3] += FINGER_STANDOFF_M
+    T_pre = T_grasp.copy()
+    T_pre[2, 3] += APPROACH_M
+    return T_grasp, T_pre
+
+
+def _reach(
+    robot: CellRobot, scene: PlanningScene | None, poses: dict[str, np.ndarray]
+) -> str | None:
+    """None when every pose (in order, each IK nearest the previous solution) has IK and,
+    with a scene, is collision-free there; else the reason."""
+    q = _q_ref(robot)
+    for what, T in poses.items():
+        q = robot.ik.solve_nearest(T, q)
+        if q is None:
+            return f"{what}: no IK"
+        if scene is not None:
+            d = scene.distances(q)
+            if d.d_total <= 0:
+                n = d.nearest
+                return f"{what}: {n.a} touches {n.b}" if n is not None else f"{what}: contact"
+    return None
+
+
+def _tool_of(table: LookupTable, label: str) -> str | None:
+    return table.tool(label) if label in table else None
+
+
+def components_reachable_by_their_tool(cell: Cell, table: LookupTable) -> Check:
+    """Each enabled part's pre-grasp and grasp have IK, free of collision in the robot's
+    scene (the others at observation), for some robot that carries its class's tool."""
+    scenes: dict[str, PlanningScene] = {}
+    bad = []
+    for c in cell.components:
+        tool = _tool_of(table, c.label)
+        if tool is None:
+            bad.append(f"{c.id}: class '{c.label}' not in the lookup table")
+            continue
+        robots = [r for r in cell.robots if r.tool.name == tool]
+        if not robots:
+            bad.append(f"{c.id}: no robot carries {tool}")
+            continue
+        why = []
+        for r in robots:
+            scene = scenes.setdefault(r.name, _scene_at_observation(cell, r.name))
+            T_grasp, T_pre = grasp_poses(r, c.T_world_part, c.size)
+            reason = _reach(r, scene, {"pre-grasp": T_pre, "grasp": T_grasp})
+            if reason is None:
+                break
+            why.append(f"{r.name} {reason}")
+        else:
+            bad.append(f"{c.id} ({tool}): {', '.join(why)}")
+    return Check(
+        "components_reachable_by_their_tool",
+        not bad,
+        "; ".join(bad) if bad else "every part's pre-grasp and grasp reachable with its tool",
+    )
+
+
+def class_sizes(cell: Cell) -> dict[str, list[np.ndarray]]:
+    """The enabled parts' sizes, by class."""
+    out: dict[str, list[np.ndarray]] = {}
+    for c in cell.components:
+        out.setdefault(c.label, []).append(c.size)
+    return out
+
+
+def dropoffs_hold_their_parts(cell: Cell) -> tuple[dict[str, SlotPlan], Check]:
+    """Each class's drop-off holds all its enabled parts side by side (`plan_slots`)."""
+    plans: dict[str, SlotPlan] = {}
+    bad = []
+    for label, sizes in class_sizes(cell).items():
+        d = cell.dropoffs.get(label)
+        if d is None:
+            bad.append(f"{label}: {len(sizes)} part(s), no drop-off")
+            continue
+        try:
+            plans[label] = plan_slots(label, d.center, d.size, sizes, yaw=d.yaw)
+        except AreaFull as exc:
+            bad.append(str(exc))
+    detail = (
+        "; ".join(bad)
+        if bad
+        else ", ".join(
+            f"{k} {len(sizes)}/{len(plans[k])}" for k, sizes in class_sizes(cell).items()
+        )
+    )
+    return plans, Check("dropoffs_hold_their_parts", not bad, detail)
+
+
+def set_down_poses(robot: CellRobot, slot, height: float) -> tuple[np.ndarray, np.ndarray]:
+    """TCP at a slot's set-down (the part resting on it, the tool on the part's top, top-down,
+    the slot's yaw) and APPROACH_M above it."""
+    T_part = pose(slot.center + np.array([0.0, 0.0, height / 2]), (0.0, 0.0, slot.yaw))
+    size = np.array([slot.footprint[0], slot.footprint[1], height])
+    T_grasp, T_above = grasp_poses(robot, T_part, size)
+    T_grasp[2, 3] += GRASP_CLEARANCE_M
+    T_above[2, 3] += GRASP_CLEARANCE_M
+    return T_grasp, T_above
+
+
+def _set_down_dict(robot: CellRobot, slot, height: float) -> dict[str, np.ndarray]:
+    T_set, T_above = set_down_poses(robot, slot, height)
+    return {"above the slot": T_above, "set-down": T_set}
+
+
+def dropoffs_reachable_by_their_tool(
+    cell: Cell, table: LookupTable, plans: dict[str, SlotPlan]
+) -> Check:
+    """Every planned slot's set-down and the pose above it have IK for a robot with the
+    class's tool (at the class's tallest part)."""
+    sizes = class_sizes(cell)
+    bad = []
+    n = 0
+    for label, plan in plans.items():
+        tool = _tool_of(table, label)
+        robots = [r for r in cell.robots if r.tool.name == tool]
+        height = max(float(s[2]) for s in sizes[label])
+        for slot in plan.slots[: len(sizes[label])]:
+            n += 1
+            if not any(_reach(r, None, _set_down_dict(r, slot, height)) is None for r in robots):
+                names = ", ".join(r.name for r in robots) or "no robot"
+                bad.append(f"{label} slot {slot.index} ({tool}; tried {names})")
+    return Check(
+        "dropoffs_reachable_by_their_tool",
+        not bad,
+        f"unreachable: {'; '.join(bad)}" if bad else f"{n} slot(s) reachable with their tool",
+    )
+
+
+def detector_sees_every_component(cell: Cell, frames: dict[str, Frame], service=None) -> Check:
+    """The real detector, frame by frame at the observation poses: each enabled part matched
+    by a detection of its label within DETECTION_MATCH_M (xy) of its centre in some frame."""
+    if service is None:
+        from takeapart.perception.service import DetectionService
+
+        service = DetectionService()
+    cams = [r.camera.name for r in cell.robots if r.camera is not None and r.camera.name in frames]
+    found: set[str] = set()
+    for name in cams:
+        res = service.query({name: frames[name]})
+        for c in cell.components:
+            p = c.T_world_part[:3, 3]
+            if any(
+                d.label == c.label and np.linalg.norm(d.position[:2] - p[:2]) < DETECTION_MATCH_M
+                for d in res.detections
+            ):
+                found.add(c.id)
+    missing = [c.id for c in cell.components if c.id not in found]
+    return Check(
+        "detector_sees_every_component",
+        bool(cams) and not missing,
+        f"never detected in {len(cams)} frame(s): {', '.join(missing)}"
+        if missing or not cams
+        else f"every part detected in {len(cams)} frame(s)",
+    )

@@ -8,7 +8,7 @@ cell.Cell` turns them into poses and models.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
@@ -57,9 +57,13 @@ class EyeInHandSpec(_Strict):
 
 
 class ObservationSpec(_Strict):
+    """Where the eye-in-hand camera looks from. `frame: pack` gives the two points in the
+    pack's frame (they follow the pack); `world` (the default) in the world frame."""
+
     camera_position: Vec3
     look_at: Vec3
     up: Vec3 = [0.0, 0.0, 1.0]
+    frame: Literal["world", "pack"] = "world"
 
 
 class RobotSpec(_Strict):
@@ -118,8 +122,19 @@ class ComponentSpec(_Strict):
     _positive = field_validator("size")(_positive_size)
 
 
+class PackPoseSpec(_Strict):
+    """The pack frame in the world: a position and a turn about the vertical."""
+
+    xyz: Vec3 = [0.0, 0.0, 0.0]
+    yaw: float = 0.0
+
+
 class PackSpec(_Strict):
+    """The pack. With `pose`, the tray's centre and every component's centre and yaw are in
+    the pack frame (world pose = pack pose * local pose); without it the two frames agree."""
+
     name: str = "pack"
+    pose: PackPoseSpec = PackPoseSpec()
     tray: TraySpec
     components: list[ComponentSpec]
 
@@ -137,6 +152,9 @@ class DropoffSpec(_Strict):
     label: str
     center: Vec3
     size: Vec2
+    yaw: float = 0.0  # the area's turn about the vertical (world frame)
+
+    _positive = field_validator("size")(_positive_size)
 
 
 class CellSpec(_Strict):

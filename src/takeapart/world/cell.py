@@ -72,13 +72,19 @@ class FixedCamera:
 
 @dataclass(frozen=True)
 class Dropoff:
+    """A drop-off area on the table: centre (its surface), size (x, y) and the turn of its
+    axes about the vertical (`yaw`, world frame)."""
+
     label: str
     center: np.ndarray
     size: np.ndarray
+    yaw: float = 0.0
 
     def slot(self, index: int, part_size: np.ndarray) -> np.ndarray:
         """Centre of the `index`-th place in the area for a part of `part_size`: a grid row by
-        row, then a new layer on top when the area is full."""
+        row, then a new layer on top when the area is full. The old formula, kept for its
+        callers until they use `takeapart.tasks.placement.plan_slots` (which honours `yaw`
+        and never stacks); it ignores `yaw`."""
         part_size = np.asarray(part_size, dtype=float)
         nx = max(1, int(self.size[0] // (part_size[0] + 0.01)))
         ny = max(1, int(self.size[1] // (part_size[1] + 0.01)))
@@ -90,6 +96,14 @@ class Dropoff:
         y = self.center[1] - self.size[1] / 2 + dy * (iy + 0.5)
         z = self.center[2] + part_size[2] * (layer + 0.5)
         return np.array([x, y, z])
+
+    def contains_xy(self, p: np.ndarray, margin: float = 0.0) -> bool:
+        """Whether the world point `p` lies over the area (its yaw honoured), `margin` beyond
+        its edges."""
+        c, s = np.cos(self.yaw), np.sin(self.yaw)
+        d = np.asarray(p, float)[:2] - self.center[:2]
+        local = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+        return bool(np.all(np.abs(local) <= self.size / 2 + margin))
 
 
 @dataclass
@@ -135,32 +149,54 @@ def _rgba(color) -> tuple[float, ...]:
     return c if len(c) == 4 else (*c, 1.0)
 
 
-def tray_boxes(spec_tray, name: str = "tray") -> list[Box]:
-    """The tray as five boxes: floor and four walls (its top is open)."""
+def tray_boxes(spec_tray, name: str = "tray", T_world_pack: np.ndarray | None = None) -> list[Box]:
+    """The tray as five boxes: floor and four walls (its top is open). The tray's centre is
+    in the pack frame `T_world_pack` (identity: the world); the boxes turn with the pack."""
+    T_wp = np.eye(4) if T_world_pack is None else np.asarray(T_world_pack, float)
     cx, cy, cz = spec_tray.center
     sx, sy, sz = spec_tray.size
     w, f = spec_tray.wall, spec_tray.floor
     color = _rgba(spec_tray.color)
-    boxes = [Box(f"{name}_floor", pose((cx, cy, cz + f / 2)), np.array([sx, sy, f]), color)]
     h = sz - f
     zc = cz + f + h / 2
-    boxes += [
-        Box(f"{name}_wall_x-", pose((cx - sx / 2 + w / 2, cy, zc)), np.array([w, sy, h]), color),
-        Box(f"{name}_wall_x+", pose((cx + sx / 2 - w / 2, cy, zc)), np.array([w, sy, h]), color),
-        Box(
-            f"{name}_wall_y-",
-            pose((cx, cy - sy / 2 + w / 2, zc)),
-            np.array([sx - 2 * w, w, h]),
-            color,
-        ),
-        Box(
-            f"{name}_wall_y+",
-            pose((cx, cy + sy / 2 - w / 2, zc)),
-            np.array([sx - 2 * w, w, h]),
-            color,
-        ),
+    parts = [
+        ("floor", (cx, cy, cz + f / 2), (sx, sy, f)),
+        ("wall_x-", (cx - sx / 2 + w / 2, cy, zc), (w, sy, h)),
+        ("wall_x+", (cx + sx / 2 - w / 2, cy, zc), (w, sy, h)),
+        ("wall_y-", (cx, cy - sy / 2 + w / 2, zc), (sx - 2 * w, w, h)),
+        ("wall_y+", (cx, cy + sy / 2 - w / 2, zc), (sx - 2 * w, w, h)),
     ]
-    return boxes
+    return [
+        Box(f"{name}_{part}", T_wp @ pose(c), np.array(size, float), color)
+        for part, c, size in parts
+    ]
+
+
+# the computed observation pose (a robot with an eye-in-hand camera and no `observation`):
+# the camera OBS_HEIGHT_M above the tray's base plane, OBS_OFFSET_M from the pack's centre
+# towards the robot's base, looking at the pack's centre; the variants tried in order when
+# the first has no IK: (height, offset) pairs, higher and nearer the base
+OBS_HEIGHT_M = 1.0
+OBS_OFFSET_M = 0.22
+OBS_VARIANTS = (
+    (1.0, 0.22), (1.1, 0.22), (1.0, 0.32), (1.1, 0.32), (1.2, 0.32),
+    (1.2, 0.42), (0.9, 0.22), (0.9, 0.32),
+)  # fmt: skip
+
+
+def auto_observation_pose(
+    T_world_base: np.ndarray, pack_center: np.ndarray, height: float, offset: float
+) -> np.ndarray:
+    """T_world_camera (optical) looking down at `pack_center` from `height` above it, moved
+    `offset` horizontally towards the robot's base, image `up` = (pack -> base) x z."""
+    c = np.asarray(pack_center, float)
+    d = np.asarray(T_world_base, float)[:3, 3] - c
+    d[2] = 0.0
+    n = np.linalg.norm(d)
+    d = d / n if n > 1e-9 else np.array([-1.0, 0.0, 0.0])
+    position = c + offset * d + np.array([0.0, 0.0, height])
+    up = np.cross(d, [0.0, 0.0, 1.0])
+    return look_at_optical(position, c, up)
 
 
 class Cell:
@@ -174,12 +210,16 @@ class Cell:
             Box(b.name, pose(b.center), np.array(b.size, float), _rgba(b.color), tuple(b.mount_for))
             for b in spec.static
         ]
-        self.static += tray_boxes(spec.pack.tray)
+        pp = spec.pack.pose
+        self.T_world_pack = pose(pp.xyz, (0.0, 0.0, pp.yaw))
+        self.static += tray_boxes(spec.pack.tray, T_world_pack=self.T_world_pack)
+        # the tray's centre (its base plane) in the world: where the cameras look
+        self.pack_center = (self.T_world_pack @ np.array([*spec.pack.tray.center, 1.0]))[:3]
         self.all_components = [
             Component(
                 c.id,
                 c.label,
-                pose(c.center, (0.0, 0.0, c.yaw)),
+                self.T_world_pack @ pose(c.center, (0.0, 0.0, c.yaw)),
                 np.array(c.size, float),
                 _rgba(c.color),
                 c.enabled,
@@ -200,8 +240,12 @@ class Cell:
             obs_pose = None
             if r.observation is not None:
                 o = r.observation
+                pos, at, up = (np.asarray(v, float) for v in (o.camera_position, o.look_at, o.up))
+                if o.frame == "pack":
+                    R, t = self.T_world_pack[:3, :3], self.T_world_pack[:3, 3]
+                    pos, at, up = R @ pos + t, R @ at + t, R @ up
                 try:
-                    obs_pose = look_at_optical(o.camera_position, o.look_at, o.up)
+                    obs_pose = look_at_optical(pos, at, up)
                 except ValueError as exc:
                     raise ConfigError(source, f"robots[{i}].observation", str(exc)) from None
             robot = CellRobot(
@@ -228,6 +272,8 @@ class Cell:
                         "the camera pose is out of the arm's reach (no IK solution)",
                     )
                 robot.observation = q_obs
+            elif cam is not None:
+                self._auto_observation(robot, i)
             self.robots.append(robot)
         self.cameras = []
         for i, c in enumerate(spec.cameras):
@@ -239,9 +285,27 @@ class Cell:
                 FixedCamera(c.name, T, CameraIntrinsics.d435(c.width, c.height), c.rate_hz)
             )
         self.dropoffs = {
-            d.label: Dropoff(d.label, np.array(d.center, float), np.array(d.size, float))
+            d.label: Dropoff(
+                d.label, np.array(d.center, float), np.array(d.size, float), float(d.yaw)
+            )
             for d in spec.dropoffs
         }
+
+    def _auto_observation(self, robot: CellRobot, i: int) -> None:
+        """Compute the observation pose of a robot whose file gives none (`OBS_VARIANTS`)."""
+        for height, offset in OBS_VARIANTS:
+            T = auto_observation_pose(robot.T_world_base, self.pack_center, height, offset)
+            q = robot.solve_camera_pose(T, robot.home)
+            if q is not None:
+                robot.observation_camera_pose = T
+                robot.observation = q
+                return
+        raise ConfigError(
+            self.source,
+            f"robots[{i}].observation",
+            "none given, and no computed camera pose above the pack (heights 0.9-1.2 m, "
+            "0.22-0.42 m towards the base) is in the arm's reach; give one",
+        )
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> Cell:
@@ -254,6 +318,13 @@ class Cell:
                 return r
         known = ", ".join(r.name for r in self.robots)
         raise KeyError(f"no robot '{name}' in cell '{self.name}' (robots: {known})")
+
+    def dropoff_for(self, p: np.ndarray, margin: float = 0.0) -> Dropoff | None:
+        """The drop-off area over which the world point `p` lies, if any."""
+        for d in self.dropoffs.values():
+            if d.contains_xy(p, margin):
+                return d
+        return None
 
     def component(self, cid: str) -> Component:
         for c in self.all_components:
