@@ -170,6 +170,29 @@ def run_checks(
     return checks
 
 
+def render_observation(cell: Cell, sim: SimulatedCell) -> dict[str, Frame]:
+    """Every robot at its observation pose (home without one), every camera rendered once."""
+    for r in cell.robots:
+        sim.set_joint_positions(r.name, _q_ref(r))
+    frames: dict[str, Frame] = {}
+    for r in cell.robots:
+        if r.camera is not None:
+            frames[r.camera.name] = sim.render_robot_camera(r.name)
+    for cam in cell.cameras:
+        frames[cam.name] = sim.render_fixed_camera(cam.name)
+    return frames
+
+
+def check_cell(
+    cell: Cell, table: LookupTable | None = None, service=None
+) -> tuple[list[Check], dict[str, Frame]]:
+    """Build the simulated cell, render at the observation poses and run every check."""
+    with SimulatedCell(cell) as sim:
+        frames = render_observation(cell, sim)
+        checks = run_checks(cell, sim, frames, table=table, service=service)
+    return checks, frames
+
+
 def _q_ref(r: CellRobot) -> np.ndarray:
     return r.observation if r.observation is not None else r.home
 

@@ -13,23 +13,19 @@ from takeapart.fileio import atomic_write_json, atomic_write_text, to_json
 
 def cell_report(config: Path | None, out: Path | None) -> dict:
     """Build the cell, put each robot at its observation pose, render, check; write files."""
-    from takeapart.cell_checks import run_checks
-    from takeapart.robots.urdf import write_srdf, write_urdf
     from takeapart.world.cell import Cell
-    from takeapart.world.images import contact_sheet, write_frame_pngs
-    from takeapart.world.sim import SimulatedCell
 
-    cell = Cell.load(config)
-    with SimulatedCell(cell) as sim:
-        for r in cell.robots:
-            sim.set_joint_positions(r.name, r.observation if r.observation is not None else r.home)
-        frames = {}
-        for r in cell.robots:
-            if r.camera is not None:
-                frames[r.camera.name] = sim.render_robot_camera(r.name)
-        for cam in cell.cameras:
-            frames[cam.name] = sim.render_fixed_camera(cam.name)
-        checks = run_checks(cell, sim, frames)
+    return report_of(Cell.load(config), out)
+
+
+def report_of(cell, out: Path | None, checked: tuple | None = None) -> dict:
+    """The summary of a built cell with its checks (run here unless `checked` gives the
+    checks and frames already), files written under `out`."""
+    from takeapart.cell_checks import check_cell
+    from takeapart.robots.urdf import write_srdf, write_urdf
+    from takeapart.world.images import contact_sheet, write_frame_pngs
+
+    checks, frames = checked if checked is not None else check_cell(cell)
     summary = cell.summary()
     summary["checks"] = {c.name: c.passed for c in checks}
     summary["check_details"] = {c.name: c.detail for c in checks}
@@ -50,6 +46,43 @@ def cell_report(config: Path | None, out: Path | None) -> dict:
     return summary
 
 
+def _check_random_args(config: Path | None, seed: int | None, write: Path | None) -> None:
+    """Bad --random / --write input stops before anything is drawn or written."""
+    from takeapart.errors import UserError
+
+    if seed is None:
+        if write is not None:
+            raise UserError("--write FILE needs --random SEED (it writes the random cell)")
+        return
+    if config is not None:
+        raise UserError("--random and --config: give one (a random cell or a cell file)")
+    if seed < 0:
+        raise UserError(f"--random: expected a seed >= 0, got {seed}")
+    if write is not None:
+        if write.is_dir():
+            raise UserError(f"--write {write}: is a folder, expected a file name")
+        parent = write.parent if str(write.parent) else Path(".")
+        if not parent.is_dir():
+            raise UserError(f"--write {write}: no folder '{parent}' to write in")
+
+
+def random_report(seed: int, write: Path | None, out: Path | None) -> dict:
+    """Draw the random cell, write its YAML (atomically) and report it like a loaded one."""
+    from takeapart.world.random_cell import generate, to_yaml
+
+    rc = generate(seed)
+    if write is not None:
+        atomic_write_text(write, to_yaml(rc.data, seed))
+        rc.cell.source = str(write)
+    summary = report_of(rc.cell, out, checked=(rc.checks, rc.frames))
+    summary["random"] = {
+        "seed": seed,
+        "draws": rc.tries,
+        "file": None if write is None else str(write),
+    }
+    return summary
+
+
 def register(app: typer.Typer) -> None:
     @app.command("cell")
     def cell_cmd(
@@ -60,13 +93,30 @@ def register(app: typer.Typer) -> None:
             Path | None, typer.Option("--out", help="folder for images and cell.json")
         ] = None,
         json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+        random_seed: Annotated[
+            int | None,
+            typer.Option(
+                "--random",
+                metavar="SEED",
+                help="draw a random cell from SEED that passes every self-check "
+                "(takeapart.world.random_cell)",
+            ),
+        ] = None,
+        write: Annotated[
+            Path | None,
+            typer.Option("--write", metavar="FILE", help="write the --random cell's YAML here"),
+        ] = None,
     ) -> None:
         """Load and check a cell; render every camera (RGB, depth, segmentation) to PNG."""
+        _check_random_args(config, random_seed, write)
         if out is not None:  # a file, or a folder nothing can be written in, stops here
             from takeapart.experiments.tables import check_out_dir
 
             check_out_dir(out, create=False)
-        summary = cell_report(config, out)
+        if random_seed is not None:
+            summary = random_report(random_seed, write, out)
+        else:
+            summary = cell_report(config, out)
         if json_out:
             sys.stdout.write(to_json(summary) + "\n")
             return
@@ -97,5 +147,7 @@ def register(app: typer.Typer) -> None:
         con.print(t)
         if out is not None:
             con.print(f"images and cell.json in {out}")
+        if "random" in summary and summary["random"]["file"]:
+            con.print(f"cell file written to {summary['random']['file']}")
         if not all(summary["checks"].values()):
             raise typer.Exit(1)
