@@ -1,0 +1,218 @@
+"""The self-checks that predict the run (issue 15): each new check passes on the built-in cell
+and fails, naming the reason, on a hand-made cell that the run could not do."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from takeapart import cell_checks, loop
+from takeapart.cell_checks import (
+    check_cell,
+    components_reachable_by_their_tool,
+    dropoffs_hold_their_parts,
+    dropoffs_reachable_by_their_tool,
+)
+from takeapart.config.schema import DEFAULT_CELL, parse_cell
+from takeapart.perception.service import DetectionService
+from takeapart.tasks.lookup import LookupTable
+from takeapart.world.cell import Cell
+
+BASE = yaml.safe_load(DEFAULT_CELL.read_text())
+FIXTURES = Path(__file__).parent / "fixtures" / "cells"
+
+
+def _cell(mutate) -> Cell:
+    data = copy.deepcopy(BASE)
+    mutate(data)
+    return Cell(parse_cell(data, "test.yaml"), "test.yaml")
+
+
+def _table(cell: Cell) -> LookupTable:
+    return LookupTable.default(known_tools={r.tool.name for r in cell.robots})
+
+
+def _by_name(checks) -> dict:
+    return {c.name: c for c in checks}
+
+
+@pytest.fixture(scope="module")
+def service():
+    return DetectionService()
+
+
+@pytest.fixture(scope="module")
+def default_checks(service):
+    checks, _ = check_cell(Cell.load(), service=service)
+    return _by_name(checks)
+
+
+def test_the_checks_use_the_loops_approach_geometry():
+    assert cell_checks.APPROACH_M == loop.APPROACH_M
+    assert cell_checks.FINGER_STANDOFF_M == loop.FINGER_STANDOFF_M
+    assert cell_checks.GRASP_CLEARANCE_M == loop.GRASP_CLEARANCE_M
+
+
+def test_every_check_passes_on_the_default_cell(default_checks):
+    for name in (
+        "components_reachable_by_their_tool",
+        "dropoffs_hold_their_parts",
+        "dropoffs_reachable_by_their_tool",
+        "detector_sees_every_component",
+        "replica_distance_matches_simulator",
+        # the checks that were there before stay
+        "fk_matches_simulator",
+        "components_reachable",
+        "dropoffs_reachable",
+        "observation_cameras_see_every_component",
+        "fixed_depth_camera_sees_every_robot",
+    ):
+        assert default_checks[name].passed, (name, default_checks[name].detail)
+    assert all(c.passed for c in default_checks.values())
+
+
+def _r1_back_plug_far(d):
+    """The issue's first failure: r1 0.2 m back and turned 30 deg; the service plug stays at
+    x = 0.30, where only the vacuum robot reaches."""
+    r1 = d["robots"][0]
+    r1["base"] = {"xyz": [-1.05, 0.0, 0.0], "rpy": [0.0, 0.0, 0.5236]}
+    r1.pop("observation")
+    d["static"][1]["center"] = [-1.05, 0.0, -0.4]
+
+
+def test_a_part_only_the_wrong_tool_reaches_fails_the_tool_check():
+    cell = _cell(_r1_back_plug_far)
+    table = _table(cell)
+    check = components_reachable_by_their_tool(cell, table)
+    assert not check.passed
+    assert "service_plug_1 (three_finger_gripper)" in check.detail and "r1" in check.detail
+    assert "leaf_cell" not in check.detail  # the vacuum robot still reaches the modules
+    # the old check accepted any robot: it passes on the same cell, wrongly
+    r2 = cell.robot("r2")
+    plug = cell.component("service_plug_1")
+    T = cell_checks.top_down_grasp(plug.T_world_part, plug.size)
+    assert r2.ik.solve_nearest(T, r2.home) is not None
+
+
+def test_a_grasp_in_collision_fails_the_tool_check():
+    # the cable pressed against the tray's y- wall: the fingers close on it through the wall
+    def m(d):
+        d["pack"]["components"][4]["center"] = [0.02, -0.28, 0.02]
+
+    cell = _cell(m)
+    check = components_reachable_by_their_tool(cell, _table(cell))
+    assert not check.passed
+    assert check.detail == (
+        "cable_1 (three_finger_gripper): r1 grasp: r1/tool_link touches tray_wall_y-"
+    )
+
+
+def _four_modules(d):
+    d["pack"]["components"].insert(
+        3,
+        {"id": "leaf_cell_4", "label": "leaf_cell", "center": [0.26, -0.15, 0.0275],
+         "size": [0.22, 0.30, 0.035]},
+    )  # fmt: skip
+
+
+def test_a_dropoff_too_small_for_four_modules_fails():
+    plans, check = dropoffs_hold_their_parts(_cell(_four_modules))
+    assert not check.passed
+    assert "leaf_cell" in check.detail and "4 must go there" in check.detail
+    assert "leaf_cell" not in plans
+
+
+def test_a_class_with_parts_and_no_dropoff_fails():
+    def m(d):
+        d["dropoffs"] = [x for x in d["dropoffs"] if x["label"] != "cable"]
+
+    _, check = dropoffs_hold_their_parts(_cell(m))
+    assert not check.passed and "cable: 1 part(s), no drop-off" in check.detail
+
+
+def test_a_dropoff_only_the_wrong_tool_reaches_fails():
+    # the modules' area next to r1 (three fingers): the vacuum robot cannot reach its slots
+    def m(d):
+        d["dropoffs"][0] = {"label": "leaf_cell", "center": [-0.30, -0.575, 0.0],
+                            "size": [0.76, 0.45]}  # fmt: skip
+
+    cell = _cell(m)
+    plans, held = dropoffs_hold_their_parts(cell)
+    assert held.passed
+    check = dropoffs_reachable_by_their_tool(cell, _table(cell), plans)
+    assert not check.passed
+    assert "leaf_cell slot" in check.detail and "vacuum_gripper; tried r2" in check.detail
+
+
+def test_a_turned_dropoff_is_planned_turned():
+    def m(d):
+        d["dropoffs"][0] |= {"size": [0.45, 0.76], "yaw": np.pi / 2}
+
+    cell = _cell(m)
+    plans, held = dropoffs_hold_their_parts(cell)
+    assert held.passed
+    d = cell.dropoffs["leaf_cell"]
+    for s in plans["leaf_cell"].slots:
+        assert all(d.contains_xy(np.r_[c, 0.0], 1e-9) for c in s.corners())
+
+
+def test_a_part_no_camera_sees_fails_the_detector_check(service):
+    # the service plug set down on the table beyond both cameras' views
+    def m(d):
+        d["pack"]["components"][5]["center"] = [0.62, 0.7, 0.03]
+
+    checks = _by_name(check_cell(_cell(m), service=service)[0])
+    det = checks["detector_sees_every_component"]
+    assert not det.passed and det.detail.endswith("service_plug_1")
+
+
+def test_screws_switched_on_fail_the_detector_check(service):
+    # issue 19: the shipped detector has AP 0 on screws; the segmentation check alone passed
+    def m(d):
+        for c in d["pack"]["components"]:
+            c["enabled"] = True
+
+    checks = _by_name(check_cell(_cell(m), service=service)[0])
+    assert checks["observation_cameras_see_every_component"].passed
+    det = checks["detector_sees_every_component"]
+    assert not det.passed and "screw_1" in det.detail and "leaf_cell" not in det.detail
+
+
+@pytest.fixture(scope="module")
+def three(service):
+    return Cell.load(FIXTURES / "three_robots.yaml")
+
+
+def test_three_robots_check_replicas_pair_by_pair(three):
+    from takeapart.world.sim import SimulatedCell
+
+    with SimulatedCell(three) as sim:
+        ok = cell_checks._replicas(three, sim)
+        assert ok.passed and ok.detail.startswith("3 pair(s)")
+        # a wrong simulator distance for the pair (r2, r3) only: the first pair alone hid it
+        real = sim.min_distance_between_robots
+
+        def skewed(a, b, **kw):
+            d = real(a, b, **kw)
+            return d + 0.05 if {a, b} == {"r2", "r3"} else d
+
+        sim.min_distance_between_robots = skewed
+        bad = cell_checks._replicas(three, sim)
+    assert not bad.passed and bad.detail.startswith("r2-r3:")
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in FIXTURES.glob("*.yaml")))
+def test_the_issue_fixture_cells_pass_every_check(name, service):
+    cell = Cell.load(FIXTURES / f"{name}.yaml")
+    checks = check_cell(cell, service=service)[0]
+    failed = {c.name: c.detail for c in checks if not c.passed}
+    assert not failed
+
+
+def test_all_five_fixture_cells_are_there():
+    names = {p.stem for p in FIXTURES.glob("*.yaml")}
+    assert names == {"base_turned", "pack_turned", "four_modules", "five_modules", "three_robots"}
