@@ -368,5 +368,18 @@ class Cell:
                 for c in self.all_components
             ],
             "dropoffs": {k: v.center.round(4).tolist() for k, v in self.dropoffs.items()},
+            "dropoff_areas": [
+                {
+                    "label": d.label,
+                    "center": d.center.round(4).tolist(),
+                    "size": d.size.round(4).tolist(),
+                    "yaw": round(d.yaw, 4),
+                }
+                for d in self.dropoffs.values()
+            ],
+            "pack_pose": {
+                "xyz": self.T_world_pack[:3, 3].round(4).tolist(),
+                "yaw": round(float(self.spec.pack.pose.yaw), 4),
+            },
             "static": [b.name for b in self.static],
         }
