@@ -21,6 +21,9 @@ robots:
       mount: {xyz: [0.0, -0.11, 0.10], rpy: [0.0, 0.0, 0.0]}
       width: 640
       height: 480
+    # optional: without it the pose is computed from the pack (camera 1.0 m above the tray's
+    # base, 0.22 m from its centre towards the robot's base, looking at the centre: the pose
+    # below); `frame: pack` gives camera_position, look_at and up in the pack frame
     observation: {camera_position: [-0.22, 0.0, 1.0], look_at: [0.0, 0.0, 0.0], up: [0.0, 1.0, 0.0]}
   - name: r2
     model: ur10e
@@ -46,6 +49,8 @@ cameras:
 
 pack:
   name: nissan_env200_section
+  # optional `pose: {xyz: [x, y, z], yaw: rad}`: the pack frame in the world; the tray's centre
+  # and every component's centre and yaw below are then in the pack frame (default: identity)
   tray: {center: [0.0, 0.0, 0.0], size: [0.90, 0.62, 0.10], wall: 0.02, floor: 0.01, color: [0.25, 0.27, 0.30]}
   components:
     # leaf-cell modules: 0.30 x 0.22 x 0.035 m, lying flat on the tray floor
@@ -65,7 +70,8 @@ pack:
     - {id: screw_6, label: screw, center: [0.34, 0.24, 0.049], size: [0.012, 0.012, 0.008], enabled: false, color: [0.6, 0.6, 0.6]}
 
 dropoffs:
-  # one place per component class: parts are set down in slots inside the area
+  # one place per component class: parts are set down in slots inside the area (centre, size
+  # along x and y, optional `yaw` of the area's axes, default 0)
   - {label: leaf_cell, center: [0.31, -0.575, 0.0], size: [0.76, 0.45]}
   - {label: busbar, center: [-0.50, -0.55, 0.0], size: [0.20, 0.20]}
   - {label: cable, center: [-0.50, 0.55, 0.0], size: [0.20, 0.30]}
