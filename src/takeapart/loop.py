@@ -190,9 +190,18 @@ class DisassemblyLoop:
 
     # -- one task -----------------------------------------------------------------------------
     def _capabilities(self) -> list[RobotCapability]:
+        """Each robot's tool, TCP now, reach (analytic IK to a top-down TCP 0.10 m above a
+        point, cached per robot and point for the whole run) and drop-off centres, so that a
+        task goes only to a robot that reaches both its part and its drop-off."""
+        from takeapart.planning.reachable import reach_predicate
+
+        if not hasattr(self, "_reach"):
+            self._reach = {r.name: reach_predicate(r) for r in self.cell.robots}
+        places = {label: d.center for label, d in self.cell.dropoffs.items()}
         return [
             RobotCapability.from_pose(
-                r.name, {r.tool.name}, r.kinematics.fk(self.ex.robots[r.name].controller.q)
+                r.name, {r.tool.name}, r.kinematics.fk(self.ex.robots[r.name].controller.q),
+                reaches=self._reach[r.name], places=places,
             )
             for r in self.cell.robots
         ]

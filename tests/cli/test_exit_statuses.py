@@ -46,11 +46,12 @@ def _model(tmp: Path, edit) -> Path:
     """A model store whose r1/pick model is corrupted by `edit(text or dict)`."""
     store = tmp / "models"
     store.mkdir(exist_ok=True)
-    text = (MODELS / "r1.pick.tpgmm.json").read_text()
+    text = (MODELS / "ur10e.three_finger_gripper.pick.tpgmm.json").read_text()
     if edit == "truncate":
         new = text[: len(text) // 2]
     else:
         d = json.loads(text)
+        d["robot"] = "r1"  # stored under the robot's own name, found before the shipped one
         edit(d)
         new = json.dumps(d)  # NaN written as NaN, as a careless writer would
     (store / "r1.pick.tpgmm.json").write_text(new)

@@ -167,9 +167,9 @@ def test_same_seed_same_demonstrations(cell, generated) -> None:
 
 def test_shipped_models_reproduce_a_new_pick(cell) -> None:
     store = packaged_store()
-    for robot in ("r1", "r2"):
+    for key in ("ur10e.three_finger_gripper", "ur10e.vacuum_gripper"):
         for stage in ("pick", "place"):
-            m = store.get(robot, stage)
+            m = store.get(key, stage)
             assert m.components >= 2 and m.training is not None
             assert m.training.n_demos >= 30
     # r1 picks the built-in cable from its observation pose, r2 resting at its own
@@ -179,7 +179,7 @@ def test_shipped_models_reproduce_a_new_pick(cell) -> None:
     T_start = T_bw @ r1.kinematics.fk(r1.observation)
     T_goal = T_bw @ top_down_grasp(cable.T_world_part, cable.size)
     p_obst = (T_bw @ r2.kinematics.fk(r2.observation))[:3, 3]
-    gmm = store.get("r1", "pick").reproduce(task_frames(T_start, T_goal, p_obst))
+    gmm = store.get(f"ur10e.{r1.tool_name}", "pick").reproduce(task_frames(T_start, T_goal, p_obst))
     path = reference_path(gmm, n_points=60)
     assert np.linalg.norm(path.positions[-1] - T_goal[:3, 3]) < 0.04
     assert np.linalg.norm(path.positions[0] - T_start[:3, 3]) < 0.06

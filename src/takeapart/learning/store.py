@@ -2,9 +2,23 @@
 
 This is the paper's "TP-GMM server" (case study III: "the robots query the TP-GMM server,
 which returns the appropriate model for the corresponding robot and stage"), as a folder of
-files: `ModelStore(root).get(robot, stage)`, `.put(...)`, `.list()`.
+files: `ModelStore(root).get(key, stage)`, `.put(...)`, `.list()`, `.find(keys, stage)`.
 
-File format (JSON, UTF-8, one model per file, named `<robot>.<stage>.tpgmm.json`; not pickle,
+Keys. A model is stored under a key, either a robot's name (`r3`: a model trained for that
+one robot of one cell) or `<arm model>.<tool>` (`ur10e.three_finger_gripper`: a model for every
+arm of that model carrying that tool). The TP-GMMs are parameterised in the robot's base frame
+(`takeapart.learning.frames`), so one trained for a UR10e with a given tool is valid for any
+UR10e with that tool wherever its base stands. A robot of a cell looks its model up by
+`lookup_keys(name, model, tool)`: its own name first, then `<model>.<tool>`; the search path
+(`model_stores()`) is every folder in TAKEAPART_MODELS (os.pathsep-separated, set by
+`--models DIR`), then the models shipped with the package. The shipped ones are
+`ur10e.three_finger_gripper.{pick,place}` and `ur10e.vacuum_gripper.{pick,place}` (trained on
+the built-in cell's r1 and r2, which carry those tools). `takeapart learn` stores each model
+under the demonstrations' robot name, so a model trained on a new cell's robot
+(`takeapart demos --config CELL --robot R ...`, `takeapart learn --demos ... --out DIR`) is
+found first for that robot when the run is given `--models DIR`.
+
+File format (JSON, UTF-8, one model per file, named `<key>.<stage>.tpgmm.json`; not pickle,
 so a model file is safe to load, readable, and diffable when shipped in the package). JSON
 floats are written with Python's shortest round-trip repr, so save -> load gives bit-identical
 parameters and therefore identical reproductions.
@@ -12,7 +26,8 @@ parameters and therefore identical reproductions.
     {
       "format": "takeapart.tpgmm",          magic string
       "version": 1,                          format version (this reader: 1)
-      "robot": "ur10e_1", "stage": "pick",   the lookup key
+      "robot": "ur10e.vacuum_gripper",       the lookup key (a robot name or model.tool)
+      "stage": "pick",
       "components": K,
       "frames": ["start", "goal", "obstacle"],   P task frames, in storage order
       "dims": ["t", "x", "y", "z"],              D data dimensions (t is the phase in [0, 1])
@@ -36,6 +51,8 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -54,6 +71,20 @@ from takeapart.learning.train import TrainingSummary
 FORMAT = "takeapart.tpgmm"
 FORMAT_VERSION = 1
 SUFFIX = ".tpgmm.json"
+MODELS_ENV = "TAKEAPART_MODELS"
+# a robot name, or `<arm model>.<tool>`: one or two names joined by a dot
+KEY_PATTERN = re.compile(rf"^{NAME_PATTERN.pattern[1:-1]}(\.{NAME_PATTERN.pattern[1:-1]})?$")
+
+
+def lookup_keys(robot: str, model: str, tool: str) -> list[str]:
+    """The keys a robot's model is looked up by, most specific first: its name, then
+    `<arm model>.<tool>`."""
+    return [robot, generic_key(model, tool)]
+
+
+def generic_key(model: str, tool: str) -> str:
+    """The key of a model for every `model` arm that carries `tool`."""
+    return f"{model}.{tool}"
 
 
 class ModelFileError(UserError):
@@ -91,8 +122,11 @@ class StoredModel:
 
 
 def _check_key(robot: str, stage: str) -> None:
-    if not isinstance(robot, str) or not NAME_PATTERN.match(robot):
-        raise UserError(f"robot {robot!r}: expected a name of letters, digits, '_' and '-'")
+    if not isinstance(robot, str) or not KEY_PATTERN.match(robot):
+        raise UserError(
+            f"robot {robot!r}: expected a robot name (letters, digits, '_' and '-') or "
+            "<arm model>.<tool>"
+        )
     if stage not in STAGES:
         raise UserError(f"stage {stage!r}: expected one of {'|'.join(STAGES)}")
 
@@ -179,8 +213,10 @@ def model_from_dict(d: Any, src: Path) -> StoredModel:
             src, "version", f"format version {version}; this takeapart reads {FORMAT_VERSION}"
         )
     robot, stage = d.get("robot"), d.get("stage")
-    if not isinstance(robot, str) or not NAME_PATTERN.match(robot):
-        raise ModelFileError(src, "robot", f"expected a robot name, got {robot!r}")
+    if not isinstance(robot, str) or not KEY_PATTERN.match(robot):
+        raise ModelFileError(
+            src, "robot", f"expected a robot name or <arm model>.<tool>, got {robot!r}"
+        )
     if stage not in STAGES:
         raise ModelFileError(src, "stage", f"expected one of {'|'.join(STAGES)}, got {stage!r}")
     k = _int(src, d, "components", 1)
@@ -325,3 +361,23 @@ class ModelStore:
 def packaged_store() -> ModelStore:
     """The models shipped with the package (`takeapart/data/models`)."""
     return ModelStore(Path(str(resources.files("takeapart"))) / "data" / "models")
+
+
+def model_stores() -> list[ModelStore]:
+    """The search path: each folder of TAKEAPART_MODELS (os.pathsep-separated; `--models`
+    sets it for a command and the trial processes it starts), then the packaged store."""
+    extra = [p for p in os.environ.get(MODELS_ENV, "").split(os.pathsep) if p]
+    return [*(ModelStore(Path(p)) for p in extra), packaged_store()]
+
+
+def find_model(
+    stores: Sequence[ModelStore], keys: Sequence[str], stage: str
+) -> tuple[ModelStore, str, Path] | None:
+    """(store, key, file) of the first model found for `stage`: keys outer (a robot's own
+    model before the generic one), stores inner (in search-path order)."""
+    for key in keys:
+        for store in stores:
+            path = store.path_for(key, stage)
+            if path.is_file():
+                return store, key, path
+    return None

@@ -5,12 +5,15 @@ Frames (`takeapart.learning.frames.task_frames`): the start and goal TCP poses a
 obstacle, the other robot's TCP position (with several other robots, the one nearest the
 segment from start to goal), all in the planning robot's base frame.
 
-Models come from a `ModelStore` (the packaged store by default). A model file that is there
-but unusable is always an error; a missing one too, unless the fallback is allowed
-(`--allow-fallback-model`): then `fallback_model` trains a small
-TP-GMM on synthetic demonstrations of the cell's own queries (seeded, about 50 ms, cached
-per process): from near the observation TCP to pre-grasp and drop-off poses, with a lift of
-8-14 cm half way and a sideways push of a few centimetres away from the other robot's TCP.
+Models come from a `ModelStore` (by default the search path: `--models` folders, then the
+packaged store), looked up by the robot's name, then by `<arm model>.<tool>`
+(`takeapart.learning.store`): the shipped UR10e models serve every UR10e of any cell that
+carries the same tool. A model file that is there but unusable is always an error; a missing
+one too, unless the fallback is allowed (`--allow-fallback-model`): then `fallback_model`
+trains a small TP-GMM on synthetic demonstrations of the cell's own queries (seeded, about
+50 ms, cached per process by the cell's content): from near the robot's observation TCP to
+poses over the cell's own pack and drop-off areas, with a lift of 8-14 cm half way and a
+sideways push of a few centimetres away from another robot's TCP.
 It is a stand-in with the structure of the real ones, and every result says which model it
 used (`ModelChoice.source`). Loaded models are cached per file version (path and modification
 time), so a query does not parse JSON.
@@ -19,6 +22,7 @@ time), so a query does not parse JSON.
 from __future__ import annotations
 
 import functools
+import hashlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,7 +33,13 @@ from takeapart.errors import UserError
 from takeapart.learning.demos import Demonstration
 from takeapart.learning.frames import task_frames
 from takeapart.learning.region import DEFAULT_QUANTILE, RegionQ
-from takeapart.learning.store import ModelFileError, ModelStore, packaged_store
+from takeapart.learning.store import (
+    ModelFileError,
+    ModelStore,
+    find_model,
+    lookup_keys,
+    model_stores,
+)
 from takeapart.learning.synthetic import min_jerk
 from takeapart.learning.tpgmm import TPGMM
 from takeapart.learning.train import train_tpgmm
@@ -118,26 +128,43 @@ def corridor_demo(
     return Demonstration.from_positions(robot, stage, t, x, *frames, name=name)
 
 
-@functools.lru_cache(maxsize=8)
-def _fallback(cell_name: str, robot: str, stage: str, seed: int) -> TPGMM:
-    cell = Cell.load()  # the built-in cell (the only one whose name we cache by)
-    if cell.name != cell_name:
-        raise UserError(f"no synthetic stand-in model for cell '{cell_name}'")
+def cell_digest(cell: Cell) -> str:
+    """A digest of the cell's content (its validated spec), so that two cells with the same
+    name but another layout never share a cached stand-in."""
+    text = cell.spec.model_dump_json()
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _pack_region(cell: Cell) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) world corners of the region above the cell's own pack: the enabled parts'
+    footprints, 10-22 cm above their tops."""
+    pts = []
+    for c in cell.components:
+        T = c.T_world_part
+        corners = np.array([[sx, sy, 0.5] for sx in (-0.5, 0.5) for sy in (-0.5, 0.5)])
+        pts += list((T[:3, :3] @ (corners * c.size).T).T + T[:3, 3])
+    if not pts:  # no parts: over the tray
+        pts = [b.center for b in cell.static if b.name.startswith("tray")]
+    pts = np.array(pts)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    return np.array([lo[0], lo[1], hi[2] + 0.10]), np.array([hi[0], hi[1], hi[2] + 0.22])
+
+
+def _train_fallback(cell: Cell, robot: str, stage: str, seed: int) -> TPGMM:
     r = cell.robot(robot)
     rng = np.random.default_rng(seed)
     T_base_world = np.linalg.inv(r.T_world_base)
-    q_obs = r.observation if r.observation is not None else r.home
-    p_obs_tcp = (T_base_world @ r.kinematics.fk(q_obs))[:3, 3]
-    others = [o for o in cell.robots if o.name != robot]
-    o_tcp = [
-        (T_base_world @ o.kinematics.fk(o.observation if o.observation is not None else o.home))[
-            :3, 3
-        ]
-        for o in others
-    ] or [np.array([0.0, 0.0, 3.0])]
+
+    def rest(o: CellRobot) -> np.ndarray:
+        q = o.observation if o.observation is not None else o.home
+        return (T_base_world @ o.kinematics.fk(q))[:3, 3]
+
+    p_obs_tcp = rest(r)
+    o_tcp = [rest(o) for o in cell.robots if o.name != robot] or [np.array([0.0, 0.0, 3.0])]
+    pack_lo, pack_hi = _pack_region(cell)
     # goals over the pack (pick) or the drop-off areas (place), in the world
     if stage == "pick":
-        lo, hi = np.array([-0.40, -0.28, 0.10]), np.array([0.40, 0.28, 0.22])
+        lo, hi = pack_lo, pack_hi
     else:
         pts = np.array([d.center for d in cell.dropoffs.values()])
         lo, hi = pts.min(axis=0) - [0.1, 0.1, -0.08], pts.max(axis=0) + [0.1, 0.1, 0.2]
@@ -148,12 +175,15 @@ def _fallback(cell_name: str, robot: str, stage: str, seed: int) -> TPGMM:
         if stage == "pick":
             p_start = p_obs_tcp + rng.normal(0.0, 0.04, 3)
         else:  # from a lifted grasp over the pack
-            s_world = rng.uniform([-0.35, -0.25, 0.10], [0.35, 0.25, 0.20])
+            s_world = rng.uniform(pack_lo, pack_hi)
             p_start = (T_base_world @ np.append(s_world, 1.0))[:3]
         p_o = o_tcp[i % len(o_tcp)] + rng.normal(0.0, 0.05, 3)
         demos.append(corridor_demo(robot, stage, p_start, p_goal, p_o, rng, name=f"c{i:03d}"))
     model, _ = train_tpgmm(demos, rng=np.random.default_rng(seed), components=5)
     return model
+
+
+_FALLBACKS: dict[tuple[str, str, str, int], TPGMM] = {}
 
 
 FALLBACK_ENV = "TAKEAPART_ALLOW_FALLBACK_MODEL"
@@ -168,21 +198,33 @@ def fallback_allowed() -> bool:
 
 
 def fallback_model(cell: Cell, robot: str, stage: str, seed: int = 0) -> TPGMM:
-    """The synthetic-corridor stand-in model of (robot, stage) (cached per process)."""
-    if robot not in {r.name for r in Cell.load().robots}:
-        raise UserError(
-            f"no synthetic stand-in model for robot '{robot}': the stand-in knows only the "
-            "built-in cell's robots; train a model with `takeapart learn`"
-        )
-    return _fallback(cell.name, robot, stage, seed)
+    """The synthetic-corridor stand-in model of (robot, stage) for this cell: goals over the
+    cell's own pack and drop-off areas, starts at the robot's own observation (or home)
+    TCP, trained in its base frame (cached per process by the cell's content)."""
+    cell.robot(robot)  # a KeyError naming the cell's robots, before any training
+    key = (cell_digest(cell), robot, stage, seed)
+    if key not in _FALLBACKS:
+        if len(_FALLBACKS) >= 16:
+            _FALLBACKS.pop(next(iter(_FALLBACKS)))
+        _FALLBACKS[key] = _train_fallback(cell, robot, stage, seed)
+    return _FALLBACKS[key]
 
 
-def _missing(store: ModelStore, robot: str, stage: str) -> UserError:
+def robot_keys(cell: Cell, robot: str) -> list[str]:
+    """The store keys of a cell's robot, most specific first (`store.lookup_keys`)."""
+    r = cell.robot(robot)
+    return lookup_keys(r.name, r.params.model, r.tool.name)
+
+
+def _missing(stores: list[ModelStore], keys: list[str], robot: str, stage: str) -> UserError:
+    where = ", ".join(str(s.root) for s in stores)
     return ModelFileError(
-        store.path_for(robot, stage), "file",
-        f"no model for robot '{robot}', stage '{stage}' in the model store {store.root}; "
-        "train one with `takeapart learn`, or pass --allow-fallback-model to plan with a "
-        "synthetic stand-in",
+        stores[0].path_for(keys[0], stage), "file",
+        f"no model for robot '{robot}', stage '{stage}' (looked up as "
+        f"{' then '.join(f'{k}.{stage}' for k in keys)} in {where}); train one for this robot "
+        "with `takeapart demos --config CELL --robot ROBOT --stage STAGE` and `takeapart learn`"
+        " and pass its folder with --models DIR, or pass --allow-fallback-model to plan with "
+        "a synthetic stand-in",
     )  # fmt: skip
 
 
@@ -193,20 +235,24 @@ def choose_model(
     store: ModelStore | None = None,
     allow_fallback: bool | None = None,
 ) -> ModelChoice:
-    """The store's model for (robot, stage). A file that is there but unusable (truncated,
-    NaN, asymmetric or not positive definite covariances, wrong shapes) is always an error
-    (`ModelFileError`, status 2). A missing model is an error too, unless the fallback is
-    allowed (`allow_fallback`, default: `fallback_allowed()`): then the synthetic stand-in,
-    whose source says so."""
-    store = store if store is not None else packaged_store()
+    """The model for (robot, stage): looked up by the robot's name, then by its arm model and
+    tool (`robot_keys`), in `store`, or by default along the search path (`model_stores()`:
+    the folders of --models, then the packaged models). A file that is there but unusable
+    (truncated, NaN, asymmetric or not positive definite covariances, wrong shapes) is always
+    an error (`ModelFileError`, status 2). A missing model is an error too, unless the
+    fallback is allowed (`allow_fallback`, default: `fallback_allowed()`): then the synthetic
+    stand-in, whose source says so."""
+    stores = [store] if store is not None else model_stores()
     allow = fallback_allowed() if allow_fallback is None else allow_fallback
-    path = store.path_for(robot, stage)
-    if path.is_file():
-        return _load(str(store.root), robot, stage, path.stat().st_mtime_ns)
+    keys = robot_keys(cell, robot)
+    found = find_model(stores, keys, stage)
+    if found is not None:
+        st, key, path = found
+        return _load(str(st.root), key, stage, path.stat().st_mtime_ns)
     if not allow:
-        raise _missing(store, robot, stage)
+        raise _missing(stores, keys, robot, stage)
     model = fallback_model(cell, robot, stage)
-    return ModelChoice(model, f"{FALLBACK_SOURCE} (fallback: no trained model at {path})")
+    return ModelChoice(model, f"{FALLBACK_SOURCE} (fallback: no trained model for {robot})")
 
 
 def check_models(

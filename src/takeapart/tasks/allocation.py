@@ -5,8 +5,13 @@ paper's two arms the tool sets are disjoint (vacuum gripper vs three-finger grip
 partition is unique. This module does the same for any number of robots, and also decides the
 cases the paper leaves open:
 
-- a task whose tool no robot carries is `unassigned`, with a reason naming the tool and the
-  robots' tool sets;
+- a robot may be given a task only if it carries the task's tool AND reaches both the part
+  (`Task.position`) and its class's drop-off centre (`RobotCapability.places`), by its optional reach
+  predicate (`RobotCapability.reaches`: the task layer knows no kinematics; the loop builds
+  the predicate from each robot's analytic IK). A robot without a predicate reaches
+  everything;
+- a task that no robot can do is `unassigned`, with a reason naming the tool and the robots'
+  tool sets, or the robots with the tool and what each of them cannot reach;
 - a task that several robots can do goes to the robot that would reach it with the least
   accumulated travel (a greedy earliest-arrival rule, with travel distance standing in for
   time; see `allocate`). This prefers the nearer robot but hands work to the other one once the
@@ -15,7 +20,7 @@ cases the paper leaves open:
 
 from __future__ import annotations
 
-from collections.abc import Collection, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -27,12 +32,17 @@ from takeapart.tasks.sorting import priority_levels
 
 @dataclass(frozen=True, eq=False)
 class RobotCapability:
-    """What the task layer knows about a robot: its name, the tools it can use and where its
-    end effector is now (world frame, metres)."""
+    """What the task layer knows about a robot: its name, the tools it can use, where its
+    end effector is now (world frame, metres) and, optionally, which world points it reaches
+    (`reaches(point) -> bool`; None: every point) and where it would set each class's parts
+    down (`places`: label -> drop-off centre, world; a class not there is checked at the
+    part only)."""
 
     name: str
     tools: frozenset[str]
     ee_position: np.ndarray
+    reaches: Callable[[np.ndarray], bool] | None = None
+    places: Mapping[str, np.ndarray] | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -51,16 +61,33 @@ class RobotCapability:
 
     @classmethod
     def from_pose(
-        cls, name: str, tools: Collection[str], T_world_ee: np.ndarray
+        cls,
+        name: str,
+        tools: Collection[str],
+        T_world_ee: np.ndarray,
+        reaches: Callable[[np.ndarray], bool] | None = None,
+        places: Mapping[str, np.ndarray] | None = None,
     ) -> RobotCapability:
         """From the end effector's pose (4x4, world frame)."""
         T = np.asarray(T_world_ee, dtype=np.float64)
         if T.shape != (4, 4):
             raise ValueError(f"robot {name!r}: T_world_ee must be 4x4, got shape {T.shape}")
-        return cls(name, frozenset(tools), T[:3, 3])
+        return cls(name, frozenset(tools), T[:3, 3], reaches, places)
+
+    def unreached(self, task: Task) -> list[str]:
+        """What of the task this robot cannot reach: "part", "drop-off" (empty: all)."""
+        if self.reaches is None:
+            return []
+        out = []
+        if not self.reaches(task.position):
+            out.append("part")
+        place = None if self.places is None else self.places.get(task.label)
+        if place is not None and not self.reaches(np.asarray(place, dtype=np.float64)):
+            out.append("drop-off")
+        return out
 
     def can_do(self, task: Task) -> bool:
-        return task.tool in self.tools
+        return task.tool in self.tools and not self.unreached(task)
 
     def __repr__(self) -> str:
         p = ", ".join(f"{v:.3f}" for v in self.ee_position)
@@ -112,12 +139,18 @@ def check_robots(robots: Sequence[RobotCapability]) -> None:
 def unassignable_reason(task: Task, robots: Sequence[RobotCapability]) -> str:
     if not robots:
         return f"needs tool {task.tool!r} but there are no robots"
-    sets = "; ".join(f"{r.name}: {sorted(r.tools)}" for r in robots)
-    return f"no robot carries tool {task.tool!r} (robots' tools: {sets})"
+    with_tool = [r for r in robots if task.tool in r.tools]
+    if not with_tool:
+        sets = "; ".join(f"{r.name}: {sorted(r.tools)}" for r in robots)
+        return f"no robot carries tool {task.tool!r} (robots' tools: {sets})"
+    tried = "; ".join(f"{r.name} cannot reach the {' or '.join(r.unreached(task))}"
+                      for r in with_tool)
+    return f"no robot with tool {task.tool!r} reaches both the part and its drop-off ({tried})"
 
 
 def allocate(tasks: Sequence[Task], robots: Sequence[RobotCapability]) -> Allocation:
-    """Assign every task to one robot whose tool set contains its tool (eq. 4).
+    """Assign every task to one robot whose tool set contains its tool (eq. 4) and that
+    reaches the part and its class's drop-off centre (`RobotCapability.can_do`).
 
     Rule where several robots can do a task (the greedy earliest-arrival rule): every robot
     has a cursor (at first its end-effector position) and an accumulated travel L_j (at first
@@ -141,9 +174,8 @@ def allocate(tasks: Sequence[Task], robots: Sequence[RobotCapability]) -> Alloca
             if capable:
                 remaining.append((t, capable))
             else:
-                unassigned.append(
-                    Unassigned(t.id, t.label, t.priority, t.tool, unassignable_reason(t, robots))
-                )
+                why = unassignable_reason(t, robots)
+                unassigned.append(Unassigned(t.id, t.label, t.priority, t.tool, why))
         while remaining:
             best: tuple[float, int, int, int] | None = None
             for k, (t, capable) in enumerate(remaining):

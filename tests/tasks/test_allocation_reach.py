@@ -1,0 +1,115 @@
+"""Allocation that can be carried out: a robot gets a task only if it carries the tool and
+reaches both the part and its class's drop-off (issue 15, part C)."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from takeapart.perception.detection import Detection
+from takeapart.tasks.allocation import RobotCapability, allocate
+from takeapart.tasks.lookup import LookupTable
+from takeapart.tasks.objects import build_tasks
+from takeapart.tasks.planner import plan_tasks
+
+F3, VAC = "three_finger_gripper", "vacuum_gripper"
+
+
+def pose(x: float, y: float, z: float = 0.0) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = (x, y, z)
+    return T
+
+
+def disc(centre, radius):
+    """Reach as a disc in the table plane (independent of any kinematics)."""
+    c = np.asarray(centre, float)
+
+    def reaches(p: np.ndarray) -> bool:
+        return bool(np.linalg.norm(np.asarray(p)[:2] - c[:2]) <= radius)
+
+    return reaches
+
+
+# drop-offs: leaf cells to the right (x = +1), busbars to the left (x = -1)
+PLACES = {"leaf_cell": np.array([1.0, 0.0, 0.0]), "busbar": np.array([-1.0, 0.0, 0.0]),
+          "cable": np.array([-1.0, 0.5, 0.0]), "service_plug": np.array([-1.0, -0.5, 0.0])}
+
+
+def three_robots():
+    """a: fingers, reaches everything; b: vacuum, reaches everything; c: vacuum, standing
+    near the pack and nearer every part than b, but its reach stops short of the leaf-cell
+    drop-off at x = +1."""
+    a = RobotCapability("a", {F3}, [-1.5, 0, 0.5], disc([0, 0], 5.0), PLACES)
+    b = RobotCapability("b", {VAC}, [2.5, 0, 0.5], disc([0, 0], 5.0), PLACES)
+    c = RobotCapability("c", {VAC}, [0.0, -0.3, 0.5], disc([-0.2, 0], 0.9), PLACES)
+    return [a, b, c]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(-0.4, 0.4), st.floats(-0.3, 0.3)), min_size=1, max_size=8))
+def test_a_robot_that_cannot_reach_the_dropoff_never_gets_the_task(xy) -> None:
+    dets = [Detection("leaf_cell", pose(x, y, 0.03)) for x, y in xy]
+    plan = plan_tasks(dets, three_robots(), LookupTable.default())
+    assert plan.plan["c"] == ()  # c has the vacuum gripper and is nearer, yet gets nothing
+    assert len(plan.plan["b"]) == len(xy)
+    assert plan.unassigned == ()
+
+
+def test_a_robot_that_reaches_everything_shares_the_work() -> None:
+    """Control: with c's reach wide enough, the nearer c does take leaf cells (so the test
+    above fails if reach were ignored)."""
+    a, b, c = three_robots()
+    c_wide = RobotCapability("c", {VAC}, c.ee_position, disc([0, 0], 5.0), PLACES)
+    dets = [Detection("leaf_cell", pose(x, 0.1, 0.03)) for x in (-0.3, 0.0, 0.3)]
+    plan = plan_tasks(dets, [a, b, c_wide], LookupTable.default())
+    assert len(plan.plan["c"]) >= 1
+
+
+def test_no_robot_reaches_a_part_is_unassigned_naming_the_robots_tried() -> None:
+    a, b, c = three_robots()
+    far = RobotCapability("b", {VAC}, b.ee_position, disc([2.5, 0], 1.0), PLACES)
+    tasks = build_tasks([Detection("leaf_cell", pose(-0.3, 0.0, 0.03))], LookupTable.default()).tasks
+    alloc = allocate(tasks, [a, far, c])
+    assert alloc.assigned == {"a": (), "b": (), "c": ()}
+    (u,) = alloc.unassigned
+    assert "b cannot reach the part" in u.reason
+    assert "c cannot reach the drop-off" in u.reason
+    assert "a " not in u.reason  # a lacks the tool: not tried
+
+
+def test_without_a_predicate_every_point_is_reached() -> None:
+    r = RobotCapability("r", {VAC}, [0, 0, 0])
+    tasks = build_tasks([Detection("leaf_cell", pose(50.0, 0.0))], LookupTable.default()).tasks
+    assert len(allocate(tasks, [r]).assigned["r"]) == 1
+
+
+# -- the predicate the loop builds from the analytic IK ----------------------------------------
+
+
+def test_ik_reach_matches_the_ur10e_envelope() -> None:
+    """A UR10e reaches about 1.3 m from its shoulder: a top-down TCP 0.10 m above a table
+    point 0.7 m in front of the base is reached, one 1.6 m away is not, and the answer is
+    cached per point."""
+    from takeapart.planning.reachable import reach_predicate, reaches_point
+    from takeapart.world.cell import Cell
+
+    cell = Cell.load()
+
+    r = cell.robots[0]
+    base = r.T_world_base
+    ahead = base[:3, :3] @ np.array([1.0, 0.0, 0.0])
+    near = base[:3, 3] + 0.7 * ahead
+    far = base[:3, 3] + 1.6 * ahead
+    assert reaches_point(r, near) and not reaches_point(r, far)
+    pred = reach_predicate(r)
+    assert pred(near) and not pred(far)
+    calls = []
+    r_ik = r.ik.solve_all
+    try:
+        r.ik.solve_all = lambda T: calls.append(1) or r_ik(T)  # type: ignore[method-assign]
+        assert pred(near) and not pred(far)
+    finally:
+        r.ik.solve_all = r_ik  # type: ignore[method-assign]
+    assert calls == []
