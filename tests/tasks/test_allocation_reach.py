@@ -70,7 +70,8 @@ def test_a_robot_that_reaches_everything_shares_the_work() -> None:
 def test_no_robot_reaches_a_part_is_unassigned_naming_the_robots_tried() -> None:
     a, b, c = three_robots()
     far = RobotCapability("b", {VAC}, b.ee_position, disc([2.5, 0], 1.0), PLACES)
-    tasks = build_tasks([Detection("leaf_cell", pose(-0.3, 0.0, 0.03))], LookupTable.default()).tasks
+    dets = [Detection("leaf_cell", pose(-0.3, 0.0, 0.03))]
+    tasks = build_tasks(dets, LookupTable.default()).tasks
     alloc = allocate(tasks, [a, far, c])
     assert alloc.assigned == {"a": (), "b": (), "c": ()}
     (u,) = alloc.unassigned
@@ -81,7 +82,8 @@ def test_no_robot_reaches_a_part_is_unassigned_naming_the_robots_tried() -> None
 
 def test_without_a_predicate_every_point_is_reached() -> None:
     r = RobotCapability("r", {VAC}, [0, 0, 0])
-    tasks = build_tasks([Detection("leaf_cell", pose(50.0, 0.0))], LookupTable.default()).tasks
+    dets = [Detection("leaf_cell", pose(50.0, 0.0))]
+    tasks = build_tasks(dets, LookupTable.default()).tasks
     assert len(allocate(tasks, [r]).assigned["r"]) == 1
 
 

@@ -6,10 +6,10 @@ partition is unique. This module does the same for any number of robots, and als
 cases the paper leaves open:
 
 - a robot may be given a task only if it carries the task's tool AND reaches both the part
-  (`Task.position`) and its class's drop-off centre (`RobotCapability.places`), by its optional reach
-  predicate (`RobotCapability.reaches`: the task layer knows no kinematics; the loop builds
-  the predicate from each robot's analytic IK). A robot without a predicate reaches
-  everything;
+  (`Task.position`) and its class's drop-off centre (`RobotCapability.places`), by its
+  optional reach predicate (`RobotCapability.reaches`: the task layer knows no kinematics;
+  the loop builds the predicate from each robot's analytic IK). A robot without a predicate
+  reaches everything;
 - a task that no robot can do is `unassigned`, with a reason naming the tool and the robots'
   tool sets, or the robots with the tool and what each of them cannot reach;
 - a task that several robots can do goes to the robot that would reach it with the least
