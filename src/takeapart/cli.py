@@ -46,6 +46,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "takeapart.commands.compare",
         "Default against GMM-informed RRTConnect over N trials of a case study.",
     ),
+    "stress": (
+        "takeapart.commands.stress",
+        "Many whole jobs on the built-in cell or on random cells: done, failed, contacts.",
+    ),
     "cell": (
         "takeapart.commands.cell",
         "Load and check a cell; render every camera (RGB, depth, segmentation) to PNG.",

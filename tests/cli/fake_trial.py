@@ -35,3 +35,28 @@ def failing_trial(case: int, planner: str, seed: int, index: int, **kw) -> dict:
     if planner == "gmm" and index == 1:
         raise RuntimeError("this trial fails")
     return trial(case, planner, seed, index, **kw)
+
+
+def stress_trial(
+    cells: str, seed: int, index: int, workdir: str, planner: str = "gmm",
+    goal_ik: str = "auto", count_planning_time: bool = True,
+) -> dict:
+    """`stress --trial-function fake_trial:stress_trial`: the real trial's cell and report
+    line (`experiments.stress`), with the run replaced by figures from the seed. Every third
+    trial (by index) fails one object, and trial 4 touches something."""
+    from pathlib import Path
+
+    from takeapart.experiments import stress
+    from takeapart.fileio import atomic_write_json
+
+    path = stress.prepare_cell(cells, seed, Path(workdir))
+    rng = np.random.default_rng(seed)
+    time.sleep(float(os.environ.get("FAKE_TRIAL_S", "0.2")))
+    failed = []
+    if index % 3 == 2:
+        why = f"pre-grasp out of reach ({rng.uniform():.3f} m)"
+        failed = [{"id": f"part_{index}", "reason": why}]
+    res = {"completed": ["a_1", "b_1"], "failed": failed, "collisions": int(index == 4),
+           "makespan_s": float(rng.uniform(100, 200))}
+    atomic_write_json(Path(workdir) / stress.RESULTS_FILE, res)
+    return {**stress.cell_record(res, seed, path), "index": index}

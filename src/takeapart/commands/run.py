@@ -26,6 +26,32 @@ from takeapart.commands.options import (
 from takeapart.errors import UserError
 from takeapart.fileio import atomic_write_json, to_json
 
+ModelsDir = Annotated[
+    Path | None,
+    typer.Option(
+        "--models",
+        help="a model store folder searched before the shipped models (each robot's model by "
+        "its name, then by its arm model and tool; train one with `takeapart demos --config "
+        "CELL` and `takeapart learn`)",
+    ),
+]
+
+
+def use_models(models: Path | None) -> dict[str, str]:
+    """Put a --models folder first on the model search path of this process and of the
+    trial processes it starts; the environment the trials need for it."""
+    import os
+
+    from takeapart.learning.store import MODELS_ENV
+
+    if models is None:
+        return {k: v for k, v in ((MODELS_ENV, os.environ.get(MODELS_ENV)),) if v}
+    if not models.is_dir():
+        raise UserError(f"--models {models}: not a folder")
+    path = str(models.resolve())
+    os.environ[MODELS_ENV] = path
+    return {MODELS_ENV: path}
+
 
 def write_run_outputs(out: Path, res: dict, recording: dict | None, swept: dict) -> None:
     from takeapart.experiments.replay_html import write_replay_html
@@ -60,6 +86,7 @@ def register(app: typer.Typer) -> None:
         reproducible: Reproducible = False,
         goal_ik: GoalIk = "auto",
         fallback_model: AllowFallbackModel = False,
+        models_dir: ModelsDir = None,
         json_out: Annotated[bool, typer.Option("--json")] = False,
     ) -> None:
         """Closed-loop disassembly of the pack: perception, tasks, planning, reactive execution."""
@@ -70,6 +97,7 @@ def register(app: typer.Typer) -> None:
             from takeapart.experiments.tables import check_out_dir
 
             check_out_dir(out, create=False)
+        use_models(models_dir)
         from takeapart.world.cell import Cell
 
         cell = Cell.load(config)
