@@ -3,7 +3,8 @@ default pack, with the swept volume of each robot and their overlap on the 0.03 
 
 `run_case3` is what `takeapart run` does and what each trial of `takeapart compare --case 3`
 does: the loop's results (see `DisassemblyLoop.results`) plus `swept_volume_m3` (robot ->
-m^3), `overlap_m3`, `speedup` (simulated makespan / wall time of the loop, `loop_wall_s`)
+m^3), `schedule`, `idle_s` (robot -> s) and `concurrent_motion_s` (`experiments.schedule`),
+`overlap_m3`, `speedup` (simulated makespan / wall time of the loop, `loop_wall_s`)
 and `planning_wall_s`.
 """
 
@@ -12,6 +13,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
+from takeapart.experiments.schedule import schedule_metrics
 from takeapart.experiments.swept import SweptSet, overlap_m3, run_swept_sets
 from takeapart.loop import DisassemblyLoop
 from takeapart.runtime.fast import FastPaths
@@ -44,6 +46,8 @@ def run_case3(
             overlap_m3(swept[names[0]], swept[names[1]]) if len(names) >= 2 else 0.0
         )
         res["planning_wall_s"] = float(sum(m.planning_wall_s for m in loop.ex.records))
+        for k, v in schedule_metrics(loop.ex.records, names, res["makespan_s"]).items():
+            res.setdefault(k, v)  # the loop's own figures, where it gives them, win
         res["count_planning_time"] = count_planning_time
         recording = loop.recording() if record else None
     finally:
@@ -70,5 +74,8 @@ def trial_metrics(res: dict) -> dict:
         "failed": res["failed"],
     }
     for robot, v in res["swept_volume_m3"].items():
-        out[f"swept_volume_{robot}_m3"] = v
+        out[f"swept_volume_{robot}_m3"] = v  # the paper table's columns, named by the cell
+    out["swept_volume_m3"] = dict(res["swept_volume_m3"])
+    out["idle_s"] = dict(res.get("idle_s", {}))
+    out["concurrent_motion_s"] = res.get("concurrent_motion_s")
     return out

@@ -14,49 +14,69 @@ paper's own figures beside ours.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from takeapart.experiments.metrics import band
 from takeapart.experiments.stats import summary, welch
 from takeapart.experiments.sweep import TrialSpec, run_sweep
+from takeapart.experiments.tables import metric_unit
 
 PLANNERS = ("default", "gmm")
 
+# Per-robot metrics are named after the cell's robots ("{robot}_path_length_m",
+# "swept_volume_{robot}_m3"); `metric_names(case, robots)` builds a case's list.
 METRICS = {
-    1: ("time_s", "r1_path_length_m", "r2_path_length_m", "r1_peak_deviation_m",
-        "r2_peak_deviation_m", "replans", "near_collisions", "collisions",
-        "min_separation_m", "planning_wall_s"),
+    1: ("time_s", "{robot}_path_length_m", "{robot}_peak_deviation_m", "replans",
+        "near_collisions", "collisions", "min_separation_m", "planning_wall_s"),
     2: ("time_s", "path_length_m", "condition_peak", "condition_mean", "replans",
         "near_collisions", "collisions", "min_separation_m", "planning_wall_s"),
-    3: ("makespan_s", "path_length_m", "swept_volume_r1_m3", "swept_volume_r2_m3",
-        "overlap_m3", "collisions", "min_separation_m", "completed", "planning_wall_s",
-        "wall_s"),
+    3: ("makespan_s", "path_length_m", "swept_volume_{robot}_m3", "overlap_m3", "collisions",
+        "min_separation_m", "completed", "planning_wall_s", "wall_s"),
 }
 
-UNITS = {
-    "time_s": "s", "makespan_s": "s", "wall_s": "s", "planning_wall_s": "s",
-    "path_length_m": "m", "r1_path_length_m": "m", "r2_path_length_m": "m",
-    "r1_peak_deviation_m": "m", "r2_peak_deviation_m": "m", "min_separation_m": "m",
-    "swept_volume_r1_m3": "m³", "swept_volume_r2_m3": "m³", "overlap_m3": "m³",
-    "condition_peak": "", "condition_mean": "", "replans": "", "near_collisions": "",
-    "collisions": "", "completed": "",
-}
 
-# The paper's figures (Table II, Fig. 7), for the table beside ours
+def metric_names(case: int, robots: Sequence[str]) -> tuple[str, ...]:
+    """The metrics of a case, a per-robot one once per robot of the cell (in its order)."""
+    out: list[str] = []
+    for m in METRICS[case]:
+        out += [m.format(robot=r) for r in robots] if "{robot}" in m else [m]
+    return tuple(out)
+
+
+def units(names: Sequence[str]) -> dict[str, str]:
+    return {m: metric_unit(m) for m in names}
+
+
+# The paper's figures (Table II, Fig. 7), for the table beside ours. Its robot 1 and robot 2
+# are the cell's first and second robots: `paper_figures` names them so.
 PAPER = {
     1: {
-        "r1_peak_deviation_m": {"default": "0.7 (std 0.3)", "gmm": "0.4 (std ≤ 0.1)"},
-        "r2_peak_deviation_m": {"default": "> 0.8 (std 0.25)", "gmm": "< 0.6 (std ≤ 0.1)"},
+        "{first}_peak_deviation_m": {"default": "0.7 (std 0.3)", "gmm": "0.4 (std ≤ 0.1)"},
+        "{second}_peak_deviation_m": {"default": "> 0.8 (std 0.25)", "gmm": "< 0.6 (std ≤ 0.1)"},
     },
     3: {
         "path_length_m": {"default": "48.8 ± 2.7", "gmm": "17.9 ± 0.9"},
         "makespan_s": {"default": "467.9 ± 16.4", "gmm": "429.8 ± 37.1"},
-        "swept_volume_r1_m3": {"default": "0.583", "gmm": "0.139"},
-        "swept_volume_r2_m3": {"default": "0.696", "gmm": "0.252"},
+        "swept_volume_{first}_m3": {"default": "0.583", "gmm": "0.139"},
+        "swept_volume_{second}_m3": {"default": "0.696", "gmm": "0.252"},
         "overlap_m3": {"default": "0.064", "gmm": "0.034"},
     },
 }
+
+
+def paper_figures(case: int, robots: Sequence[str]) -> dict:
+    """The paper's figures of a case, keyed by our metric names for the cell's robots (the
+    per-robot ones only when the cell has two robots, as the paper's)."""
+    out = {}
+    for m, v in PAPER.get(case, {}).items():
+        if "{" not in m:
+            out[m] = v
+        elif len(robots) >= 2:
+            out[m.format(first=robots[0], second=robots[1])] = v
+    return out
+
+
 PAPER_WELCH = {3: {"path_length_m": "t = 24.28, p < 0.001", "makespan_s": "t = 2.10, p = 0.085"}}
 PAPER_OBJECTS = {
     "default": {"cable_1": "79.5 s 7.0 m", "busbar_1": "80.7 s 8.4 m",
@@ -109,13 +129,22 @@ def comparable(record: dict) -> dict:
     return {k: v for k, v in record.items() if k not in WALL_CLOCK_KEYS}
 
 
-def aggregate(case: int, trials: int, seed: int, results: list[dict]) -> dict:
+def aggregate(
+    case: int, trials: int, seed: int, results: list[dict], robots: Sequence[str] | None = None
+) -> dict:
+    """The comparison's report; `robots` are the cell's robot names (default: the built-in
+    cell's), which name the per-robot metrics."""
+    if robots is None:
+        from takeapart.world.cell import Cell
+
+        robots = [r.name for r in Cell.load().robots]
+    names = metric_names(case, robots)
     by = {p: [r for r in results if r["planner"] == p] for p in PLANNERS}
     planners = {}
     failed: dict[str, list] = {}
     for p, rs in by.items():
         ok = [r for r in rs if "error" not in r]
-        metrics = {m: summary([r.get(m) for r in ok]) for m in METRICS[case]}
+        metrics = {m: summary([r.get(m) for r in ok]) for m in names}
         # DESIGN.md's contract: name -> per-metric mean, std, values (and, grouped, the same
         # under "metrics" beside every trial's record under "trials")
         planners[p] = {**metrics, "metrics": metrics, "trials": rs}
@@ -130,7 +159,7 @@ def aggregate(case: int, trials: int, seed: int, results: list[dict]) -> dict:
         m: welch(
             planners["default"]["metrics"][m]["values"], planners["gmm"]["metrics"][m]["values"]
         )
-        for m in METRICS[case]
+        for m in names
     }
     out = {
         "case": case,
@@ -138,11 +167,12 @@ def aggregate(case: int, trials: int, seed: int, results: list[dict]) -> dict:
         "seed": seed,
         "planners": planners,
         "welch": welch_t,
-        "units": {m: UNITS.get(m, "") for m in METRICS[case]},
+        "units": units(names),
+        "robots": list(robots),
         "failed": failed,
     }
     if case in PAPER:
-        out["paper"] = PAPER[case]
+        out["paper"] = paper_figures(case, robots)
     if case in PAPER_WELCH:
         out["paper_welch"] = PAPER_WELCH[case]
     profiles = _profiles(case, by)
@@ -237,7 +267,9 @@ def compare(
     )  # fmt: skip
     results = [{k: v for k, v in r.items() if k != "resumed"} for r in results]
     results.sort(key=lambda r: (PLANNERS.index(r["planner"]), r["trial"]))
-    out = aggregate(case, trials, seed, results)
+    from takeapart.world.cell import Cell
+
+    out = aggregate(case, trials, seed, results, [r.name for r in Cell.load(config).robots])
     out["jobs"] = jobs
     out["backend"] = backend
     out["resumed"] = sorted((finished or {}).keys())

@@ -17,6 +17,7 @@ import csv
 import io
 import math
 import os
+import re
 from pathlib import Path
 from typing import Any
 
@@ -27,24 +28,38 @@ PLANNER_ORDER = ("default", "gmm")
 PLANNER_LABELS = {"default": "Default-RRTConnect", "gmm": "GMM-informed RRTConnect"}
 
 # known metrics first, in this order; anything else in `metrics` follows in its own order
+# metric -> label, in the order tables show them; "{robot}" stands for any robot's name
 KNOWN_METRICS: dict[str, str] = {
     "makespan_s": "makespan",
     "time_s": "time",
     "path_length_m": "TCP path length",
-    "r1_path_length_m": "R1 TCP path length",
-    "r2_path_length_m": "R2 TCP path length",
-    "r1_peak_deviation_m": "R1 peak deviation",
-    "r2_peak_deviation_m": "R2 peak deviation",
+    "{robot}_path_length_m": "{robot} TCP path length",
+    "{robot}_peak_deviation_m": "{robot} peak deviation",
     "condition_peak": "peak condition number λmax/λmin",
     "condition_mean": "mean condition number λmax/λmin",
-    "swept_volume_r1_m3": "swept volume R1",
-    "swept_volume_r2_m3": "swept volume R2",
+    "swept_volume_{robot}_m3": "swept volume {robot}",
     "overlap_m3": "swept-volume overlap",
     "replans": "replans",
     "near_collisions": "near-collisions",
     "collisions": "collisions",
     "wall_s": "wall time",
 }
+_PATTERNS = [
+    (re.compile("^" + re.escape(k).replace(re.escape("{robot}"), "(?P<robot>.+)") + "$"), k)
+    for k in KNOWN_METRICS
+]
+
+
+def _known(name: str) -> tuple[int, str] | None:
+    """(rank, label) of a known metric, per-robot ones matched by pattern."""
+    for rank, (pat, key) in enumerate(_PATTERNS):
+        m = pat.match(name)
+        if m:
+            label = KNOWN_METRICS[key]
+            return rank, label.format(robot=m.group("robot")) if "robot" in m.groupdict() else label
+    return None
+
+
 COUNT_METRICS = {"replans", "near_collisions", "collisions"}
 NA = "n/a"
 
@@ -60,12 +75,14 @@ def finite(x: Any) -> bool:
 
 def metric_order(names) -> list[str]:
     names = list(dict.fromkeys(names))
-    known = [m for m in KNOWN_METRICS if m in names]
-    return known + [m for m in names if m not in KNOWN_METRICS]
+    ranked = [(_known(m), i, m) for i, m in enumerate(names)]
+    known = sorted((k[0], i, m) for k, i, m in ranked if k is not None)
+    return [m for _, _, m in known] + [m for k, _, m in ranked if k is None]
 
 
 def metric_label(name: str) -> str:
-    return KNOWN_METRICS.get(name, name.replace("_", " "))
+    k = _known(name)
+    return k[1] if k is not None else name.replace("_", " ")
 
 
 def metric_unit(name: str, units: dict | None = None) -> str:
