@@ -60,11 +60,17 @@ class DemoGenerator(DemoChecks):
         if robot not in names:
             raise UserError(f"robot {robot!r}: not in cell '{cell.name}' (robots: "
                             f"{', '.join(names)})")
-        if len(cell.robots) != 2:
-            raise UserError(f"cell '{cell.name}': the demonstration generator needs exactly two "
-                            f"robots (one expert, one moving at random), got {len(names)}")
+        if len(cell.robots) < 2:
+            raise UserError(f"cell '{cell.name}': the demonstration generator needs two robots "
+                            f"or more (one expert, one moving at random), got {len(names)}")
         self.robot = cell.robot(robot)
-        self.other = next(r for r in cell.robots if r.name != robot)
+        # the robot moving at random: with three or more, the one whose base is nearest the
+        # expert's (the others stand at their home configurations in the planning scene)
+        self.other = min(
+            (r for r in cell.robots if r.name != robot),
+            key=lambda r: float(np.linalg.norm(r.T_world_base[:3, 3]
+                                               - self.robot.T_world_base[:3, 3])),
+        )  # fmt: skip
         for r in (self.robot, self.other):
             if r.observation is None:
                 raise UserError(f"cell '{cell.name}': robot '{r.name}' has no observation "
