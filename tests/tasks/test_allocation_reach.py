@@ -115,3 +115,42 @@ def test_ik_reach_matches_the_ur10e_envelope() -> None:
     finally:
         r.ik.solve_all = r_ik  # type: ignore[method-assign]
     assert calls == []
+
+
+def test_three_ur10e_a_third_vacuum_robot_out_of_the_dropoffs_reach_gets_no_leaf_cell(
+    tmp_path,
+) -> None:
+    """The built-in cell with a third UR10e with a vacuum gripper behind the pack: it reaches
+    the leaf cells but not the leaf-cell drop-off 1.5 m away, so r2 keeps them all; with the
+    reach predicates dropped, the third robot does take some (the control)."""
+    from importlib import resources
+    from pathlib import Path
+
+    import yaml
+
+    from takeapart.commands.tasks import cell_detections, robot_capabilities
+    from takeapart.planning.reachable import reaches_point
+    from takeapart.world.cell import Cell
+
+    d = yaml.safe_load((Path(str(resources.files("takeapart"))) / "config"
+                        / "default_cell.yaml").read_text())  # fmt: skip
+    d["robots"].append({
+        "name": "third", "model": "ur10e", "tool": "vacuum_gripper",
+        "base": {"xyz": [0.0, 0.95, 0.0], "rpy": [0.0, 0.0, -1.5707963]},
+        "home": [3.14159, -1.5708, 1.5708, -1.5708, -1.5708, 0.0],
+    })
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(d, sort_keys=False))
+    cell = Cell.load(tmp_path / "c.yaml")
+    third = cell.robot("third")
+    leaf_drop = cell.dropoffs["leaf_cell"].center
+    leaves = [c for c in cell.components if c.label == "leaf_cell"]
+    assert not reaches_point(third, leaf_drop)
+    assert all(reaches_point(third, c.T_world_part[:3, 3]) for c in leaves)
+    dets = cell_detections(cell, np.random.default_rng(0), 0.0)
+    caps = robot_capabilities(cell)
+    plan = plan_tasks(dets, caps, LookupTable.default())
+    assert all(t.label != "leaf_cell" for t in plan.plan["third"])
+    assert sum(t.label == "leaf_cell" for t in plan.plan[caps[1].name]) == len(leaves)
+    blind = [RobotCapability(c.name, c.tools, c.ee_position) for c in caps]
+    plan = plan_tasks(dets, blind, LookupTable.default())
+    assert any(t.label == "leaf_cell" for t in plan.plan["third"])

@@ -32,12 +32,16 @@ def cell_detections(cell, rng: np.random.Generator, noise_m: float = 0.0):
 
 
 def robot_capabilities(cell):
+    from takeapart.planning.reachable import reach_predicate
     from takeapart.tasks.allocation import RobotCapability
 
+    places = {label: d.center for label, d in cell.dropoffs.items()}
     caps = []
-    for r in cell.robots:
+    for r in cell.robots:  # as the loop: a task only to a robot that reaches part and drop-off
         q = r.observation if r.observation is not None else r.home
-        caps.append(RobotCapability.from_pose(r.name, {r.tool.name}, r.kinematics.fk(q)))
+        caps.append(RobotCapability.from_pose(
+            r.name, {r.tool.name}, r.kinematics.fk(q), reach_predicate(r), places
+        ))  # fmt: skip
     return caps
 
 
