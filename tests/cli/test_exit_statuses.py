@@ -99,13 +99,10 @@ USER_MISTAKES = [
     ("run-out-under-file", ["run", "--out", "{tmp}/a_file/sub"], "a_file"),
     ("cell-out-file", ["cell", "--out", "{tmp}/a_file"], "a_file"),
     ("compare-out-file", ["compare", "--case", "1", "--out", "{tmp}/a_file"], "a_file"),
-    ("run-third-robot", ["run", "--config", "{three}", "--out", "{tmp}/o"], "r3"),
-    ("run-third-robot-fallback",
-     ["run", "--config", "{three}", "--allow-fallback-model", "--out", "{tmp}/o"], "r3"),
-    ("compare-third-robot", ["compare", "--config", "{three}", "--out", "{tmp}/o"], "r3"),
-    ("run-robot-without-model", ["run", "--config", "{renamed}"], "left"),
-    ("run-cell-without-stand-in",
-     ["run", "--config", "{renamed}", "--allow-fallback-model"], "left"),
+    # (a third UR10e, or a robot renamed, now finds the shipped model of its tool: no
+    # longer a mistake; a robot with no model at all is tested in learning/test_model_lookup)
+    ("run-models-not-a-folder", ["run", "--models", "{tmp}/a_file"], "a_file"),
+    ("stress-bad-cells", ["stress", "--cells", "square"], "--cells"),
     ("plan-no-model", [*PLAN, "--models", "{empty}"], "--allow-fallback-model"),
     ("plan-model-truncated", [*PLAN, "--models", "{truncate}"], "not valid JSON"),
     ("plan-model-nan", [*PLAN, "--models", "{nan}"], "means: contains NaN"),
@@ -189,7 +186,7 @@ def test_fallback_model_only_when_asked_and_results_say_so(places, tmp_path):
     r = takeapart(*PLAN, "--json")  # the packaged store has the model: no fallback
     d = json.loads(r.out)
     assert r.rc == 0 and d["fallback_model"] is False
-    assert d["model_source"].endswith("r1.pick.tpgmm.json")
+    assert d["model_source"].endswith("ur10e.three_finger_gripper.pick.tpgmm.json")
 
 
 def test_plan_found_0_and_plan_failed_1():
@@ -351,3 +348,14 @@ def test_a_signal_whose_exception_is_swallowed_still_stops(signum, status, word,
     assert [line for line in err.splitlines() if line.startswith("takeapart:")] == [
         f"takeapart: {word} ({'SIGINT' if status == 130 else 'SIGTERM'})"
     ]
+
+
+def test_a_third_ur10e_plans_with_the_shipped_model_of_its_tool(places, tmp_path):
+    """The any-cell lookup through the command: r3 (a UR10e with the vacuum gripper, a name
+    no model has) plans with `ur10e.vacuum_gripper.pick`, not a fallback."""
+    r = takeapart("plan", "--config", places["three"], "--robot", "r3", "--target",
+                  "leaf_cell_2", "--json", cwd=tmp_path)  # fmt: skip
+    assert r.rc == 0, r.err
+    d = json.loads(r.out)
+    assert d["fallback_model"] is False
+    assert d["model_source"].endswith("ur10e.vacuum_gripper.pick.tpgmm.json")

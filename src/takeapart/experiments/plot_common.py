@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import io
 import os
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,9 @@ from takeapart.experiments.tables import PLANNER_LABELS
 from takeapart.fileio import atomic_write_bytes
 
 PLANNER_COLORS = {"default": "tab:blue", "gmm": "tab:orange"}
-ROBOT_COLORS = {"r1": (0.20, 0.45, 0.85), "r2": (0.90, 0.45, 0.15)}
+# a robot's colour: the recording's (by the cell's robot order), else one of these by name
+ROBOT_PALETTE = ((0.20, 0.45, 0.85), (0.90, 0.45, 0.15), (0.3, 0.7, 0.3), (0.55, 0.35, 0.7),
+                 (0.55, 0.4, 0.3))  # fmt: skip
 OVERLAP_COLOR = "red"
 VOXEL_M = 0.03
 DPI = 110
@@ -35,9 +38,8 @@ def robot_color(name: str, recording: dict | None = None):
     for r in (recording or {}).get("robots", []):
         if r.get("name") == name and r.get("color"):
             return tuple(r["color"][:3])
-    if name in ROBOT_COLORS:
-        return ROBOT_COLORS[name]
-    return ("tab:green", "tab:purple", "tab:brown")[hash(name) % 3]
+    # a stable choice (str hash() changes from process to process)
+    return ROBOT_PALETTE[zlib.crc32(name.encode()) % len(ROBOT_PALETTE)]
 
 
 def _save(fig: Figure, path: str | os.PathLike[str]) -> Path:

@@ -104,9 +104,9 @@ def _run_object_table(results: dict) -> str:
         "</tr></thead><tbody>"
     )
     rows = []
-    for robot, group in _by_robot(objs, lambda o: o.get("robot", "")):
+    for nr, (robot, group) in enumerate(_by_robot(objs, lambda o: o.get("robot", ""))):
         for k, o in enumerate(group):
-            cell = f'<td rowspan="{len(group)}">{_e(_robot_name(robot))}</td>' if k == 0 else ""
+            cell = f'<td rowspan="{len(group)}">{_e(_robot_name(robot, nr))}</td>' if k == 0 else ""
             status = _e(o.get("status", ""))
             if o.get("reason"):
                 status += f": {_e(o['reason'])}"

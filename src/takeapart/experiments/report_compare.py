@@ -77,9 +77,10 @@ def _compare_objects_table(compare: dict) -> str:
     head1 += "</tr>"
     head2 += "</tr>"
     rows = []
-    for robot, group in _by_robot(sorted(ids.items()), lambda kv: kv[1].get("robot", "")):
+    groups = _by_robot(sorted(ids.items()), lambda kv: kv[1].get("robot", ""))
+    for nr, (robot, group) in enumerate(groups):
         for k, (i, o) in enumerate(group):
-            cell = f'<td rowspan="{len(group)}">{_e(_robot_name(robot))}</td>' if k == 0 else ""
+            cell = f'<td rowspan="{len(group)}">{_e(_robot_name(robot, nr))}</td>' if k == 0 else ""
             name = _e(i) + (
                 f' <span class="howto">({_e(o["label"])})</span>' if o.get("label") else ""
             )

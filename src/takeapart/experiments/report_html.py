@@ -79,8 +79,10 @@ def _count(x) -> str:
     return NA
 
 
-def _robot_name(r: str) -> str:
-    return {"r1": "Robot 1 (r1)", "r2": "Robot 2 (r2)"}.get(r, r)
+def _robot_name(r: str, index: int) -> str:
+    """Table II's row label of a robot: "Robot <i> (<name>)", i counted in the table's order
+    (the paper's Robot 1 and Robot 2 are the first and second of the cell's robots)."""
+    return f"Robot {index + 1} ({r})" if r else ""
 
 
 def _by_robot(items: list, key) -> list[tuple[str, list]]:
