@@ -21,11 +21,8 @@ beside these keys.
 
 from __future__ import annotations
 
-import importlib
 import re
 import shutil
-import subprocess
-import sys
 import time
 from collections import Counter
 from importlib import resources
@@ -39,7 +36,6 @@ from takeapart.fileio import atomic_write_json
 
 CELLS = ("default", "random")
 TRIAL_FUNCTION = "takeapart.experiments.stress:run_stress_trial"
-RANDOM_CELL_MODULE = "takeapart.world.random_cell"
 CELL_FILE = "cell.yaml"
 RESULTS_FILE = "results.json"
 FAILING = "failing"
@@ -62,23 +58,11 @@ def default_cell_file() -> Path:
 
 
 def write_cell(seed: int, path: Path) -> Path:
-    """Write the random cell of `seed` to `path`: the one adapter to the random-cell
-    generator (`takeapart cell --random SEED --write FILE`). Until its module exposes a
-    function, the command is run as a subprocess."""
-    try:
-        mod = importlib.import_module(RANDOM_CELL_MODULE)
-    except ImportError:
-        mod = None
-    fn = getattr(mod, "write_random_cell", None) if mod is not None else None
-    if fn is not None:
-        fn(seed, path)
-        return path
-    cmd = [sys.executable, "-c", "from takeapart.cli import main; main()",
-           "cell", "--random", str(seed), "--write", str(path)]  # fmt: skip
-    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    if proc.returncode != 0 or not path.is_file():
-        tail = " / ".join(proc.stderr.strip().splitlines()[-2:])
-        raise RuntimeError(f"random cell {seed}: `takeapart cell --random` failed: {tail}")
+    """Write the random cell of `seed` to `path` (`takeapart.world.random_cell`, the same
+    draw as `takeapart cell --random SEED --write FILE`)."""
+    from takeapart.world.random_cell import write_random_cell
+
+    write_random_cell(seed, path)
     return path
 
 

@@ -346,3 +346,11 @@ def to_yaml(data: dict, seed: int) -> str:
         "# World frame: origin at the centre of the table top, z up. Metres and radians.\n"
     )
     return head + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100)
+
+
+def write_random_cell(seed: int, path) -> None:
+    """Draw the random cell of `seed` and write its YAML to `path` atomically (the stress
+    command's trials call this)."""
+    from takeapart.fileio import atomic_write_text
+
+    atomic_write_text(path, to_yaml(generate(seed).data, seed))
