@@ -68,7 +68,7 @@ def _check_random_args(config: Path | None, seed: int | None, write: Path | None
 
 def random_report(seed: int, write: Path | None, out: Path | None) -> dict:
     """Draw the random cell, write its YAML (atomically) and report it like a loaded one."""
-    from takeapart.world.random_cell import generate, to_yaml
+    from takeapart.random_cell import generate, to_yaml
 
     rc = generate(seed)
     if write is not None:
@@ -99,7 +99,7 @@ def register(app: typer.Typer) -> None:
                 "--random",
                 metavar="SEED",
                 help="draw a random cell from SEED that passes every self-check "
-                "(takeapart.world.random_cell)",
+                "(takeapart.random_cell)",
             ),
         ] = None,
         write: Annotated[

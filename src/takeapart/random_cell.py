@@ -342,7 +342,7 @@ def to_yaml(data: dict, seed: int) -> str:
     import yaml
 
     head = (
-        f"# A random cell: takeapart cell --random {seed} (takeapart.world.random_cell).\n"
+        f"# A random cell: takeapart cell --random {seed} (takeapart.random_cell).\n"
         "# World frame: origin at the centre of the table top, z up. Metres and radians.\n"
     )
     return head + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100)

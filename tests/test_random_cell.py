@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from takeapart import random_cell as rc
 from takeapart.cell_checks import check_cell
 from takeapart.config.schema import KNOWN_TOOLS
 from takeapart.perception.service import DetectionService
-from takeapart.world import random_cell as rc
 from takeapart.world.cell import Cell
 
 
