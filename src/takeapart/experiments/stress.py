@@ -58,9 +58,9 @@ def default_cell_file() -> Path:
 
 
 def write_cell(seed: int, path: Path) -> Path:
-    """Write the random cell of `seed` to `path` (`takeapart.world.random_cell`, the same
+    """Write the random cell of `seed` to `path` (`takeapart.random_cell`, the same
     draw as `takeapart cell --random SEED --write FILE`)."""
-    from takeapart.world.random_cell import write_random_cell
+    from takeapart.random_cell import write_random_cell
 
     write_random_cell(seed, path)
     return path
