@@ -30,8 +30,11 @@ import numpy as np
 
 from takeapart.execution.executor import ReactiveExecutor
 from takeapart.execution.replanner import make_planner
-from takeapart.execution.trajectory import JointTrajectory
 from takeapart.grasping import top_down_grasp
+from takeapart.loop_model import match_components, never_detected
+from takeapart.loop_motion import LoopMotions
+from takeapart.loop_slots import DropoffSlots
+from takeapart.loop_views import MAX_EXTRA_SCANS, LoopViews
 from takeapart.perception.detection import Detection
 from takeapart.perception.service import DetectionService
 from takeapart.perception.workspace import WorkspaceMap
@@ -44,6 +47,7 @@ from takeapart.sim.runtime import SimRuntime
 from takeapart.tasks.allocation import RobotCapability
 from takeapart.tasks.lookup import LookupTable
 from takeapart.tasks.objects import TaskState
+from takeapart.tasks.placement import AreaFull, place_yaw
 from takeapart.tasks.planner import plan_tasks
 from takeapart.tasks.state import TaskBook
 from takeapart.world.cell import Box, Cell
@@ -56,6 +60,11 @@ GRASP_CLEARANCE_M = 0.015  # the grasp lifts the part this far off its support (
 
 GOAL_IK = ("auto", "nearest", "sampled")
 GOAL_RETRIES = 3
+
+
+def _rot_z(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def default_goal_ik(planner: str) -> str:
@@ -85,10 +94,12 @@ class ObjectRecord:
     near_collisions: int = 0
     path_length_m: float = 0.0
     motions: list = field(default_factory=list)
+    cell_id: str | None = None  # the cell model's component this object stands for
 
     def to_dict(self) -> dict:
         return {
             "id": self.id,
+            "cell_id": self.cell_id,
             "label": self.label,
             "robot": self.robot,
             "time_s": None if self.t_end is None else self.t_end - self.t_start,
@@ -100,7 +111,7 @@ class ObjectRecord:
         }
 
 
-class DisassemblyLoop:
+class DisassemblyLoop(LoopMotions, LoopViews):
     def __init__(
         self,
         cell: Cell,
@@ -113,6 +124,7 @@ class DisassemblyLoop:
         record: bool = True,
         goal_ik: str = "auto",
         fast: FastPaths | None = None,
+        max_extra_scans: int = MAX_EXTRA_SCANS,
     ):
         self.cell = cell
         self.planner = planner
@@ -141,11 +153,23 @@ class DisassemblyLoop:
         self.progress = progress or (lambda msg: None)
         self.objects: list[ObjectRecord] = []
         self.failed: list[dict] = []
-        self.placed: dict[str, int] = {}
         self.placed_boxes: list[Box] = []
         self.scans = 0
         self.outages: list[dict] = []
         self.extents: dict[str, np.ndarray] = {}
+        # the drop-off slots, planned once per area after the first scan (`loop_slots`)
+        self.slots = DropoffSlots(cell, self.ex.wmap.map.is_occupied)
+        self.slot_of: dict[str, tuple[str, object]] = {}  # task id -> (label, its Slot)
+        # the cell model beside the book: first-seen positions, object id -> component id
+        self.first_seen: dict[str, tuple[str, np.ndarray]] = {}
+        self.cell_ids: dict[str, str] = {}
+        self.given_up: dict[str, str] = {}  # task id -> reason; never attempted again
+        # re-scans from other viewpoints (`loop_views`)
+        self.max_extra_scans = max_extra_scans
+        self.extra_scans = 0
+        self.view_motions: list = []
+        self._views: list | None = None
+        self._tried: set[tuple[str, str]] = set()
         self.recorder = (
             Recorder(self.ex, world=self.runtime, meta={"planner": planner, "seed": seed})
             if record
@@ -165,6 +189,9 @@ class DisassemblyLoop:
         # parts already set down are known and are not the pack's anymore
         dets = [d for d in res.detections if not self._at_dropoff(d.position)]
         self.book = self.book.update(dets, at_destination=at_destination)
+        for o in self.book.objects:
+            self.first_seen.setdefault(o.id, (o.label, np.asarray(o.position, float).copy()))
+        self.cell_ids = match_components(self.cell.components, self.first_seen)
         for o in self.book.objects:  # the size of each instance, from its latest detection
             near = [d for d in dets if d.label == o.label and d.extent is not None]
             if near:
@@ -238,38 +265,6 @@ class DisassemblyLoop:
         if self.ex.busy(robot):
             self.ex.abort(robot, f"not done after {max_time:.0f} s")
 
-    def _straight(
-        self,
-        robot: str,
-        T_to: np.ndarray,
-        rec: ObjectRecord,
-        region: tuple[np.ndarray, np.ndarray] | None = None,
-        speed: float = 0.05,
-    ):
-        """A short straight TCP motion (descent, lift), by IK at every centimetre and executed
-        under the monitor like any other trajectory."""
-        r = self.cell.robot(robot)
-        q0 = self.ex.robots[robot].controller.q.copy()
-        T0 = r.kinematics.fk(q0)
-        n = max(2, int(np.ceil(np.linalg.norm(T_to[:3, 3] - T0[:3, 3]) / 0.01)) + 1)
-        qs = [q0]
-        for s in np.linspace(0, 1, n)[1:]:
-            T = T_to.copy()
-            T[:3, 3] = (1 - s) * T0[:3, 3] + s * T_to[:3, 3]
-            q = r.ik.solve_nearest(T, qs[-1])
-            if q is None or np.max(np.abs(q - qs[-1])) > 0.2:
-                raise RuntimeError("straight motion leaves the arm's reach")
-            qs.append(q)
-        dist = np.linalg.norm(T_to[:3, 3] - T0[:3, 3])
-        t = np.linspace(0.0, max(dist / speed, 0.2), n)
-        traj = JointTrajectory.from_positions(t, np.asarray(qs))
-        m = self.ex.execute(robot, traj, "straight", allowed_region=region)
-        self._wait(robot, 60.0)
-        rec.motions.append(m)
-        rec.path_length_m += tcp_path_length(self.cell.robot(robot), np.asarray(m.q_path))
-        if m.status != "done":
-            raise RuntimeError(f"straight motion: {m.reason}")
-
     def _body_under(self, p: np.ndarray) -> str | None:
         """What the gripper closes on in the world: the component whose top face is under p."""
         best, best_d = None, 0.03
@@ -286,20 +281,29 @@ class DisassemblyLoop:
     def do_task(self, task_id: str, robot: str) -> ObjectRecord:
         obj = self.book.get(task_id)
         r = self.cell.robot(robot)
-        rec = ObjectRecord(task_id, obj.label, robot, self.ex.t)
+        rec = ObjectRecord(task_id, obj.label, robot, self.ex.t, cell_id=self.cell_ids.get(task_id))
         self.objects.append(rec)
         size = self.extents.get(task_id, np.full(3, 0.05))
-        dropoff = self.cell.dropoffs[obj.label]
-        # the part keeps the yaw it was picked with (the grasp's x axis along its long side):
-        # that footprint in the world decides the slot
+        # the grasp's x axis along the part's long side; the part is set down in the next free
+        # slot of its class's area, turned to the slot's yaw about the tool's z axis
         T_grasp = top_down_grasp(obj.T_world_obj, size)
-        long_short = np.array([np.max(size[:2]), np.min(size[:2]), size[2]])
-        footprint = np.abs(T_grasp[:3, :3]) @ long_short
-        slot = dropoff.slot(self.placed.get(obj.label, 0), footprint)
+        try:
+            sl = self.slots.take(obj.label, task_id, size)
+        except AreaFull as exc:
+            # no room left for this part (measured larger, or more parts than planned): it
+            # stays where it is, with the reason; nothing has moved
+            rec.status, rec.reason, rec.t_end = "failed", str(exc), self.ex.t
+            self.given_up[task_id] = str(exc)
+            self.failed.append({"id": task_id, "reason": str(exc)})
+            self._event(robot, "task_failed", f"{task_id}: {exc}")
+            return rec
+        self.slot_of[task_id] = (obj.label, sl)
+        slot = sl.center  # on the area's surface
         T_dest = np.eye(4)
-        T_dest[:3, 3] = slot
+        T_dest[:3, 3] = slot + [0.0, 0.0, size[2] / 2]  # where the part's centre will be
         self.book = self.book.start(task_id, robot, T_dest)
-        self._event(robot, "task_start", task_id)
+        self._event(robot, "task_start", f"{task_id} -> slot {sl.index} of {obj.label}")
+        setting_down = False  # from the set-down on, the slot is not given back on failure
         # the fingers close on the part from just above it: on a thin part lying on the tray
         # floor (a busbar, 8 mm) the finger tips would otherwise reach the floor
         standoff = FINGER_STANDOFF_M if r.tool.grasp == "fingers" else 0.0
@@ -332,17 +336,24 @@ class DisassemblyLoop:
             self.sim.set_body_pose(part, T_part)
             self.ex.attach(robot, part, true_size)
             self._straight(robot, lifted(T_grasp, LIFT_M), rec, region)
-            T_place = T_grasp.copy()  # the grasp's orientation: the part lands as it lay
-            T_place[:3, 3] = slot + [0.0, 0.0, size[2] / 2 + GRASP_CLEARANCE_M]
+            # the part's long side (the grasp's x axis) turned to the slot's yaw (or the slot's
+            # yaw + pi, whichever needs less wrist turn), about the tool's z axis
+            yaw_now = float(np.arctan2(T_grasp[1, 0], T_grasp[0, 0]))
+            turn = place_yaw(sl.yaw, yaw_now) - yaw_now
+            T_place = np.eye(4)
+            T_place[:3, :3] = _rot_z(turn) @ T_grasp[:3, :3]
+            T_place[:3, 3] = slot + [0.0, 0.0, size[2] + GRASP_CLEARANCE_M]  # top face + lift
             T_above = lifted(T_place, APPROACH_M)
             q_now = self.ex.robots[robot].controller.q
             self._move_to_pose(robot, T_above, q_now, f"{task_id}: to drop-off", "place", rec,
                                "drop-off out of reach")  # fmt: skip
-            hs = 0.5 * np.max(true_size[:2]) + 0.04
+            # the set-down ignores the map only at the area's surface (what stands in the slot
+            # stops it); the lift-off in the whole column (the part just let go is in the map)
+            hs = 0.5 * np.max(size[:2]) + 0.04
             slot_region = (slot - [hs, hs, 0.05], slot + [hs, hs, APPROACH_M + 0.25])
-            self._straight(robot, T_place, rec, slot_region)
+            setting_down = True
+            self._straight(robot, T_place, rec, (slot - [hs, hs, 0.05], slot + [hs, hs, 0.01]))
             self.ex.detach(robot, part)
-            self.placed[obj.label] = self.placed.get(obj.label, 0) + 1
             placed = Box(f"placed_{task_id}", self.sim.body_pose(part), true_size)
             self._straight(robot, T_above, rec, slot_region)
             self.sim.allow_contact(f"{robot}/tool_link", part, allowed=False)
@@ -358,15 +369,36 @@ class DisassemblyLoop:
             self.book = self.book.fail(task_id, str(exc))
             self.failed.append({"id": task_id, "reason": str(exc)})
             self._event(robot, "task_failed", f"{task_id}: {exc}")
-            # get the arm home so that the other robot's work goes on
-            held = [p for p, rb in self.sim.attached().items() if rb == robot]
-            for p in held:
-                self.ex.detach(robot, p)
-            m = self.ex.move(robot, r.observation, "recover", stage="pick")
-            self._wait(robot, 120.0)
-            rec.motions.append(m)
+            if not setting_down:  # nothing happened at the slot: it is free again
+                self.slots.give_back(obj.label, task_id)
+            else:  # let go of away from its source: a retry from there would find nothing
+                self.given_up[task_id] = str(exc)
+            # get the arm home, from a valid state, so that the other robots' work goes on
+            self._recover(robot, rec)
         rec.t_end = self.ex.t
         return rec
+
+    def _plan_areas(self) -> None:
+        """Plan every drop-off area once, after the first scan, for the parts of its class:
+        the count is the larger of the parts detected and the parts the cell model has; the
+        sizes are the detected extents (the model's sizes for a class not yet measured); the
+        fixed camera's map says what already stands there. A full area gives every part of
+        its class up before anything moves; the other classes go on."""
+        labels = {o.label for o in self.book.objects} | {c.label for c in self.cell.components}
+        for label in sorted(labels & set(self.table.labels)):
+            objs = [o for o in self.book.objects if o.label == label]
+            model = [c for c in self.cell.components if c.label == label]
+            sizes = [self.extents[o.id] for o in objs if o.id in self.extents]
+            sizes = sizes or [c.size for c in model]
+            if not sizes or label not in self.cell.dropoffs:
+                continue
+            self.slots.plan(label, sizes, max(len(objs), len(model)))
+            if label in self.slots.full:
+                why = self.slots.full[label]
+                self._event("", "area_full", why)
+                for o in objs:
+                    self.given_up[o.id] = why
+                    self.failed.append({"id": o.id, "reason": why})
 
     def _event(self, robot: str, kind: str, detail: str) -> None:
         if self.recorder is not None:
@@ -399,35 +431,56 @@ class DisassemblyLoop:
         wall0 = time.perf_counter()
         self.ex.scan()
         self.scan()
+        self._plan_areas()
         attempts: dict[str, int] = {}
-        for _ in range(max_tasks):
-            plan = plan_tasks(self.book, self._capabilities(), self.table)
-            release = plan.release(self.book.states())
-            chosen = None
-            for robot in (r.name for r in self.cell.robots):
-                dec = release.get(robot)
-                if dec is not None and dec.task_id is not None:
-                    if attempts.get(dec.task_id, 0) < 2:
-                        chosen = (dec.task_id, robot)
-                        break
+        tasks = 0
+        while tasks < max_tasks:
+            chosen = self._next_task(attempts)
             if chosen is None:
+                # nothing left to release: a part of the model not seen yet gets another
+                # viewpoint before it is given up (`loop_views`)
+                if self.rescan_for_missing():
+                    continue
                 break
             task_id, robot = chosen
             attempts[task_id] = attempts.get(task_id, 0) + 1
+            tasks += 1
             self.progress(f"{robot}: {task_id} (t = {self.ex.t:.1f} s)")
-            self.do_task(task_id, robot)
+            where = np.asarray(self.book.get(task_id).position, float).copy()
+            rec = self.do_task(task_id, robot)
             self.scan(at_destination=self._confirmed_at_destination())
+            if rec.status == "failed" and rec.reason.startswith("nothing to grasp"):
+                # partly seen: its pose is off; look again from elsewhere before the retry
+                self.rescan_from_another_viewpoint(where, f"{task_id} ({rec.reason})")
         wall = time.perf_counter() - wall0
         return self.results(wall)
+
+    def _next_task(self, attempts: dict[str, int]) -> tuple[str, str] | None:
+        """The first robot (in the cell's order) whose released task may still be tried."""
+        plan = plan_tasks(self.book, self._capabilities(), self.table)
+        release = plan.release(self.book.states())
+        for robot in (r.name for r in self.cell.robots):
+            dec = release.get(robot)
+            if dec is None or dec.task_id is None or dec.task_id in self.given_up:
+                continue
+            if attempts.get(dec.task_id, 0) < 2:
+                return dec.task_id, robot
+        return None
 
     def results(self, wall_s: float) -> dict:
         done = [o for o in self.objects if o.status == "done"]
         states = self.book.states()
         completed = sorted(i for i, s in states.items() if s == TaskState.COMPLETED)
-        failed = list(self.failed)
+        # the final outcome: a task that failed once and was done on its retry is done
+        failed = [dict(f) for f in self.failed if f["id"] not in completed]
         for i, s in states.items():
             if s != TaskState.COMPLETED and not any(f["id"] == i for f in failed):
                 failed.append({"id": i, "reason": f"left {s.value}"})
+        for f in failed:
+            f["cell_id"] = self.cell_ids.get(f["id"])
+        # a part of the cell model that no scan detected: never silently absent
+        for cid in never_detected(self.cell.components, self.cell_ids):
+            failed.append({"id": cid, "reason": "never detected", "cell_id": cid})
         return {
             "planner": self.planner,
             "seed": self.seed,
@@ -440,6 +493,7 @@ class DisassemblyLoop:
             "collisions": len(self.runtime.real_contacts),
             "min_separation_m": float(self.runtime.min_separation),
             "scans": self.scans,
+            "extra_scans": self.extra_scans,
             "outages": self.outages,
             "wall_s": wall_s,
             # wall time of the loop, first scan to last confirmation, and of its parts
@@ -449,4 +503,3 @@ class DisassemblyLoop:
 
     def close(self) -> None:
         self.runtime.close()
-

@@ -162,14 +162,17 @@ class ReactiveExecutor(Reactions):
         traj: JointTrajectory,
         label: str = "",
         allowed_region: tuple[np.ndarray, np.ndarray] | None = None,
+        escape: bool = False,
     ) -> MotionRecord:
         """Execute a given trajectory (a short straight approach, say) under the monitor,
-        without planning it; a near-collision replans to its last configuration.
-        `allowed_region` as for `move`."""
+        without planning it; a near-collision holds it until the way is clear.
+        `allowed_region` as for `move`. `escape=True`: a motion out of a predicted contact
+        (a retreat from where a stopped motion left the arm): a predicted contact stops it
+        only while the gap still closes, so that it can leave the contact it starts in."""
         rt = self.robots[robot]
         if rt.motion is not None and rt.motion.status == "running":
             raise RuntimeError(f"robot {robot} is still executing {rt.motion.label}")
-        rec = MotionRecord(robot, label, traj.q[-1].copy(), self.t, straight=traj)
+        rec = MotionRecord(robot, label, traj.q[-1].copy(), self.t, straight=traj, escape=escape)
         rt.motion, rt.plan_failures = rec, 0
         self.records.append(rec)
         lo, hi = allowed_region if allowed_region is not None else (None, None)

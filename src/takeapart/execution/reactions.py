@@ -73,7 +73,7 @@ class Reactions:
             elif self.t - rt.avoid_since > self.give_up.timeout_s / 2:
                 self._fail(rt, f"held {self.t - rt.avoid_since:.0f} s for a near-collision")
             return
-        if decision.kind == CONTACT:
+        if decision.kind == CONTACT and not (rec.escape and decision.d_min >= last_d - 1e-4):
             rec.contacts_predicted += 1
             self._publish(rt, decision)
             ctl.halt()

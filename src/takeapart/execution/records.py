@@ -59,6 +59,9 @@ class MotionRecord:
     t_path: list[float] = field(default_factory=list)
     planned_paths: list[np.ndarray] = field(default_factory=list)
     straight: JointTrajectory | None = None  # a given (not planned) trajectory: `execute`
+    # an escape (`execute(..., escape=True)`): a given motion out of a predicted contact, which
+    # the monitor stops only while the gap closes
+    escape: bool = False
 
 
 @dataclass

@@ -1,0 +1,153 @@
+"""The loop's short given motions and its way back from a failure (a mixin of
+`DisassemblyLoop`).
+
+A straight TCP motion (descent, lift, set-down) is executed under the monitor like any other
+trajectory. The monitor holds it while it predicts a contact or a near-collision that closes
+in; a hold that lasts (something stands in the way: a part the map sees, an obstacle parked
+there) used to last until the loop's 60 s wait ran out, leaving the arm within a centimetre of
+the obstacle, a start that no planner accepts (`start_invalid ... tool_link - octomap`), so
+that the recovery motion and every later task failed. Now:
+
+- a hold longer than `STRAIGHT_HOLD_S` ends the attempt; the arm backs off straight up by
+  `BACKOFF_M` (an escape motion: the monitor lets it leave the contact it starts in, and the
+  map is ignored in the tool's column) and the straight motion is made again from there, from
+  a valid state, at most `STRAIGHT_RETRIES` times; then it fails with the monitor's reason;
+- the failure recovery always gets the arm back to a valid state before it plans home: a
+  straight retreat upwards first when the arm stands where a plan cannot start, then the
+  planned motion to the observation pose (once more from higher up if that fails), so that
+  the following tasks still run.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from takeapart.execution.trajectory import JointTrajectory
+from takeapart.planning.goals import LOOP_GOAL_MARGIN_M
+from takeapart.robots.tcp import tcp_path_length
+
+STRAIGHT_HOLD_S = 4.0  # a straight motion held this long is retried from higher up
+STRAIGHT_RETRIES = 2
+BACKOFF_M = 0.04
+ESCAPE_M = 0.15  # the recovery's straight retreat upwards
+TOOL_COLUMN_M = 0.2  # half width of the tool's column in which an escape ignores the map
+
+
+class LoopMotions:
+    def _straight_traj(self, robot: str, T_to: np.ndarray, speed: float) -> JointTrajectory:
+        """A straight TCP path from where the arm is to `T_to` (position interpolated, the
+        target's orientation), by IK at every centimetre."""
+        r = self.cell.robot(robot)
+        q0 = self.ex.robots[robot].controller.q.copy()
+        T0 = r.kinematics.fk(q0)
+        dist = float(np.linalg.norm(T_to[:3, 3] - T0[:3, 3]))
+        n = max(2, int(np.ceil(dist / 0.01)) + 1)
+        qs = [q0]
+        for s in np.linspace(0, 1, n)[1:]:
+            T = T_to.copy()
+            T[:3, 3] = (1 - s) * T0[:3, 3] + s * T_to[:3, 3]
+            q = r.ik.solve_nearest(T, qs[-1])
+            if q is None or np.max(np.abs(q - qs[-1])) > 0.2:
+                raise RuntimeError("straight motion leaves the arm's reach")
+            qs.append(q)
+        t = np.linspace(0.0, max(dist / speed, 0.2), n)
+        return JointTrajectory.from_positions(t, np.asarray(qs))
+
+    def _note_motion(self, rec, m, path: bool = True) -> None:
+        """A motion into its task's record (`rec` None: a motion of no task, kept in
+        `view_motions`)."""
+        if rec is None:
+            self.view_motions.append(m)
+            return
+        rec.motions.append(m)
+        if path:
+            rec.path_length_m += tcp_path_length(self.cell.robot(m.robot), np.asarray(m.q_path))
+
+    def _held_too_long(self, robot: str) -> bool:
+        rt = self.ex.robots[robot]
+        return rt.state == "holding" and self.ex.t - rt.avoid_since > STRAIGHT_HOLD_S
+
+    def _straight_once(self, robot, T_to, rec, region, speed, escape: bool = False):
+        traj = self._straight_traj(robot, T_to, speed)
+        m = self.ex.execute(robot, traj, "escape" if escape else "straight",
+                            allowed_region=region, escape=escape)  # fmt: skip
+        budget = traj.duration + 30.0
+        self.ex.run(until=lambda: not self.ex.busy(robot) or self._held_too_long(robot),
+                    max_time=budget)  # fmt: skip
+        if self.ex.busy(robot):
+            why = "held" if self._held_too_long(robot) else "not done"
+            t = STRAIGHT_HOLD_S if why == "held" else budget
+            self.ex.abort(robot, f"{why} after {t:.0f} s: {self._last_stop(robot)}")
+        self._note_motion(rec, m)
+        return m
+
+    def _last_stop(self, robot: str) -> str:
+        """The executor's latest stop or hold note for `robot` (what held it)."""
+        for _, r, ev, detail in reversed(self.ex.log):
+            if r == robot and ev in ("stop", "hold", "near_collision"):
+                return f"{ev}: {detail}"
+        return "no stop noted"
+
+    def _straight(self, robot, T_to, rec, region=None, speed: float = 0.05) -> None:
+        """A short straight TCP motion (descent, lift, set-down) that either finishes, or is
+        retried from a backed-off valid state, or fails with the monitor's reason."""
+        for attempt in range(STRAIGHT_RETRIES + 1):
+            m = self._straight_once(robot, T_to, rec, region, speed)
+            if m.status == "done":
+                return
+            if attempt == STRAIGHT_RETRIES:
+                raise RuntimeError(
+                    f"straight motion: {m.reason} ({STRAIGHT_RETRIES} retries from higher up)"
+                )
+            self._event(robot, "straight_retry", f"{m.reason}; backing off {BACKOFF_M} m")
+            self._escape_up(robot, rec, BACKOFF_M)
+
+    def _tool_column(self, robot: str) -> tuple[np.ndarray, np.ndarray]:
+        p = self.cell.robot(robot).kinematics.fk(self.ex.robots[robot].controller.q)[:3, 3]
+        h = TOOL_COLUMN_M
+        return p - [h, h, 0.1], p + [h, h, ESCAPE_M + 0.3]
+
+    def _escape_up(self, robot: str, rec, rise: float) -> bool:
+        """Straight up by `rise` (less where the arm cannot reach it), as an escape motion in
+        the tool's column; whether the arm moved up."""
+        T = self.cell.robot(robot).kinematics.fk(self.ex.robots[robot].controller.q)
+        for h in (rise, rise / 2):
+            T_up = T.copy()
+            T_up[2, 3] += h
+            try:
+                m = self._straight_once(robot, T_up, rec, self._tool_column(robot), 0.05,
+                                        escape=True)  # fmt: skip
+            except RuntimeError:
+                continue
+            if m.status == "done":
+                return True
+        return False
+
+    def _start_valid(self, robot: str) -> bool:
+        """Whether a plan can start where the arm stands (the loop's goal margin in its
+        scene, the map included)."""
+        rt = self.ex.robots[robot]
+        rt.monitor.set_allowed_region(None, None)
+        d = float(rt.fast.distances_batch(rt.controller.q).d_total[0])
+        return d > LOOP_GOAL_MARGIN_M
+
+    def _recover(self, robot: str, rec) -> None:
+        """Get the arm back to its observation pose after a failed task, from wherever the
+        failure left it: held parts let go, a straight retreat upwards first when no plan can
+        start there, then the planned motion home (once more from higher up if that fails)."""
+        held = [p for p, rb in self.sim.attached().items() if rb == robot]
+        for p in held:
+            self.ex.detach(robot, p)
+        r = self.cell.robot(robot)
+        for k in range(2):
+            if not self._start_valid(robot):
+                up = self._escape_up(robot, rec, ESCAPE_M)
+                self._event(robot, "escape", "up" if up else "no straight way up")
+            m = self.ex.move(robot, r.observation, "recover", stage="pick")
+            self._wait(robot, 120.0)
+            self._note_motion(rec, m, path=False)
+            if m.status == "done":
+                return
+            self._event(robot, "recover_failed", m.reason)
+            if k == 0:
+                self._escape_up(robot, rec, ESCAPE_M)

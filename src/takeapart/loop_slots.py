@@ -1,0 +1,122 @@
+"""The loop's drop-off slots: each area's slots planned once (`tasks.placement.plan_slots`)
+after the first scan, each task taking the next free slot of its class.
+
+- An area that cannot hold its class's parts side by side is full (`AreaFull`) before
+  anything moves: its message is the reason of every part of that class.
+- A part later measured larger than its area's slots, or a part more than the area was
+  planned for, replans the area's still-free places around the taken ones (their footprints
+  plus the gap count as occupied): a part is never set on another; no room left is
+  `AreaFull` for that part alone.
+- A task that fails before its part is set down gives its slot back.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from takeapart.tasks.placement import (
+    DEFAULT_GAP_M,
+    AreaFull,
+    Occupied,
+    Slot,
+    SlotPlan,
+    footprint_of,
+    plan_slots,
+)
+from takeapart.world.cell import Cell
+
+SIZE_TOLERANCE_M = 0.005  # a part this much larger than its slot's footprint still fits
+
+
+class DropoffSlots:
+    def __init__(self, cell: Cell, occupied: Occupied, gap_m: float = DEFAULT_GAP_M):
+        self.cell = cell
+        self.occupied = occupied
+        self.gap_m = gap_m
+        self.plans: dict[str, SlotPlan] = {}
+        self.full: dict[str, str] = {}  # label -> the AreaFull message found at the start
+        self.taken: dict[str, dict[int, str]] = {}  # label -> slot index -> task id
+        self._slots: dict[str, list[Slot]] = {}  # every slot ever planned, by index
+
+    def _area(self, label: str):
+        d = self.cell.dropoffs.get(label)
+        if d is None:
+            raise AreaFull(f"no drop-off area for class '{label}'")
+        return d.center, d.size, float(getattr(d, "yaw", 0.0))
+
+    def plan(self, label: str, sizes: Sequence[np.ndarray], count: int) -> None:
+        """Plan `label`'s area for `count` parts of (at most) the largest of `sizes`; a full
+        area is recorded in `full` (the loop fails that class's parts with it)."""
+        center, size, yaw = self._area(label)
+        try:
+            p = plan_slots(label, center, size, list(sizes), count=count, yaw=yaw,
+                           gap_m=self.gap_m, occupied=self.occupied)  # fmt: skip
+        except AreaFull as exc:
+            self.full[label] = str(exc)
+            return
+        self.plans[label] = p
+        self._slots[label] = list(p.slots)
+        self.taken.setdefault(label, {})
+
+    def free(self, label: str) -> list[Slot]:
+        taken = self.taken.get(label, {})
+        live = self.plans[label].slots if label in self.plans else ()
+        return [s for s in live if s.index not in taken]
+
+    def take(self, label: str, task_id: str, part_size: np.ndarray) -> Slot:
+        """The next free slot of `label`'s area for a part of `part_size`, reserved for
+        `task_id`; replans the free places when the part is larger than the slots or none is
+        left; raises AreaFull when the area cannot hold it."""
+        if label in self.full:
+            raise AreaFull(self.full[label])
+        if label not in self.plans:  # a class first seen after the start
+            self.plan(label, [part_size], 1)
+            if label in self.full:
+                raise AreaFull(self.full.pop(label))
+        fp = footprint_of([part_size])
+        free = self.free(label)
+        if not free or np.any(fp > free[0].footprint + SIZE_TOLERANCE_M):
+            self._replan(label, part_size, max(len(free), 1))
+            free = self.free(label)
+        s = free[0]
+        self.taken[label][s.index] = task_id
+        return s
+
+    def give_back(self, label: str, task_id: str) -> None:
+        taken = self.taken.get(label, {})
+        for k in [k for k, t in taken.items() if t == task_id]:
+            del taken[k]
+
+    def taken_slots(self) -> list[Slot]:
+        return [self._slots[lb][k] for lb, ks in self.taken.items() for k in ks]
+
+    def _replan(self, label: str, part_size: np.ndarray, need: int) -> None:
+        """New free places for `need` parts at least as large as `part_size` and the slots
+        planned so far, around the taken slots."""
+        center, size, yaw = self._area(label)
+        old = self.plans[label]
+        sizes = [np.array([*s.footprint, 0.0]) for s in old.slots] + [part_size]
+        taken = [self._slots[label][k] for k in self.taken[label]]
+        gap = self.gap_m
+
+        def occupied(pts: np.ndarray) -> np.ndarray:
+            hit = np.asarray(self.occupied(pts), bool)
+            for s in taken:
+                c, sn = np.cos(s.yaw), np.sin(s.yaw)
+                d = pts[:, :2] - s.center[:2]
+                u, v = d @ [c, sn], d @ [-sn, c]
+                hit |= (np.abs(u) <= s.footprint[0] / 2 + gap) & (
+                    np.abs(v) <= s.footprint[1] / 2 + gap
+                )
+            return hit
+
+        new = plan_slots(
+            label, center, size, sizes, count=need, yaw=yaw, gap_m=gap, occupied=occupied
+        )  # fmt: skip (raises AreaFull)
+        base = len(self._slots[label])
+        renumbered = [Slot(base + i, s.center, s.yaw, s.footprint) for i, s in enumerate(new.slots)]
+        self._slots[label] += renumbered
+        kept = tuple(self._slots[label][k] for k in self.taken[label])
+        self.plans[label] = SlotPlan(label, kept + tuple(renumbered), new.capacity, new.occupied)

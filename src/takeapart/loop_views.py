@@ -1,0 +1,91 @@
+"""Another viewpoint before a part is given up (a mixin of `DisassemblyLoop`).
+
+A part of the cell model that no scan has detected yet, or a task that failed with
+"nothing to grasp under the pre-grasp" (the part was only partly seen, its pose is off), gets
+a re-scan from another viewpoint: an eye-in-hand robot moves (a planned motion under the
+monitor, like any other) to one of its alternative camera poses
+(`perception.viewpoints`: the same look-at point, the camera carried about it), the cell is
+scanned, and the robot goes back to its observation pose. The viewpoints nearest the part
+are tried first, each at most once per run, and at most `max_extra_scans` per run.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from takeapart.loop_model import never_detected
+from takeapart.perception.viewpoints import Viewpoint, axis_hit, viewpoints
+from takeapart.planning.goals import LOOP_GOAL_MARGIN_M
+
+MAX_EXTRA_SCANS = 4
+
+
+class LoopViews:
+    def _look_at_point(self, robot) -> np.ndarray:
+        """The point the alternatives look at: the pack's origin when the cell names one,
+        else where the observation camera's optical axis meets the table (z = 0)."""
+        T_pack = getattr(self.cell, "T_world_pack", None)
+        if T_pack is not None:
+            return np.asarray(T_pack, float)[:3, 3]
+        return axis_hit(robot.observation_camera_pose)
+
+    def _all_viewpoints(self) -> list[tuple[str, Viewpoint]]:
+        if self._views is None:
+            self._views = []
+            for r in self.cell.robots:
+                if r.camera is None or r.observation_camera_pose is None:
+                    continue
+                scene = self.ex.robots[r.name].fast
+
+                def valid(q, scene=scene) -> bool:
+                    return float(scene.distances_batch(q).d_total[0]) > LOOP_GOAL_MARGIN_M
+
+                self._views += [(r.name, v) for v in viewpoints(r, valid, self._look_at_point(r))]
+        return self._views
+
+    def _next_viewpoint(self, near: np.ndarray) -> tuple[str, Viewpoint] | None:
+        """The untried viewpoint whose camera is nearest `near`."""
+        left = [(rb, v) for rb, v in self._all_viewpoints() if (rb, v.name) not in self._tried]
+        if not left:
+            return None
+        return min(left, key=lambda rv: float(np.linalg.norm(rv[1].T_world_camera[:3, 3] - near)))
+
+    def rescan_from_another_viewpoint(self, near: np.ndarray, why: str) -> bool:
+        """Move an eye-in-hand robot to the next viewpoint, scan there, come back; whether a
+        scan was made (False once the bound or the viewpoints are used up)."""
+        if self.extra_scans >= self.max_extra_scans:
+            return False
+        pick = self._next_viewpoint(np.asarray(near, float))
+        if pick is None:
+            return False
+        robot, vp = pick
+        self._tried.add((robot, vp.name))
+        self._event(robot, "viewpoint", f"{vp.name} for {why}")
+        m = self.ex.move(robot, vp.q, f"viewpoint {vp.name}", stage="pick")
+        self._wait(robot, 120.0)
+        self.view_motions.append(m)
+        self.extra_scans += 1  # a try counts, whether or not the arm got there
+        if m.status == "done":
+            before = set(self.book.ids)
+            self.scan()
+            new = sorted(set(self.book.ids) - before)
+            self._event(robot, "rescan", f"from {vp.name}: new {', '.join(new) or 'none'}")
+        else:
+            self._event(robot, "viewpoint_failed", f"{vp.name}: {m.reason}")
+        back = self.ex.move(robot, self.cell.robot(robot).observation, "back from viewpoint")
+        self._wait(robot, 120.0)
+        self.view_motions.append(back)
+        if back.status != "done":
+            self._recover(robot, None)
+        return True
+
+    def rescan_for_missing(self) -> bool:
+        """One re-scan for the first model component not detected yet (the loop calls it
+        when no task is left to release); whether a scan was made."""
+        missing = never_detected(self.cell.components, self.cell_ids)
+        labels = set(self.table.labels) - set(self.slots.full)  # a full area: no use
+        missing = [c for c in self.cell.components if c.id in missing and c.label in labels]
+        if not missing:
+            return False
+        c = missing[0]
+        return self.rescan_from_another_viewpoint(c.T_world_part[:3, 3], f"{c.id} (not seen)")
