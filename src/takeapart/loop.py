@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -32,8 +32,8 @@ from takeapart.execution.executor import ReactiveExecutor
 from takeapart.execution.replanner import make_planner
 from takeapart.grasping import top_down_grasp
 from takeapart.loop_model import match_components, never_detected
-from takeapart.loop_motion import LoopMotions
-from takeapart.loop_slots import DropoffSlots
+from takeapart.loop_motion import APPROACH_M, GRASP_CLEARANCE_M, LoopMotions
+from takeapart.loop_slots import DropoffSlots, plan_areas
 from takeapart.loop_views import MAX_EXTRA_SCANS, LoopViews
 from takeapart.perception.detection import Detection
 from takeapart.perception.service import DetectionService
@@ -47,24 +47,17 @@ from takeapart.sim.runtime import SimRuntime
 from takeapart.tasks.allocation import RobotCapability
 from takeapart.tasks.lookup import LookupTable
 from takeapart.tasks.objects import TaskState
-from takeapart.tasks.placement import AreaFull, place_yaw
+from takeapart.tasks.placement import AreaFull
 from takeapart.tasks.planner import plan_tasks
 from takeapart.tasks.state import TaskBook
 from takeapart.world.cell import Box, Cell
 
-APPROACH_M = 0.10  # pre-grasp height above the part's top face
 LIFT_M = 0.15
 FINGER_STANDOFF_M = 0.012  # a finger gripper's TCP above the part's top face when it closes
-GRASP_CLEARANCE_M = 0.015  # the grasp lifts the part this far off its support (> 1 cm margin)
 
 
 GOAL_IK = ("auto", "nearest", "sampled")
 GOAL_RETRIES = 3
-
-
-def _rot_z(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def default_goal_ik(planner: str) -> str:
@@ -298,12 +291,9 @@ class DisassemblyLoop(LoopMotions, LoopViews):
             self._event(robot, "task_failed", f"{task_id}: {exc}")
             return rec
         self.slot_of[task_id] = (obj.label, sl)
-        slot = sl.center  # on the area's surface
-        T_dest = np.eye(4)
-        T_dest[:3, 3] = slot + [0.0, 0.0, size[2] / 2]  # where the part's centre will be
-        self.book = self.book.start(task_id, robot, T_dest)
+        self.book = self.book.start(task_id, robot, self._dest_pose(sl, size))
         self._event(robot, "task_start", f"{task_id} -> slot {sl.index} of {obj.label}")
-        setting_down = False  # from the set-down on, the slot is not given back on failure
+        setting_down = False
         # the fingers close on the part from just above it: on a thin part lying on the tray
         # floor (a busbar, 8 mm) the finger tips would otherwise reach the floor
         standoff = FINGER_STANDOFF_M if r.tool.grasp == "fingers" else 0.0
@@ -336,23 +326,9 @@ class DisassemblyLoop(LoopMotions, LoopViews):
             self.sim.set_body_pose(part, T_part)
             self.ex.attach(robot, part, true_size)
             self._straight(robot, lifted(T_grasp, LIFT_M), rec, region)
-            # the part's long side (the grasp's x axis) turned to the slot's yaw (or the slot's
-            # yaw + pi, whichever needs less wrist turn), about the tool's z axis
-            yaw_now = float(np.arctan2(T_grasp[1, 0], T_grasp[0, 0]))
-            turn = place_yaw(sl.yaw, yaw_now) - yaw_now
-            T_place = np.eye(4)
-            T_place[:3, :3] = _rot_z(turn) @ T_grasp[:3, :3]
-            T_place[:3, 3] = slot + [0.0, 0.0, size[2] + GRASP_CLEARANCE_M]  # top face + lift
-            T_above = lifted(T_place, APPROACH_M)
-            q_now = self.ex.robots[robot].controller.q
-            self._move_to_pose(robot, T_above, q_now, f"{task_id}: to drop-off", "place", rec,
-                               "drop-off out of reach")  # fmt: skip
-            # the set-down ignores the map only at the area's surface (what stands in the slot
-            # stops it); the lift-off in the whole column (the part just let go is in the map)
-            hs = 0.5 * np.max(size[:2]) + 0.04
-            slot_region = (slot - [hs, hs, 0.05], slot + [hs, hs, APPROACH_M + 0.25])
-            setting_down = True
-            self._straight(robot, T_place, rec, (slot - [hs, hs, 0.05], slot + [hs, hs, 0.01]))
+            setting_down = True  # from here on the part is let go of away from its source
+            sl, T_above, slot_region = self._set_down(robot, task_id, obj.label, sl, T_grasp,
+                                                      size, rec)  # fmt: skip
             self.ex.detach(robot, part)
             placed = Box(f"placed_{task_id}", self.sim.body_pose(part), true_size)
             self._straight(robot, T_above, rec, slot_region)
@@ -373,32 +349,28 @@ class DisassemblyLoop(LoopMotions, LoopViews):
                 self.slots.give_back(obj.label, task_id)
             else:  # let go of away from its source: a retry from there would find nothing
                 self.given_up[task_id] = str(exc)
+                self.slots.invalidate(obj.label)  # what stopped it may still stand there
             # get the arm home, from a valid state, so that the other robots' work goes on
             self._recover(robot, rec)
         rec.t_end = self.ex.t
         return rec
 
+    @staticmethod
+    def _dest_pose(sl, size: np.ndarray) -> np.ndarray:
+        """Where the part's centre will be in its slot (the slot is on the surface)."""
+        T = np.eye(4)
+        T[:3, 3] = sl.center + [0.0, 0.0, size[2] / 2]
+        return T
+
     def _plan_areas(self) -> None:
-        """Plan every drop-off area once, after the first scan, for the parts of its class:
-        the count is the larger of the parts detected and the parts the cell model has; the
-        sizes are the detected extents (the model's sizes for a class not yet measured); the
-        fixed camera's map says what already stands there. A full area gives every part of
-        its class up before anything moves; the other classes go on."""
-        labels = {o.label for o in self.book.objects} | {c.label for c in self.cell.components}
-        for label in sorted(labels & set(self.table.labels)):
-            objs = [o for o in self.book.objects if o.label == label]
-            model = [c for c in self.cell.components if c.label == label]
-            sizes = [self.extents[o.id] for o in objs if o.id in self.extents]
-            sizes = sizes or [c.size for c in model]
-            if not sizes or label not in self.cell.dropoffs:
-                continue
-            self.slots.plan(label, sizes, max(len(objs), len(model)))
-            if label in self.slots.full:
-                why = self.slots.full[label]
-                self._event("", "area_full", why)
-                for o in objs:
-                    self.given_up[o.id] = why
-                    self.failed.append({"id": o.id, "reason": why})
+        """Every drop-off area planned once, after the first scan (`loop_slots.plan_areas`);
+        a full area gives every part of its class up before anything moves, the other classes
+        go on."""
+        for why, ids in plan_areas(self.slots, self.book, self.extents).values():
+            self._event("", "area_full", why)
+            for i in ids:
+                self.given_up[i] = why
+                self.failed.append({"id": i, "reason": why})
 
     def _event(self, robot: str, kind: str, detail: str) -> None:
         if self.recorder is not None:
@@ -456,14 +428,17 @@ class DisassemblyLoop(LoopMotions, LoopViews):
         return self.results(wall)
 
     def _next_task(self, attempts: dict[str, int]) -> tuple[str, str] | None:
-        """The first robot (in the cell's order) whose released task may still be tried."""
-        plan = plan_tasks(self.book, self._capabilities(), self.table)
-        release = plan.release(self.book.states())
+        """The first robot (in the cell's order) with a released task. Tasks given up (a
+        full area, a part let go of away from its source) or tried twice are left out of the
+        plan, so that the robot goes on with its other tasks (their precedence successors
+        included: the loop does not keep the rest of the job waiting for a part it gave up)."""
+        out = set(self.given_up) | {t for t, n in attempts.items() if n >= 2}
+        book = replace(self.book, objects=tuple(o for o in self.book.objects if o.id not in out))
+        plan = plan_tasks(book, self._capabilities(), self.table)
+        release = plan.release(book.states())
         for robot in (r.name for r in self.cell.robots):
             dec = release.get(robot)
-            if dec is None or dec.task_id is None or dec.task_id in self.given_up:
-                continue
-            if attempts.get(dec.task_id, 0) < 2:
+            if dec is not None and dec.task_id is not None:
                 return dec.task_id, robot
         return None
 

@@ -24,12 +24,17 @@ import numpy as np
 
 from takeapart.execution.trajectory import JointTrajectory
 from takeapart.planning.goals import LOOP_GOAL_MARGIN_M
+from takeapart.planning.queries import lifted
 from takeapart.robots.tcp import tcp_path_length
+from takeapart.tasks.placement import AreaFull, place_yaw
 
 STRAIGHT_HOLD_S = 4.0  # a straight motion held this long is retried from higher up
-STRAIGHT_RETRIES = 2
+STRAIGHT_RETRIES = 1
 BACKOFF_M = 0.04
 ESCAPE_M = 0.15  # the recovery's straight retreat upwards
+SLOT_TRIES = 2  # a set-down stopped in its slot is tried once more in a replanned slot
+APPROACH_M = 0.10  # pre-grasp height above the part's top face; above the slot likewise
+GRASP_CLEARANCE_M = 0.015  # the grasp lifts the part this far off its support (> 1 cm margin)
 TOOL_COLUMN_M = 0.2  # half width of the tool's column in which an escape ignores the map
 
 
@@ -102,6 +107,49 @@ class LoopMotions:
             self._event(robot, "straight_retry", f"{m.reason}; backing off {BACKOFF_M} m")
             self._escape_up(robot, rec, BACKOFF_M)
 
+    def _set_down(self, robot, task_id, label, sl, T_grasp, size, rec):
+        """Carry the held part above its slot and set it down there, turned to the slot's yaw
+        (or the slot's yaw + pi, whichever needs less wrist turn) about the tool's z axis.
+        A set-down that the monitor stops (something stands in the slot) backs off above the
+        slot, keeps that slot from every part, and tries once more in a slot replanned
+        against the map; returns (the slot, the pose above it, its lift-off region)."""
+        for k in range(SLOT_TRIES):
+            slot = sl.center
+            yaw_now = float(np.arctan2(T_grasp[1, 0], T_grasp[0, 0]))
+            turn = place_yaw(sl.yaw, yaw_now) - yaw_now
+            c, s = np.cos(turn), np.sin(turn)
+            T_place = np.eye(4)
+            T_place[:3, :3] = (
+                np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ T_grasp[:3, :3]
+            )
+            T_place[:3, 3] = slot + [0.0, 0.0, size[2] + GRASP_CLEARANCE_M]  # top face + lift
+            T_above = lifted(T_place, APPROACH_M)
+            q_now = self.ex.robots[robot].controller.q
+            self._move_to_pose(robot, T_above, q_now, f"{task_id}: to drop-off", "place", rec,
+                               "drop-off out of reach")  # fmt: skip
+            # the set-down ignores the map only at the area's surface (what stands in the slot
+            # stops it); the lift-off in the whole column (the part just let go of is in it)
+            hs = 0.5 * np.max(size[:2]) + 0.04
+            slot_region = (slot - [hs, hs, 0.05], slot + [hs, hs, APPROACH_M + 0.25])
+            try:
+                self._straight(robot, T_place, rec, (slot - [hs, hs, 0.05], slot + [hs, hs, 0.01]))
+                return sl, T_above, slot_region
+            except RuntimeError as exc:
+                if k == SLOT_TRIES - 1 or "leaves the arm's reach" in str(exc):
+                    raise
+                self._event(robot, "slot_blocked", f"{label} slot {sl.index}: {exc}")
+                self._escape_up(robot, rec, APPROACH_M)
+                self.slots.block(label, task_id)
+                try:
+                    sl = self.slots.take(label, task_id, size)
+                except AreaFull as full:
+                    raise RuntimeError(f"{exc}; no other slot: {full}") from None
+                self.slot_of[task_id] = (label, sl)
+                self.book = self.book.fail(task_id, "set-down blocked").start(
+                    task_id, robot, self._dest_pose(sl, size)
+                )
+        raise AssertionError("unreachable")
+
     def _tool_column(self, robot: str) -> tuple[np.ndarray, np.ndarray]:
         p = self.cell.robot(robot).kinematics.fk(self.ex.robots[robot].controller.q)[:3, 3]
         h = TOOL_COLUMN_M
@@ -128,6 +176,7 @@ class LoopMotions:
         scene, the map included)."""
         rt = self.ex.robots[robot]
         rt.monitor.set_allowed_region(None, None)
+        self.ex.scan()  # the map as it is now (a part just let go of is in it)
         d = float(rt.fast.distances_batch(rt.controller.q).d_total[0])
         return d > LOOP_GOAL_MARGIN_M
 

@@ -28,6 +28,7 @@ from takeapart.tasks.placement import (
 from takeapart.world.cell import Cell
 
 SIZE_TOLERANCE_M = 0.005  # a part this much larger than its slot's footprint still fits
+CLEAR_M = 0.05  # a replan keeps its places this far from what the map holds (its margin)
 
 
 class DropoffSlots:
@@ -39,6 +40,7 @@ class DropoffSlots:
         self.full: dict[str, str] = {}  # label -> the AreaFull message found at the start
         self.taken: dict[str, dict[int, str]] = {}  # label -> slot index -> task id
         self._slots: dict[str, list[Slot]] = {}  # every slot ever planned, by index
+        self._stale: set[str] = set()  # areas whose free places must be planned again
 
     def _area(self, label: str):
         d = self.cell.dropoffs.get(label)
@@ -77,17 +79,32 @@ class DropoffSlots:
                 raise AreaFull(self.full.pop(label))
         fp = footprint_of([part_size])
         free = self.free(label)
-        if not free or np.any(fp > free[0].footprint + SIZE_TOLERANCE_M):
+        if not free or label in self._stale or np.any(fp > free[0].footprint + SIZE_TOLERANCE_M):
+            self._stale.discard(label)
             self._replan(label, part_size, max(len(free), 1))
             free = self.free(label)
         s = free[0]
         self.taken[label][s.index] = task_id
         return s
 
+    def block(self, label: str, task_id: str) -> None:
+        """`task_id`'s slot is kept from every part (a set-down there was stopped: something
+        stands in it), and the area's free places are planned again."""
+        taken = self.taken.get(label, {})
+        for k in [k for k, t in taken.items() if t == task_id]:
+            taken[k] = "(blocked)"
+        self.invalidate(label)
+
     def give_back(self, label: str, task_id: str) -> None:
         taken = self.taken.get(label, {})
         for k in [k for k, t in taken.items() if t == task_id]:
             del taken[k]
+
+    def invalidate(self, label: str) -> None:
+        """Something went wrong at this area (a set-down stopped): its free places are
+        planned again, against the map as it is then, before the next part goes there."""
+        if label in self.plans:
+            self._stale.add(label)
 
     def taken_slots(self) -> list[Slot]:
         return [self._slots[lb][k] for lb, ks in self.taken.items() for k in ks]
@@ -102,7 +119,11 @@ class DropoffSlots:
         gap = self.gap_m
 
         def occupied(pts: np.ndarray) -> np.ndarray:
-            hit = np.asarray(self.occupied(pts), bool)
+            # what the map holds, `CLEAR_M` around (the monitor keeps that far from it)
+            hit = np.zeros(len(pts), bool)
+            for dx in (-CLEAR_M, 0.0, CLEAR_M):
+                for dy in (-CLEAR_M, 0.0, CLEAR_M):
+                    hit |= np.asarray(self.occupied(pts + [dx, dy, 0.0]), bool)
             for s in taken:
                 c, sn = np.cos(s.yaw), np.sin(s.yaw)
                 d = pts[:, :2] - s.center[:2]
@@ -120,3 +141,23 @@ class DropoffSlots:
         self._slots[label] += renumbered
         kept = tuple(self._slots[label][k] for k in self.taken[label])
         self.plans[label] = SlotPlan(label, kept + tuple(renumbered), new.capacity, new.occupied)
+
+
+def plan_areas(slots: DropoffSlots, book, extents: dict[str, np.ndarray]) -> dict:
+    """Plan every drop-off area once for the parts of its class: the count is the larger of
+    the parts detected (in `book`) and the parts the cell model has; the sizes are the
+    detected `extents` (the model's sizes for a class not yet measured). Returns
+    {label: (AreaFull message, ids of the book's parts of that class)} for the full areas."""
+    cell = slots.cell
+    labels = {o.label for o in book.objects} | {c.label for c in cell.components}
+    full = {}
+    for label in sorted(labels & set(book.table.labels)):
+        objs = [o for o in book.objects if o.label == label]
+        model = [c for c in cell.components if c.label == label]
+        sizes = [extents[o.id] for o in objs if o.id in extents] or [c.size for c in model]
+        if not sizes or label not in cell.dropoffs:
+            continue
+        slots.plan(label, sizes, max(len(objs), len(model)))
+        if label in slots.full:
+            full[label] = (slots.full[label], [o.id for o in objs])
+    return full

@@ -100,8 +100,10 @@ def test_parts_set_down_side_by_side_in_the_planned_slots(tmp_path):
         # in the area (a few mm for the drop from the gripper), on the table, long side
         # along the area's y (the only way two fit): set down with the slot's yaw
         assert np.all(f >= lo - 0.01) and np.all(f <= hi + 0.01), (cid, f)
-        # on the table (let go of 1.5 cm above it), not on the other module
-        assert 0.035 / 2 - 0.003 < placed[cid][2, 3] < 0.035 / 2 + 0.02, cid
+        # over the table, lower than the other module's top: not stacked (the world has no
+        # gravity: a part stays at the height it is let go of, 3 cm above the surface)
+        bottom = placed[cid][2, 3] - 0.035 / 2
+        assert -0.003 < bottom < 0.035, (cid, bottom)
         long_axis = placed[cid][:2, 1]  # the module's 0.30 m side is its y
         assert abs(long_axis[1]) > np.cos(np.radians(5)), (cid, long_axis)
     assert _gap(feet["module_a"], feet["module_b"]) > 0.01
@@ -124,7 +126,7 @@ def test_a_part_outside_every_view_is_reported_never_detected(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_set_down_blocked_by_an_obstacle_fails_with_a_reason_and_the_next_task_runs(tmp_path):
+def test_a_set_down_blocked_by_an_obstacle_ends_and_the_next_task_runs(tmp_path):
     cell = cell_with(tmp_path, {"leaf_cell_1": {}, "leaf_cell_2": {}})
 
     class Blocked(DisassemblyLoop):
@@ -133,13 +135,15 @@ def test_a_set_down_blocked_by_an_obstacle_fails_with_a_reason_and_the_next_task
         def _move_to_pose(self, robot, T, q_ref, label, stage, rec, unreachable):
             super()._move_to_pose(robot, T, q_ref, label, stage, rec, unreachable)
             if stage == "place" and not self.blocked:
-                # something parks in the slot while the arm is above it
+                # something is put in the slot while the arm is above it, and localised: a
+                # box in the world and in every planning scene (the monitor's exact view)
                 self.blocked = True
                 p = np.asarray(T[:3, 3], float).copy()
                 p[2] = 0.05
                 box = Box("blocker", pose(p), np.array([0.12, 0.12, 0.10]))
                 ob = ScriptedObstacle(box, np.array([0.0, 1.0]), np.array([p, p]))
                 self.runtime.add_obstacle(ob)
+                self.ex.set_known_objects(self.ex.known_boxes + [box])
 
     loop = Blocked(cell, planner="gmm", seed=0, count_planning_time=False, max_extra_scans=0)
     try:
@@ -148,13 +152,17 @@ def test_a_set_down_blocked_by_an_obstacle_fails_with_a_reason_and_the_next_task
         kinds = [e["kind"] for e in loop.recording()["events"]]
     finally:
         loop.close()
-    first = res["objects"][0]
-    assert first["status"] == "failed"
-    assert first["reason"].startswith("straight motion:"), first["reason"]
-    assert any(f["id"] == first["id"] for f in res["failed"])
-    # the arm got back, and the next task ran and was done
-    assert len(res["objects"]) >= 2 and res["objects"][1]["status"] == "done", res["objects"]
+    first, then = res["objects"][0], res["objects"][1:]
+    # the set-down was stopped (never pushed into the box), retried from higher up, and then
+    # finished in another slot planned against the map, or failed with the monitor's reason
     assert "straight_retry" in kinds
+    if first["status"] == "done":
+        assert "slot_blocked" in kinds
+    else:
+        assert first["reason"].startswith("straight motion:"), first["reason"]
+    # the arm got back, and the next task ran and was done
+    assert then and then[0]["id"] != first["id"] and then[0]["status"] == "done", res["objects"]
+    assert res["collisions"] == 0
     for r in cell.robots:  # every arm back at its observation pose
         np.testing.assert_allclose(q_end[r.name], r.observation, atol=1e-3)
     assert res["collisions"] == 0

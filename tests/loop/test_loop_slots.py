@@ -1,0 +1,112 @@
+"""The loop's drop-off slots (loop_slots.DropoffSlots) and its cell-model match
+(loop_model): pure bookkeeping, checked against hand-computed cases and invariants."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from takeapart.loop_model import match_components, never_detected
+from takeapart.loop_slots import SIZE_TOLERANCE_M, DropoffSlots
+from takeapart.tasks.placement import AreaFull
+from takeapart.world.cell import Cell
+
+LEAF = np.array([0.22, 0.30, 0.035])
+_CELL: list[Cell] = []
+
+
+def _cell() -> Cell:
+    if not _CELL:
+        _CELL.append(Cell.load())
+    return _CELL[0]
+
+
+def _nothing(pts: np.ndarray) -> np.ndarray:
+    return np.zeros(len(pts), bool)
+
+
+def _overlap(a, b) -> bool:
+    """Two slots' footprints (axis-aligned here: yaw 0 or pi/2) overlap or touch within 1 mm."""
+    def box(s):
+        fp = s.footprint if abs(np.sin(s.yaw)) < 0.5 else s.footprint[::-1]
+        return s.center[:2] - fp / 2, s.center[:2] + fp / 2
+
+    (alo, ahi), (blo, bhi) = box(a), box(b)
+    return bool(np.all(alo < bhi + 1e-3) and np.all(blo < ahi + 1e-3))
+
+
+def test_the_default_leaf_area_holds_three_and_a_fourth_is_full():
+    cell = _cell()
+    slots = DropoffSlots(cell, _nothing)
+    slots.plan("leaf_cell", [LEAF] * 3, 3)
+    assert "leaf_cell" not in slots.full
+    got = [slots.take("leaf_cell", f"t{i}", LEAF) for i in range(3)]
+    assert len({s.index for s in got}) == 3
+    assert not any(_overlap(a, b) for i, a in enumerate(got) for b in got[i + 1 :])
+    with pytest.raises(AreaFull, match="holds"):
+        slots.take("leaf_cell", "t3", LEAF)
+    full = DropoffSlots(cell, _nothing)
+    full.plan("leaf_cell", [LEAF] * 4, 4)
+    assert "holds 3 parts" in full.full["leaf_cell"]
+    with pytest.raises(AreaFull):
+        full.take("leaf_cell", "t0", LEAF)
+
+
+def test_a_slot_given_back_is_taken_again_and_occupied_places_are_skipped():
+    cell = _cell()
+    d = cell.dropoffs["leaf_cell"]
+    slots = DropoffSlots(cell, _nothing)
+    slots.plan("leaf_cell", [LEAF], 3)
+    a = slots.take("leaf_cell", "a", LEAF)
+    slots.give_back("leaf_cell", "a")
+    assert slots.take("leaf_cell", "b", LEAF).index == a.index
+    # something stands on the area's x- third: no slot there
+    busy = DropoffSlots(cell, lambda p: p[:, 0] < d.center[0] - d.size[0] / 6)
+    busy.plan("leaf_cell", [LEAF], 2)
+    for k in range(2):
+        s = busy.take("leaf_cell", f"t{k}", LEAF)
+        assert s.center[0] - 0.11 > d.center[0] - d.size[0] / 6 - 1e-9
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    grow=st.lists(st.floats(0.0, 0.04), min_size=2, max_size=3),
+    base=st.floats(0.08, 0.2),
+)
+def test_larger_parts_later_replan_the_free_places_never_over_a_taken_one(grow, base):
+    """Parts measured larger than the slots replan the free places; the taken slots stay,
+    and no two slots handed out overlap (or AreaFull says why)."""
+    cell = _cell()
+    slots = DropoffSlots(cell, _nothing)
+    first = np.array([base, base * 0.7, 0.03])
+    slots.plan("leaf_cell", [first], 1 + len(grow))
+    got = [slots.take("leaf_cell", "t0", first)]
+    for k, g in enumerate(grow):
+        size = first + [g, g, 0.0]
+        try:
+            s = slots.take("leaf_cell", f"t{k + 1}", size)
+        except AreaFull:
+            continue
+        assert np.all(s.footprint + SIZE_TOLERANCE_M + 1e-9 >= np.sort(size[:2])[::-1])
+        got.append(s)
+    for i, a in enumerate(got):
+        for b in got[i + 1 :]:
+            assert not _overlap(a, b), (a, b)
+
+
+def test_book_objects_match_the_model_one_to_one_within_the_gate():
+    cell = _cell()
+    comps = cell.components
+    pos = {c.id: c.T_world_part[:3, 3] for c in comps}
+    objs = {
+        "leaf_cell_1": ("leaf_cell", pos["leaf_cell_2"] + [0.03, 0.0, 0.0]),  # named otherwise
+        "leaf_cell_2": ("leaf_cell", pos["leaf_cell_1"]),
+        "leaf_cell_9": ("leaf_cell", pos["leaf_cell_1"] + [0.01, 0.0, 0.0]),  # a duplicate
+        "busbar_1": ("busbar", pos["busbar_1"] + [0.2, 0.0, 0.0]),  # beyond the gate
+        "cable_1": ("busbar", pos["cable_1"]),  # the wrong class
+    }
+    m = match_components(comps, objs)
+    assert m == {"leaf_cell_1": "leaf_cell_2", "leaf_cell_2": "leaf_cell_1"}
+    assert never_detected(comps, m) == ["leaf_cell_3", "busbar_1", "cable_1", "service_plug_1"]
