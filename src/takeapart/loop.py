@@ -8,11 +8,15 @@ a cell, on the simulated world: the place where the world and the planner meet.
     3. predictive planning (the robot's planner, GMM-informed or default) and reactive
        execution (monitor, avoid_collision, replanning) of pick -> carry -> place: pre-grasp,
        a straight descent, grasp (the part attached in the world and in every planning scene),
-       lift, transfer above the class's drop-off slot, set down, release, back to the
-       observation pose;
+       lift, transfer above the part's drop-off slot (each area's slots planned once after
+       the first scan, `loop_slots`), set down turned to the slot's yaw, release, back to the
+       observation pose; straight motions finish, retry or fail with a reason, and a failure
+       gets the arm back to a valid state (`loop_motion`);
     4. re-scan: completion is confirmed at the destination by the fixed depth camera's map
        (the drop-off slot occupied) and at the source by the eye-in-hand scan (the part gone);
-       repeat until every goal is achieved or reported failed with its reason.
+       repeat until every goal is achieved or reported failed with its reason. A part of the
+       cell model not seen yet gets another viewpoint (`loop_views`), and one never seen is
+       reported `never detected` under its cell id (`loop_model`).
 
 Perception is the real pipeline; the simulated world is used only to render the cameras, to
 carry out the grasp (the gripper closes on the body under it) and to judge real contacts.
