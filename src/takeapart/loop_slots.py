@@ -158,6 +158,14 @@ def plan_areas(slots: DropoffSlots, book, extents: dict[str, np.ndarray]) -> dic
         if not sizes or label not in cell.dropoffs:
             continue
         slots.plan(label, sizes, max(len(objs), len(model)))
+        if label in slots.full and model and len(objs) > len(model):
+            # more detected than the model has (a false detection, a part seen twice): the
+            # model's count decides whether the area is full; a part beyond the slots fails
+            # alone when it comes (AreaFull in `take`), never on top of another
+            why = slots.full.pop(label)
+            slots.plan(label, sizes, len(model))
+            if label in slots.full:
+                slots.full[label] = why
         if label in slots.full:
             full[label] = (slots.full[label], [o.id for o in objs])
     return full

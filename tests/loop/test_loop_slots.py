@@ -3,13 +3,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from takeapart.loop_model import match_components, never_detected
-from takeapart.loop_slots import SIZE_TOLERANCE_M, DropoffSlots
+from takeapart.loop_slots import SIZE_TOLERANCE_M, DropoffSlots, plan_areas
 from takeapart.tasks.placement import AreaFull
 from takeapart.world.cell import Cell
 
@@ -110,3 +112,32 @@ def test_book_objects_match_the_model_one_to_one_within_the_gate():
     m = match_components(comps, objs)
     assert m == {"leaf_cell_1": "leaf_cell_2", "leaf_cell_2": "leaf_cell_1"}
     assert never_detected(comps, m) == ["leaf_cell_3", "busbar_1", "cable_1", "service_plug_1"]
+
+
+def test_more_detections_than_the_model_has_do_not_fill_the_area():
+    """Four leaf-cell objects in the book (one a false detection) and three in the model: the
+    area for three is planned, and the fourth part fails alone, when it comes; four in the
+    model as well: the area is full from the start, for every part of the class."""
+    from types import SimpleNamespace
+
+    from takeapart.tasks.lookup import LookupTable
+
+    cell = _cell()
+    table = LookupTable.default(known_tools={r.tool.name for r in cell.robots})
+    objs = [SimpleNamespace(id=f"leaf_cell_{i}", label="leaf_cell") for i in range(1, 5)]
+    book = SimpleNamespace(objects=objs, table=table)  # what plan_areas reads of a book
+    extents = {f"leaf_cell_{i}": LEAF for i in range(1, 5)}
+    slots = DropoffSlots(cell, _nothing)
+    full = plan_areas(slots, book, extents)
+    assert "leaf_cell" not in full and len(slots.free("leaf_cell")) == 3
+    for i in range(3):
+        slots.take("leaf_cell", f"leaf_cell_{i + 1}", LEAF)
+    with pytest.raises(AreaFull):
+        slots.take("leaf_cell", "leaf_cell_4", LEAF)
+    # the model with four as well (a hand-made cell): full before anything moves
+    comps = [c for c in cell.components if c.label == "leaf_cell"]
+    four = comps + [dataclasses.replace(comps[0], id="leaf_cell_4")]
+    slots4 = DropoffSlots(SimpleNamespace(dropoffs=cell.dropoffs, components=four), _nothing)
+    full4 = plan_areas(slots4, book, extents)
+    assert "holds 3 parts" in full4["leaf_cell"][0]
+    assert full4["leaf_cell"][1] == [f"leaf_cell_{i}" for i in range(1, 5)]
