@@ -41,6 +41,7 @@ class DropoffSlots:
         self.taken: dict[str, dict[int, str]] = {}  # label -> slot index -> task id
         self._slots: dict[str, list[Slot]] = {}  # every slot ever planned, by index
         self._stale: set[str] = set()  # areas whose free places must be planned again
+        self.count: dict[str, int] = {}  # label -> how many parts the area was planned for
 
     def _area(self, label: str):
         d = self.cell.dropoffs.get(label)
@@ -59,6 +60,7 @@ class DropoffSlots:
             self.full[label] = str(exc)
             return
         self.plans[label] = p
+        self.count[label] = int(count)
         self._slots[label] = list(p.slots)
         self.taken.setdefault(label, {})
 
@@ -81,7 +83,9 @@ class DropoffSlots:
         free = self.free(label)
         if not free or label in self._stale or np.any(fp > free[0].footprint + SIZE_TOLERANCE_M):
             self._stale.discard(label)
-            self._replan(label, part_size, max(len(free), 1))
+            # room for the parts still to come (this one included), not for every free place
+            done = sum(1 for t in self.taken[label].values() if t != "(blocked)")
+            self._replan(label, part_size, max(self.count.get(label, 1) - done, 1))
             free = self.free(label)
         s = free[0]
         self.taken[label][s.index] = task_id

@@ -141,3 +141,14 @@ def test_more_detections_than_the_model_has_do_not_fill_the_area():
     full4 = plan_areas(slots4, book, extents)
     assert "holds 3 parts" in full4["leaf_cell"][0]
     assert full4["leaf_cell"][1] == [f"leaf_cell_{i}" for i in range(1, 5)]
+
+
+def test_a_larger_part_replans_for_the_parts_still_to_come_not_every_free_place():
+    """One cable planned (four places of its measured width fit); measured twice as wide
+    when it is taken, it needs one place, which the area has: no AreaFull."""
+    cell = _cell()
+    slots = DropoffSlots(cell, _nothing)
+    slots.plan("cable", [np.array([0.30, 0.022, 0.022])], 1)
+    assert len(slots.free("cable")) >= 3
+    s = slots.take("cable", "cable_1", np.array([0.30, 0.06, 0.022]))
+    assert s.footprint[1] >= 0.06 - 1e-9
