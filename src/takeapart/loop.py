@@ -8,11 +8,15 @@ a cell, on the simulated world: the place where the world and the planner meet.
     3. predictive planning (the robot's planner, GMM-informed or default) and reactive
        execution (monitor, avoid_collision, replanning) of pick -> carry -> place: pre-grasp,
        a straight descent, grasp (the part attached in the world and in every planning scene),
-       lift, transfer above the class's drop-off slot, set down, release, back to the
-       observation pose;
+       lift, transfer above the part's drop-off slot (each area's slots planned once after
+       the first scan, `loop_slots`), set down turned to the slot's yaw, release, back to the
+       observation pose; straight motions finish, retry or fail with a reason, and a failure
+       gets the arm back to a valid state (`loop_motion`);
     4. re-scan: completion is confirmed at the destination by the fixed depth camera's map
        (the drop-off slot occupied) and at the source by the eye-in-hand scan (the part gone);
-       repeat until every goal is achieved or reported failed with its reason.
+       repeat until every goal is achieved or reported failed with its reason. A part of the
+       cell model not seen yet gets another viewpoint (`loop_views`), and one never seen is
+       reported `never detected` under its cell id (`loop_model`).
 
 Perception is the real pipeline; the simulated world is used only to render the cameras, to
 carry out the grasp (the gripper closes on the body under it) and to judge real contacts.
@@ -24,14 +28,17 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from takeapart.execution.executor import ReactiveExecutor
 from takeapart.execution.replanner import make_planner
-from takeapart.execution.trajectory import JointTrajectory
 from takeapart.grasping import top_down_grasp
+from takeapart.loop_model import match_components, never_detected
+from takeapart.loop_motion import APPROACH_M, GRASP_CLEARANCE_M, LoopMotions
+from takeapart.loop_slots import DropoffSlots, plan_areas
+from takeapart.loop_views import MAX_EXTRA_SCANS, LoopViews
 from takeapart.perception.detection import Detection
 from takeapart.perception.service import DetectionService
 from takeapart.perception.workspace import WorkspaceMap
@@ -44,14 +51,13 @@ from takeapart.sim.runtime import SimRuntime
 from takeapart.tasks.allocation import RobotCapability
 from takeapart.tasks.lookup import LookupTable
 from takeapart.tasks.objects import TaskState
+from takeapart.tasks.placement import AreaFull
 from takeapart.tasks.planner import plan_tasks
 from takeapart.tasks.state import TaskBook
 from takeapart.world.cell import Box, Cell
 
-APPROACH_M = 0.10  # pre-grasp height above the part's top face
 LIFT_M = 0.15
 FINGER_STANDOFF_M = 0.012  # a finger gripper's TCP above the part's top face when it closes
-GRASP_CLEARANCE_M = 0.015  # the grasp lifts the part this far off its support (> 1 cm margin)
 
 
 GOAL_IK = ("auto", "nearest", "sampled")
@@ -85,10 +91,12 @@ class ObjectRecord:
     near_collisions: int = 0
     path_length_m: float = 0.0
     motions: list = field(default_factory=list)
+    cell_id: str | None = None  # the cell model's component this object stands for
 
     def to_dict(self) -> dict:
         return {
             "id": self.id,
+            "cell_id": self.cell_id,
             "label": self.label,
             "robot": self.robot,
             "time_s": None if self.t_end is None else self.t_end - self.t_start,
@@ -100,7 +108,7 @@ class ObjectRecord:
         }
 
 
-class DisassemblyLoop:
+class DisassemblyLoop(LoopMotions, LoopViews):
     def __init__(
         self,
         cell: Cell,
@@ -113,6 +121,7 @@ class DisassemblyLoop:
         record: bool = True,
         goal_ik: str = "auto",
         fast: FastPaths | None = None,
+        max_extra_scans: int = MAX_EXTRA_SCANS,
     ):
         self.cell = cell
         self.planner = planner
@@ -141,11 +150,23 @@ class DisassemblyLoop:
         self.progress = progress or (lambda msg: None)
         self.objects: list[ObjectRecord] = []
         self.failed: list[dict] = []
-        self.placed: dict[str, int] = {}
         self.placed_boxes: list[Box] = []
         self.scans = 0
         self.outages: list[dict] = []
         self.extents: dict[str, np.ndarray] = {}
+        # the drop-off slots, planned once per area after the first scan (`loop_slots`)
+        self.slots = DropoffSlots(cell, self.ex.wmap.map.is_occupied)
+        self.slot_of: dict[str, tuple[str, object]] = {}  # task id -> (label, its Slot)
+        # the cell model beside the book: first-seen positions, object id -> component id
+        self.first_seen: dict[str, tuple[str, np.ndarray]] = {}
+        self.cell_ids: dict[str, str] = {}
+        self.given_up: dict[str, str] = {}  # task id -> reason; never attempted again
+        # re-scans from other viewpoints (`loop_views`)
+        self.max_extra_scans = max_extra_scans
+        self.extra_scans = 0
+        self.view_motions: list = []
+        self._views: list | None = None
+        self._tried: set[tuple[str, str]] = set()
         self.recorder = (
             Recorder(self.ex, world=self.runtime, meta={"planner": planner, "seed": seed})
             if record
@@ -165,6 +186,9 @@ class DisassemblyLoop:
         # parts already set down are known and are not the pack's anymore
         dets = [d for d in res.detections if not self._at_dropoff(d.position)]
         self.book = self.book.update(dets, at_destination=at_destination)
+        for o in self.book.objects:
+            self.first_seen.setdefault(o.id, (o.label, np.asarray(o.position, float).copy()))
+        self.cell_ids = match_components(self.cell.components, self.first_seen)
         for o in self.book.objects:  # the size of each instance, from its latest detection
             near = [d for d in dets if d.label == o.label and d.extent is not None]
             if near:
@@ -247,38 +271,6 @@ class DisassemblyLoop:
         if self.ex.busy(robot):
             self.ex.abort(robot, f"not done after {max_time:.0f} s")
 
-    def _straight(
-        self,
-        robot: str,
-        T_to: np.ndarray,
-        rec: ObjectRecord,
-        region: tuple[np.ndarray, np.ndarray] | None = None,
-        speed: float = 0.05,
-    ):
-        """A short straight TCP motion (descent, lift), by IK at every centimetre and executed
-        under the monitor like any other trajectory."""
-        r = self.cell.robot(robot)
-        q0 = self.ex.robots[robot].controller.q.copy()
-        T0 = r.kinematics.fk(q0)
-        n = max(2, int(np.ceil(np.linalg.norm(T_to[:3, 3] - T0[:3, 3]) / 0.01)) + 1)
-        qs = [q0]
-        for s in np.linspace(0, 1, n)[1:]:
-            T = T_to.copy()
-            T[:3, 3] = (1 - s) * T0[:3, 3] + s * T_to[:3, 3]
-            q = r.ik.solve_nearest(T, qs[-1])
-            if q is None or np.max(np.abs(q - qs[-1])) > 0.2:
-                raise RuntimeError("straight motion leaves the arm's reach")
-            qs.append(q)
-        dist = np.linalg.norm(T_to[:3, 3] - T0[:3, 3])
-        t = np.linspace(0.0, max(dist / speed, 0.2), n)
-        traj = JointTrajectory.from_positions(t, np.asarray(qs))
-        m = self.ex.execute(robot, traj, "straight", allowed_region=region)
-        self._wait(robot, 60.0)
-        rec.motions.append(m)
-        rec.path_length_m += tcp_path_length(self.cell.robot(robot), np.asarray(m.q_path))
-        if m.status != "done":
-            raise RuntimeError(f"straight motion: {m.reason}")
-
     def _body_under(self, p: np.ndarray) -> str | None:
         """What the gripper closes on in the world: the component whose top face is under p."""
         best, best_d = None, 0.03
@@ -295,20 +287,26 @@ class DisassemblyLoop:
     def do_task(self, task_id: str, robot: str) -> ObjectRecord:
         obj = self.book.get(task_id)
         r = self.cell.robot(robot)
-        rec = ObjectRecord(task_id, obj.label, robot, self.ex.t)
+        rec = ObjectRecord(task_id, obj.label, robot, self.ex.t, cell_id=self.cell_ids.get(task_id))
         self.objects.append(rec)
         size = self.extents.get(task_id, np.full(3, 0.05))
-        dropoff = self.cell.dropoffs[obj.label]
-        # the part keeps the yaw it was picked with (the grasp's x axis along its long side):
-        # that footprint in the world decides the slot
+        # the grasp's x axis along the part's long side; the part is set down in the next free
+        # slot of its class's area, turned to the slot's yaw about the tool's z axis
         T_grasp = top_down_grasp(obj.T_world_obj, size)
-        long_short = np.array([np.max(size[:2]), np.min(size[:2]), size[2]])
-        footprint = np.abs(T_grasp[:3, :3]) @ long_short
-        slot = dropoff.slot(self.placed.get(obj.label, 0), footprint)
-        T_dest = np.eye(4)
-        T_dest[:3, 3] = slot
-        self.book = self.book.start(task_id, robot, T_dest)
-        self._event(robot, "task_start", task_id)
+        try:
+            sl = self.slots.take(obj.label, task_id, size)
+        except AreaFull as exc:
+            # no room left for this part (measured larger, or more parts than planned): it
+            # stays where it is, with the reason; nothing has moved
+            rec.status, rec.reason, rec.t_end = "failed", str(exc), self.ex.t
+            self.given_up[task_id] = str(exc)
+            self.failed.append({"id": task_id, "reason": str(exc)})
+            self._event(robot, "task_failed", f"{task_id}: {exc}")
+            return rec
+        self.slot_of[task_id] = (obj.label, sl)
+        self.book = self.book.start(task_id, robot, self._dest_pose(sl, size))
+        self._event(robot, "task_start", f"{task_id} -> slot {sl.index} of {obj.label}")
+        setting_down = False
         # the fingers close on the part from just above it: on a thin part lying on the tray
         # floor (a busbar, 8 mm) the finger tips would otherwise reach the floor
         standoff = FINGER_STANDOFF_M if r.tool.grasp == "fingers" else 0.0
@@ -341,17 +339,10 @@ class DisassemblyLoop:
             self.sim.set_body_pose(part, T_part)
             self.ex.attach(robot, part, true_size)
             self._straight(robot, lifted(T_grasp, LIFT_M), rec, region)
-            T_place = T_grasp.copy()  # the grasp's orientation: the part lands as it lay
-            T_place[:3, 3] = slot + [0.0, 0.0, size[2] / 2 + GRASP_CLEARANCE_M]
-            T_above = lifted(T_place, APPROACH_M)
-            q_now = self.ex.robots[robot].controller.q
-            self._move_to_pose(robot, T_above, q_now, f"{task_id}: to drop-off", "place", rec,
-                               "drop-off out of reach")  # fmt: skip
-            hs = 0.5 * np.max(true_size[:2]) + 0.04
-            slot_region = (slot - [hs, hs, 0.05], slot + [hs, hs, APPROACH_M + 0.25])
-            self._straight(robot, T_place, rec, slot_region)
+            setting_down = True  # from here on the part is let go of away from its source
+            sl, T_above, slot_region = self._set_down(robot, task_id, obj.label, sl, T_grasp,
+                                                      size, rec)  # fmt: skip
             self.ex.detach(robot, part)
-            self.placed[obj.label] = self.placed.get(obj.label, 0) + 1
             placed = Box(f"placed_{task_id}", self.sim.body_pose(part), true_size)
             self._straight(robot, T_above, rec, slot_region)
             self.sim.allow_contact(f"{robot}/tool_link", part, allowed=False)
@@ -367,15 +358,32 @@ class DisassemblyLoop:
             self.book = self.book.fail(task_id, str(exc))
             self.failed.append({"id": task_id, "reason": str(exc)})
             self._event(robot, "task_failed", f"{task_id}: {exc}")
-            # get the arm home so that the other robot's work goes on
-            held = [p for p, rb in self.sim.attached().items() if rb == robot]
-            for p in held:
-                self.ex.detach(robot, p)
-            m = self.ex.move(robot, r.observation, "recover", stage="pick")
-            self._wait(robot, 120.0)
-            rec.motions.append(m)
+            if not setting_down:  # nothing happened at the slot: it is free again
+                self.slots.give_back(obj.label, task_id)
+            else:  # let go of away from its source: a retry from there would find nothing
+                self.given_up[task_id] = str(exc)
+                self.slots.invalidate(obj.label)  # what stopped it may still stand there
+            # get the arm home, from a valid state, so that the other robots' work goes on
+            self._recover(robot, rec)
         rec.t_end = self.ex.t
         return rec
+
+    @staticmethod
+    def _dest_pose(sl, size: np.ndarray) -> np.ndarray:
+        """Where the part's centre will be in its slot (the slot is on the surface)."""
+        T = np.eye(4)
+        T[:3, 3] = sl.center + [0.0, 0.0, size[2] / 2]
+        return T
+
+    def _plan_areas(self) -> None:
+        """Every drop-off area planned once, after the first scan (`loop_slots.plan_areas`);
+        a full area gives every part of its class up before anything moves, the other classes
+        go on."""
+        for why, ids in plan_areas(self.slots, self.book, self.extents).values():
+            self._event("", "area_full", why)
+            for i in ids:
+                self.given_up[i] = why
+                self.failed.append({"id": i, "reason": why})
 
     def _event(self, robot: str, kind: str, detail: str) -> None:
         if self.recorder is not None:
@@ -408,35 +416,59 @@ class DisassemblyLoop:
         wall0 = time.perf_counter()
         self.ex.scan()
         self.scan()
+        self._plan_areas()
         attempts: dict[str, int] = {}
-        for _ in range(max_tasks):
-            plan = plan_tasks(self.book, self._capabilities(), self.table)
-            release = plan.release(self.book.states())
-            chosen = None
-            for robot in (r.name for r in self.cell.robots):
-                dec = release.get(robot)
-                if dec is not None and dec.task_id is not None:
-                    if attempts.get(dec.task_id, 0) < 2:
-                        chosen = (dec.task_id, robot)
-                        break
+        tasks = 0
+        while tasks < max_tasks:
+            chosen = self._next_task(attempts)
             if chosen is None:
+                # nothing left to release: a part of the model not seen yet gets another
+                # viewpoint before it is given up (`loop_views`)
+                if self.rescan_for_missing():
+                    continue
                 break
             task_id, robot = chosen
             attempts[task_id] = attempts.get(task_id, 0) + 1
+            tasks += 1
             self.progress(f"{robot}: {task_id} (t = {self.ex.t:.1f} s)")
-            self.do_task(task_id, robot)
+            where = np.asarray(self.book.get(task_id).position, float).copy()
+            rec = self.do_task(task_id, robot)
             self.scan(at_destination=self._confirmed_at_destination())
+            if rec.status == "failed" and rec.reason.startswith("nothing to grasp"):
+                # partly seen: its pose is off; look again from elsewhere before the retry
+                self.rescan_from_another_viewpoint(where, f"{task_id} ({rec.reason})")
         wall = time.perf_counter() - wall0
         return self.results(wall)
+
+    def _next_task(self, attempts: dict[str, int]) -> tuple[str, str] | None:
+        """The first robot (in the cell's order) with a released task. Tasks given up (a
+        full area, a part let go of away from its source) or tried twice are left out of the
+        plan, so that the robot goes on with its other tasks (their precedence successors
+        included: the loop does not keep the rest of the job waiting for a part it gave up)."""
+        out = set(self.given_up) | {t for t, n in attempts.items() if n >= 2}
+        book = replace(self.book, objects=tuple(o for o in self.book.objects if o.id not in out))
+        plan = plan_tasks(book, self._capabilities(), self.table)
+        release = plan.release(book.states())
+        for robot in (r.name for r in self.cell.robots):
+            dec = release.get(robot)
+            if dec is not None and dec.task_id is not None:
+                return dec.task_id, robot
+        return None
 
     def results(self, wall_s: float) -> dict:
         done = [o for o in self.objects if o.status == "done"]
         states = self.book.states()
         completed = sorted(i for i, s in states.items() if s == TaskState.COMPLETED)
-        failed = list(self.failed)
+        # the final outcome: a task that failed once and was done on its retry is done
+        failed = [dict(f) for f in self.failed if f["id"] not in completed]
         for i, s in states.items():
             if s != TaskState.COMPLETED and not any(f["id"] == i for f in failed):
                 failed.append({"id": i, "reason": f"left {s.value}"})
+        for f in failed:
+            f["cell_id"] = self.cell_ids.get(f["id"])
+        # a part of the cell model that no scan detected: never silently absent
+        for cid in never_detected(self.cell.components, self.cell_ids):
+            failed.append({"id": cid, "reason": "never detected", "cell_id": cid})
         return {
             "planner": self.planner,
             "seed": self.seed,
@@ -449,6 +481,7 @@ class DisassemblyLoop:
             "collisions": len(self.runtime.real_contacts),
             "min_separation_m": float(self.runtime.min_separation),
             "scans": self.scans,
+            "extra_scans": self.extra_scans,
             "outages": self.outages,
             "wall_s": wall_s,
             # wall time of the loop, first scan to last confirmation, and of its parts
@@ -458,4 +491,3 @@ class DisassemblyLoop:
 
     def close(self) -> None:
         self.runtime.close()
-

@@ -1,0 +1,175 @@
+"""The loop's drop-off slots: each area's slots planned once (`tasks.placement.plan_slots`)
+after the first scan, each task taking the next free slot of its class.
+
+- An area that cannot hold its class's parts side by side is full (`AreaFull`) before
+  anything moves: its message is the reason of every part of that class.
+- A part later measured larger than its area's slots, or a part more than the area was
+  planned for, replans the area's still-free places around the taken ones (their footprints
+  plus the gap count as occupied): a part is never set on another; no room left is
+  `AreaFull` for that part alone.
+- A task that fails before its part is set down gives its slot back.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from takeapart.tasks.placement import (
+    DEFAULT_GAP_M,
+    AreaFull,
+    Occupied,
+    Slot,
+    SlotPlan,
+    footprint_of,
+    plan_slots,
+)
+from takeapart.world.cell import Cell
+
+SIZE_TOLERANCE_M = 0.005  # a part this much larger than its slot's footprint still fits
+CLEAR_M = 0.05  # a replan keeps its places this far from what the map holds (its margin)
+
+
+class DropoffSlots:
+    def __init__(self, cell: Cell, occupied: Occupied, gap_m: float = DEFAULT_GAP_M):
+        self.cell = cell
+        self.occupied = occupied
+        self.gap_m = gap_m
+        self.plans: dict[str, SlotPlan] = {}
+        self.full: dict[str, str] = {}  # label -> the AreaFull message found at the start
+        self.taken: dict[str, dict[int, str]] = {}  # label -> slot index -> task id
+        self._slots: dict[str, list[Slot]] = {}  # every slot ever planned, by index
+        self._stale: set[str] = set()  # areas whose free places must be planned again
+        self.count: dict[str, int] = {}  # label -> how many parts the area was planned for
+
+    def _area(self, label: str):
+        d = self.cell.dropoffs.get(label)
+        if d is None:
+            raise AreaFull(f"no drop-off area for class '{label}'")
+        return d.center, d.size, float(getattr(d, "yaw", 0.0))
+
+    def plan(self, label: str, sizes: Sequence[np.ndarray], count: int) -> None:
+        """Plan `label`'s area for `count` parts of (at most) the largest of `sizes`; a full
+        area is recorded in `full` (the loop fails that class's parts with it)."""
+        center, size, yaw = self._area(label)
+        try:
+            p = plan_slots(label, center, size, list(sizes), count=count, yaw=yaw,
+                           gap_m=self.gap_m, occupied=self.occupied)  # fmt: skip
+        except AreaFull as exc:
+            self.full[label] = str(exc)
+            return
+        self.plans[label] = p
+        self.count[label] = int(count)
+        self._slots[label] = list(p.slots)
+        self.taken.setdefault(label, {})
+
+    def free(self, label: str) -> list[Slot]:
+        taken = self.taken.get(label, {})
+        live = self.plans[label].slots if label in self.plans else ()
+        return [s for s in live if s.index not in taken]
+
+    def take(self, label: str, task_id: str, part_size: np.ndarray) -> Slot:
+        """The next free slot of `label`'s area for a part of `part_size`, reserved for
+        `task_id`; replans the free places when the part is larger than the slots or none is
+        left; raises AreaFull when the area cannot hold it."""
+        if label in self.full:
+            raise AreaFull(self.full[label])
+        if label not in self.plans:  # a class first seen after the start
+            self.plan(label, [part_size], 1)
+            if label in self.full:
+                raise AreaFull(self.full.pop(label))
+        fp = footprint_of([part_size])
+        free = self.free(label)
+        if not free or label in self._stale or np.any(fp > free[0].footprint + SIZE_TOLERANCE_M):
+            self._stale.discard(label)
+            # room for the parts still to come (this one included), not for every free place
+            done = sum(1 for t in self.taken[label].values() if t != "(blocked)")
+            self._replan(label, part_size, max(self.count.get(label, 1) - done, 1))
+            free = self.free(label)
+        s = free[0]
+        self.taken[label][s.index] = task_id
+        return s
+
+    def block(self, label: str, task_id: str) -> None:
+        """`task_id`'s slot is kept from every part (a set-down there was stopped: something
+        stands in it), and the area's free places are planned again."""
+        taken = self.taken.get(label, {})
+        for k in [k for k, t in taken.items() if t == task_id]:
+            taken[k] = "(blocked)"
+        self.invalidate(label)
+
+    def give_back(self, label: str, task_id: str) -> None:
+        taken = self.taken.get(label, {})
+        for k in [k for k, t in taken.items() if t == task_id]:
+            del taken[k]
+
+    def invalidate(self, label: str) -> None:
+        """Something went wrong at this area (a set-down stopped): its free places are
+        planned again, against the map as it is then, before the next part goes there."""
+        if label in self.plans:
+            self._stale.add(label)
+
+    def taken_slots(self) -> list[Slot]:
+        return [self._slots[lb][k] for lb, ks in self.taken.items() for k in ks]
+
+    def _replan(self, label: str, part_size: np.ndarray, need: int) -> None:
+        """New free places for `need` parts at least as large as `part_size` and the slots
+        planned so far, around the taken slots."""
+        center, size, yaw = self._area(label)
+        old = self.plans[label]
+        sizes = [np.array([*s.footprint, 0.0]) for s in old.slots] + [part_size]
+        taken = [self._slots[label][k] for k in self.taken[label]]
+        gap = self.gap_m
+
+        def occupied(pts: np.ndarray) -> np.ndarray:
+            # what the map holds, `CLEAR_M` around (the monitor keeps that far from it)
+            hit = np.zeros(len(pts), bool)
+            for dx in (-CLEAR_M, 0.0, CLEAR_M):
+                for dy in (-CLEAR_M, 0.0, CLEAR_M):
+                    hit |= np.asarray(self.occupied(pts + [dx, dy, 0.0]), bool)
+            for s in taken:
+                c, sn = np.cos(s.yaw), np.sin(s.yaw)
+                d = pts[:, :2] - s.center[:2]
+                u, v = d @ [c, sn], d @ [-sn, c]
+                hit |= (np.abs(u) <= s.footprint[0] / 2 + gap) & (
+                    np.abs(v) <= s.footprint[1] / 2 + gap
+                )
+            return hit
+
+        new = plan_slots(
+            label, center, size, sizes, count=need, yaw=yaw, gap_m=gap, occupied=occupied
+        )  # fmt: skip (raises AreaFull)
+        base = len(self._slots[label])
+        renumbered = [Slot(base + i, s.center, s.yaw, s.footprint) for i, s in enumerate(new.slots)]
+        self._slots[label] += renumbered
+        kept = tuple(self._slots[label][k] for k in self.taken[label])
+        self.plans[label] = SlotPlan(label, kept + tuple(renumbered), new.capacity, new.occupied)
+
+
+def plan_areas(slots: DropoffSlots, book, extents: dict[str, np.ndarray]) -> dict:
+    """Plan every drop-off area once for the parts of its class: the count is the larger of
+    the parts detected (in `book`) and the parts the cell model has; the sizes are the
+    detected `extents` (the model's sizes for a class not yet measured). Returns
+    {label: (AreaFull message, ids of the book's parts of that class)} for the full areas."""
+    cell = slots.cell
+    labels = {o.label for o in book.objects} | {c.label for c in cell.components}
+    full = {}
+    for label in sorted(labels & set(book.table.labels)):
+        objs = [o for o in book.objects if o.label == label]
+        model = [c for c in cell.components if c.label == label]
+        sizes = [extents[o.id] for o in objs if o.id in extents] or [c.size for c in model]
+        if not sizes or label not in cell.dropoffs:
+            continue
+        slots.plan(label, sizes, max(len(objs), len(model)))
+        if label in slots.full and model and len(objs) > len(model):
+            # more detected than the model has (a false detection, a part seen twice): the
+            # model's count decides whether the area is full; a part beyond the slots fails
+            # alone when it comes (AreaFull in `take`), never on top of another
+            why = slots.full.pop(label)
+            slots.plan(label, sizes, len(model))
+            if label in slots.full:
+                slots.full[label] = why
+        if label in slots.full:
+            full[label] = (slots.full[label], [o.id for o in objs])
+    return full
