@@ -167,16 +167,23 @@ def test_sampled_goal_is_the_loops_rule_draw_for_draw(cell, robot) -> None:
         assert a.bit_generator.state == b.bit_generator.state
 
 
-def test_nearest_goal_is_the_nearest_branch_unchecked(cell) -> None:
+def test_the_loops_nearest_goal_is_the_nearest_valid_branch(cell) -> None:
     r = cell.robot("r1")
+    check = goals.SceneCheck(build_scenes(cell, "r1").fast)
     for T in _goal_poses(cell):
-        got = goals.goal_configuration("nearest", r, None, T, r.observation, None)
-        ref = r.ik.solve_nearest(T, r.observation)
-        assert (got is None) == (ref is None)
-        if ref is not None:
+        for q_ref in (r.observation, r.home):
+            got = goals.goal_configuration("nearest", r, check, T, q_ref, None)
+            cand = r.ik.solve_sorted(T, q_ref)  # nearest first
+            assert (got is None) == (len(cand) == 0)
+            if got is None:
+                continue
+            ok = [
+                bool(check.within_limits(q)[0]) and check.d_total(q)[0] >= check.d_min for q in cand
+            ]
+            ref = cand[ok.index(True)] if any(ok) else cand[0]
             np.testing.assert_array_equal(got, ref)
     with pytest.raises(ValueError, match="goal policy"):
-        goals.goal_configuration("random", r, None, T, r.observation, None)
+        goals.goal_configuration("random", r, check, T, r.observation, None)
 
 
 def test_sampled_valid_draws_only_valid_branches_uniformly(cell) -> None:

@@ -31,8 +31,12 @@ Policies:
   the start: MoveIt's random-seed IK also returns the other 2 pi shifts of a branch (joints
   with +-2 pi limits), which only lengthen joint paths, so leaving them out favours the
   baseline, not the GMM;
-- `nearest_goal`: the nearest candidate, unchecked (the loop's "nearest" policy: the
-  planner checks the goal and reports `goal_in_collision`).
+- `nearest_goal`: the nearest candidate, unchecked;
+- the loop's "nearest" policy (the GMM-informed planner's goal in the closed loop): the valid
+  candidate nearest the reference, as `nearest_valid`; the nearest candidate unchecked when
+  none is valid (the planner then checks it and reports `goal_in_collision`). Until issue 15
+  it was the nearest candidate unchecked, which failed a task whenever the nearest branch
+  collides while another is free (seen on a pack turned 90 deg: the set-down's wrist turn).
 """
 
 from __future__ import annotations
@@ -186,7 +190,11 @@ def goal_configuration(
 ) -> np.ndarray | None:
     """The loop's joint goal for a pose goal by `policy` ("nearest" | "sampled")."""
     if policy == "nearest":
-        return nearest_goal(robot, T_world_tcp, q_ref)
+        b = branches(robot, check, T_world_tcp, q_ref)
+        i = nearest_valid(b)
+        if i is None:
+            return b.q[0] if len(b) else None
+        return b.q[i]
     if policy == "sampled":
         return sampled_goal(robot, check, T_world_tcp, q_ref, rng)
     raise ValueError(f"goal policy: expected one of {', '.join(POLICIES)}, got {policy!r}")
