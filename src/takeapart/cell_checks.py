@@ -20,6 +20,7 @@ import numpy as np
 
 from takeapart.grasping import top_down_grasp  # re-exported: loop.py imports it from here
 from takeapart.planning.scene import PlanningScene
+from takeapart.planning.sphere_scene import set_down_gap_m
 from takeapart.robots.urdf import TCP_LINK
 from takeapart.tasks.lookup import LookupTable
 from takeapart.tasks.placement import AreaFull, SlotPlan, plan_slots
@@ -304,6 +305,24 @@ def class_sizes(cell: Cell) -> dict[str, list[np.ndarray]]:
     return out
 
 
+SIZE_ALLOWANCE_M = 0.01
+"""What the parts' detected extents may exceed their true sizes by: the loop plans the slots
+from what perception measured (a 0.22 m module measured 0.223 m), so the check plans with
+this much more, or a cell that passes could still end AreaFull in the run."""
+
+
+def measured_sizes(sizes: list[np.ndarray]) -> list[np.ndarray]:
+    """Part sizes as the loop may measure them (`SIZE_ALLOWANCE_M` on each side length)."""
+    return [np.asarray(s, float) + [SIZE_ALLOWANCE_M, SIZE_ALLOWANCE_M, 0.0] for s in sizes]
+
+
+def plan_class_slots(label: str, center, size, yaw: float, sizes: list) -> SlotPlan:
+    """The slots a class's area must offer, as the self-checks and random cells plan them:
+    the parts as the loop may measure them, the set-down's gap (`set_down_gap_m`)."""
+    return plan_slots(label, np.asarray(center, float), np.asarray(size, float),
+                      measured_sizes(sizes), yaw=yaw, gap_m=set_down_gap_m(sizes))  # fmt: skip
+
+
 def dropoffs_hold_their_parts(cell: Cell) -> tuple[dict[str, SlotPlan], Check]:
     """Each class's drop-off holds all its enabled parts side by side (`plan_slots`)."""
     plans: dict[str, SlotPlan] = {}
@@ -314,7 +333,7 @@ def dropoffs_hold_their_parts(cell: Cell) -> tuple[dict[str, SlotPlan], Check]:
             bad.append(f"{label}: {len(sizes)} part(s), no drop-off")
             continue
         try:
-            plans[label] = plan_slots(label, d.center, d.size, sizes, yaw=d.yaw)
+            plans[label] = plan_class_slots(label, d.center, d.size, d.yaw, sizes)
         except AreaFull as exc:
             bad.append(str(exc))
     detail = (

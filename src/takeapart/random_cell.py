@@ -32,10 +32,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from takeapart.cell_checks import measured_sizes, plan_class_slots
 from takeapart.config.schema import KNOWN_TOOLS, parse_cell
 from takeapart.errors import ConfigError, UserError
+from takeapart.planning.sphere_scene import set_down_gap_m
 from takeapart.tasks.lookup import LookupTable
-from takeapart.tasks.placement import DEFAULT_GAP_M, AreaFull, footprint_of, plan_slots
+from takeapart.tasks.placement import AreaFull, footprint_of
 from takeapart.world.cell import Cell
 
 TABLE_Y_M = 1.6
@@ -210,10 +212,12 @@ def _draw_layout(rng: np.random.Generator) -> dict | None:
             "pack": pack, "dropoffs": []}  # fmt: skip
 
 
-def dropoff_size(sizes: list, gap: float = DEFAULT_GAP_M) -> list[float]:
+def dropoff_size(sizes: list, gap: float | None = None) -> list[float]:
     """An area that holds parts of `sizes` side by side: one row along y, two when that row
-    would be longer than 0.8 m; `DROPOFF_EDGE_M` round the grid."""
-    fp = footprint_of(sizes)
+    would be longer than 0.8 m; `DROPOFF_EDGE_M` round the grid. The gap is the set-down's
+    (`set_down_gap_m`), the footprint as the self-check measures it (`measured_sizes`)."""
+    gap = set_down_gap_m(sizes) if gap is None else gap
+    fp = footprint_of(measured_sizes(sizes))
     n = len(sizes)
     rows = 1 if n * fp[1] + (n - 1) * gap <= 0.8 else 2
     per = int(np.ceil(n / rows))
@@ -263,7 +267,7 @@ def _place_dropoffs(rng: np.random.Generator, data: dict, source: str) -> dict |
                 continue
             center = np.array([xy[0], xy[1], 0.0])
             try:
-                plan = plan_slots(label, center, np.array(size), sizes, yaw=yaw)
+                plan = plan_class_slots(label, center, np.array(size), yaw, sizes)
             except AreaFull:
                 continue
             if enabled and not any(

@@ -72,8 +72,8 @@ pack:
 dropoffs:
   # one place per component class: parts are set down in slots inside the area (centre, size
   # along x and y, optional `yaw` of the area's axes, default 0)
-  - {label: leaf_cell, center: [0.31, -0.575, 0.0], size: [0.76, 0.45]}
+  - {label: leaf_cell, center: [0.29, -0.575, 0.0], size: [0.80, 0.45]}
   - {label: busbar, center: [-0.50, -0.55, 0.0], size: [0.20, 0.20]}
-  - {label: cable, center: [-0.50, 0.55, 0.0], size: [0.20, 0.30]}
+  - {label: cable, center: [-0.50, 0.55, 0.0], size: [0.20, 0.36]}
   - {label: service_plug, center: [-0.25, -0.62, 0.0], size: [0.20, 0.20]}
   - {label: screw, center: [-0.25, 0.62, 0.0], size: [0.15, 0.15]}

@@ -42,21 +42,64 @@ def box_signed_distance(points: np.ndarray, T_world_box: np.ndarray, size) -> np
     return np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
 
 
+COVER_MAX_BULGE_M = 0.012  # how far a held part's cover may reach past its side faces
+COVER_MAX_SPHERES = 48
+
+
 def box_cover_spheres(size, max_radius: float = 0.045) -> tuple[np.ndarray, np.ndarray]:
     """Spheres (centres in the box frame, radii) whose union contains the box: the box cut
     into n_x * n_y * n_z equal cells, one sphere per cell with the cell's half diagonal as
-    radius. The cuts go greedily to the longest cell edge until the radius is at most
-    `max_radius`, so a flat part (a leaf-cell module, 35 mm thick) is one layer of 20 spheres,
-    not 126 cubes' worth; the cover bulges past the faces by at most max_radius - half the
-    thinnest edge."""
+    radius. The cuts go to the longest cell edge until the radius is at most `max_radius`,
+    then to whichever edge helps most until the cover reaches at most `COVER_MAX_BULGE_M` past the side faces (x,
+    y: where the neighbours of a part set down stand), with at most `COVER_MAX_SPHERES`
+    spheres. A flat part (a leaf-cell module, 35 mm thick) is one layer of spheres, not a
+    grid of cubes; a thin cable 2.2 cm across is a row of 2 cm spheres, not four of 4 cm
+    (which reached 3 cm past its sides and needed a 6 cm gap between cables set down)."""
     size = np.asarray(size, dtype=float)
     n = np.ones(3, dtype=int)
-    while 0.5 * float(np.linalg.norm(size / n)) > max_radius:
+
+    def radius(n: np.ndarray) -> float:
+        return 0.5 * float(np.linalg.norm(size / n))
+
+    def bulge(n: np.ndarray) -> float:
+        r = radius(n)
+        return max(r - 0.5 * size[i] / n[i] for i in (0, 1))
+
+    while radius(n) > max_radius:
         n[int(np.argmax(size / n))] += 1
+    while bulge(n) > COVER_MAX_BULGE_M:
+        tries = [n + np.eye(3, dtype=int)[k] for k in range(3)]
+        tries = [m for m in tries if int(np.prod(m)) <= COVER_MAX_SPHERES]
+        best = min(tries, key=bulge, default=None)
+        if best is None or bulge(best) >= bulge(n) - 1e-6:
+            break  # thinner cells no longer help (the thickness decides) or too many
+        n = best
     cell = size / n
     axes = [(np.arange(k) + 0.5) * cell[i] - size[i] / 2 for i, k in enumerate(n)]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     return grid, np.full(len(grid), 0.5 * float(np.linalg.norm(cell)))
+
+
+MONITOR_CONTACT_MARGIN_M = 0.01  # execution.monitor's contact margin (its default)
+SET_DOWN_TOLERANCE_M = 0.02  # where a part held from a detected grasp lands, about its slot
+
+
+def cover_bulge_m(size) -> float:
+    """How far the held-part cover (`box_cover_spheres`) reaches past the box's side faces."""
+    size = np.asarray(size, dtype=float)
+    grid, radii = box_cover_spheres(size)
+    return float(max(np.max(np.abs(grid[:, i]) + radii) - size[i] / 2 for i in (0, 1)))
+
+
+def set_down_gap_m(sizes) -> float:
+    """The gap between neighbouring parts that a straight set-down needs: the monitor sees the
+    held part as its cover spheres, which bulge past its sides (`cover_bulge_m`; 1.7 cm for a
+    35 mm leaf-cell module), it stops at its contact margin, and the part lands within
+    `SET_DOWN_TOLERANCE_M` of its slot. With less (0.03 m), four modules side by side ended
+    `stop: predicted contact d=0.003` above the slot (issue 15). `sizes`: the class's part
+    sizes (3,) each; the largest bulge decides."""
+    bulge = max(cover_bulge_m(s) for s in sizes) if len(sizes) else 0.0
+    return bulge + MONITOR_CONTACT_MARGIN_M + SET_DOWN_TOLERANCE_M
 
 
 @dataclass

@@ -7,7 +7,7 @@ the area's axes. The plan:
 
 - every slot has the footprint of the class's largest part (long x short side, from the sizes
   that perception measured) plus `gap_m` between neighbours, the clearance the straight
-  set-down needs (the tool's fingers beside the part, the map's voxel between two parts);
+  set-down needs (the caller says how much: `planning.sphere_scene.set_down_gap_m`);
   the area's edges need no gap (the area is a marking on the table, not a wall);
 - both orientations of the grid are tried (long side along the area's x or y axis); the one
   that holds more parts wins, ties keep x;
@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-DEFAULT_GAP_M = 0.03  # one occupancy voxel (0.03 m) between neighbouring parts
+DEFAULT_GAP_M = 0.03  # one occupancy voxel; callers pass the set-down's own (set_down_gap_m)
 PROBE_SPACING_M = 0.015  # occupancy probes over a slot's footprint (half a voxel)
 PROBE_HEIGHTS_M = (0.02, 0.06)  # above the surface: what stands there, not the table itself
 
