@@ -451,7 +451,12 @@ class DisassemblyLoop(LoopMotions, LoopViews):
         states = self.book.states()
         completed = sorted(i for i, s in states.items() if s == TaskState.COMPLETED)
         # the final outcome: a task that failed once and was done on its retry is done
-        failed = [dict(f) for f in self.failed if f["id"] not in completed]
+        last: dict[str, dict] = {}  # one entry per task: its last failure's reason
+        for f in self.failed:
+            if f["id"] not in completed:
+                last.pop(f["id"], None)
+                last[f["id"]] = dict(f)
+        failed = list(last.values())
         for i, s in states.items():
             if s != TaskState.COMPLETED and not any(f["id"] == i for f in failed):
                 failed.append({"id": i, "reason": f"left {s.value}"})
