@@ -16,8 +16,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from takeapart.planning.sphere_scene import set_down_gap_m
 from takeapart.tasks.placement import (
-    DEFAULT_GAP_M,
     AreaFull,
     Occupied,
     Slot,
@@ -32,10 +32,11 @@ CLEAR_M = 0.05  # a replan keeps its places this far from what the map holds (it
 
 
 class DropoffSlots:
-    def __init__(self, cell: Cell, occupied: Occupied, gap_m: float = DEFAULT_GAP_M):
+    def __init__(self, cell: Cell, occupied: Occupied, gap_m: float | None = None):
         self.cell = cell
         self.occupied = occupied
-        self.gap_m = gap_m
+        self.gap_m = gap_m  # None: each class's set-down gap (`set_down_gap_m`)
+        self.gaps: dict[str, float] = {}  # label -> the gap its area was planned with
         self.plans: dict[str, SlotPlan] = {}
         self.full: dict[str, str] = {}  # label -> the AreaFull message found at the start
         self.taken: dict[str, dict[int, str]] = {}  # label -> slot index -> task id
@@ -53,9 +54,10 @@ class DropoffSlots:
         """Plan `label`'s area for `count` parts of (at most) the largest of `sizes`; a full
         area is recorded in `full` (the loop fails that class's parts with it)."""
         center, size, yaw = self._area(label)
+        gap = self._gap(label, sizes)
         try:
             p = plan_slots(label, center, size, list(sizes), count=count, yaw=yaw,
-                           gap_m=self.gap_m, occupied=self.occupied)  # fmt: skip
+                           gap_m=gap, occupied=self.occupied)  # fmt: skip
         except AreaFull as exc:
             self.full[label] = str(exc)
             return
@@ -63,6 +65,13 @@ class DropoffSlots:
         self.count[label] = int(count)
         self._slots[label] = list(p.slots)
         self.taken.setdefault(label, {})
+
+    def _gap(self, label: str, sizes: Sequence[np.ndarray]) -> float:
+        """The gap between `label`'s parts: the given one, or the set-down's for the largest
+        of `sizes` and of what the area was planned with before."""
+        gap = self.gap_m if self.gap_m is not None else set_down_gap_m(list(sizes))
+        self.gaps[label] = max(gap, self.gaps.get(label, 0.0))
+        return self.gaps[label]
 
     def free(self, label: str) -> list[Slot]:
         taken = self.taken.get(label, {})
@@ -120,7 +129,7 @@ class DropoffSlots:
         old = self.plans[label]
         sizes = [np.array([*s.footprint, 0.0]) for s in old.slots] + [part_size]
         taken = [self._slots[label][k] for k in self.taken[label]]
-        gap = self.gap_m
+        gap = self._gap(label, [part_size])
 
         def occupied(pts: np.ndarray) -> np.ndarray:
             # what the map holds, `CLEAR_M` around (the monitor keeps that far from it)
