@@ -138,7 +138,7 @@ def test_a_dropoff_only_the_wrong_tool_reaches_fails():
     # the modules' area next to r1 (three fingers): the vacuum robot cannot reach its slots
     def m(d):
         d["dropoffs"][0] = {"label": "leaf_cell", "center": [-0.30, -0.575, 0.0],
-                            "size": [0.76, 0.45]}  # fmt: skip
+                            "size": [0.80, 0.45]}  # fmt: skip
 
     cell = _cell(m)
     plans, held = dropoffs_hold_their_parts(cell)
@@ -150,7 +150,7 @@ def test_a_dropoff_only_the_wrong_tool_reaches_fails():
 
 def test_a_turned_dropoff_is_planned_turned():
     def m(d):
-        d["dropoffs"][0] |= {"size": [0.45, 0.76], "yaw": np.pi / 2}
+        d["dropoffs"][0] |= {"size": [0.45, 0.80], "yaw": np.pi / 2}
 
     cell = _cell(m)
     plans, held = dropoffs_hold_their_parts(cell)

@@ -148,7 +148,7 @@ def test_dropoff_yaw_defaults_to_zero_and_turns_the_area():
 
     d = _cell(m).dropoffs["leaf_cell"]
     c = d.center
-    # the area is 0.76 x 0.45: turned, a point 0.3 m off along world y lies inside, along x not
+    # the area is 0.80 x 0.45: turned, a point 0.3 m off along world y lies inside, along x not
     assert d.contains_xy(c + [0.0, 0.3, 0.0]) and not d.contains_xy(c + [0.3, 0.0, 0.0])
     assert cell.dropoffs["leaf_cell"].contains_xy(c + [0.3, 0.0, 0.0])
 
