@@ -24,10 +24,98 @@ from takeapart.perception.distance_field import DistanceField
 from takeapart.perception.occupancy import ExcludedBodies, IntegrationStats, OccupancyMap
 from takeapart.world.cell import Cell
 
-# The shared working volume (world): the table and the space above it where both arms work
-# (obstacles beyond it are not mapped). 0.03 m cells and a 0.3 m saturation keep a rebuild at
-# tens of milliseconds; the field then errs on the safe side by at most sqrt(3) * 0.03 m.
-DEFAULT_BOUNDS = ((-1.05, -0.9, -0.06), (1.05, 0.9, 1.44))
+# The shared working volume comes from the cell (`workspace_bounds`); obstacles beyond it are not
+# mapped. 0.03 m cells and a 0.3 m saturation keep a rebuild at tens of milliseconds; the field
+# then errs on the safe side by at most sqrt(3) * 0.03 m.
+MARGIN_M = 0.1  # around the work surfaces, drop-offs, pack and bases
+BASE_HALF_M = 0.1  # half the width of an arm's base housing (a UR10e's is 0.19 m across)
+BELOW_M = 0.06  # the map starts this far under the lowest work surface (voxels on it are kept)
+HEADROOM_M = 1.44  # the space above the highest base the arms work in (reach, tool, held part)
+
+
+def _reach(robot) -> float:
+    """An upper bound of how far the tool centre gets from the base axis (the links' lengths
+    and the tool's offset added up)."""
+    p = robot.params
+    return float(sum(abs(v) for v in p.a) + sum(abs(v) for v in p.d[1:])) + float(
+        np.linalg.norm(robot.tool.tcp_offset)
+    )
+
+
+def _top_rect(T: np.ndarray, size) -> tuple[np.ndarray, np.ndarray, float]:
+    """The xy extent (lo, hi) and the top height of an oriented box."""
+    half = 0.5 * np.asarray(size, float)
+    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    w = (corners * half) @ np.asarray(T, float)[:3, :3].T + np.asarray(T, float)[:3, 3]
+    return w[:, :2].min(0), w[:, :2].max(0), float(w[:, 2].max())
+
+
+def workspace_bounds(
+    cell: Cell, resolution: float = 0.03, margin: float = MARGIN_M
+) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The map's box (lo, hi) from the cell, on the voxel grid of `resolution`.
+
+    Horizontally: the tops of the work surfaces (static boxes that carry no robot and whose top
+    lies no lower than 0.1 m under the lowest base, drop-off or tray base: the floor is not one),
+    clipped to the robots' reach around their bases (a table beyond every arm is not mapped);
+    plus, unclipped, every drop-off area, the tray, every component and each robot's base
+    housing; all with `margin`. Vertically: from `BELOW_M` under the lowest of these to
+    `HEADROOM_M` above the highest base (or `margin` above the highest observation camera).
+    Robot pedestals are left out: their robot is filtered from the map, and the base housing
+    covers where it stands. For the built-in cell this gives ±1.05 x ±0.9 x [-0.06, 1.44] m.
+    """
+    bases = np.array([r.T_world_base[:3, 3] for r in cell.robots]).reshape(-1, 3)
+    tray = cell.static[len(cell.spec.static) :]  # the boxes `Cell` adds for the tray
+    rects: list[tuple[np.ndarray, np.ndarray]] = []
+    levels = [float(d.center[2]) for d in cell.dropoffs.values()] + list(bases[:, 2])
+    for b in tray:
+        lo, hi, top = _top_rect(b.T_world_box, b.size)
+        rects.append((lo, hi))
+        levels.append(float(b.center[2] - 0.5 * b.size[2]))
+    for c in cell.all_components:
+        lo, hi, _ = _top_rect(c.T_world_part, c.size)
+        rects.append((lo, hi))
+    for d in cell.dropoffs.values():
+        cs, sn = np.cos(d.yaw), np.sin(d.yaw)
+        T = np.eye(4)
+        T[:2, :2] = [[cs, -sn], [sn, cs]]
+        T[:3, 3] = d.center
+        lo, hi, _ = _top_rect(T, (*d.size, 0.0))
+        rects.append((lo, hi))
+    for p in bases:
+        rects.append((p[:2] - BASE_HALF_M, p[:2] + BASE_HALF_M))
+    floor_z = min(levels) - 0.1 if levels else -np.inf
+    surface_tops = []
+    if len(bases):
+        reach = np.array([_reach(r) for r in cell.robots])
+        r_lo = (bases[:, :2] - reach[:, None]).min(0)
+        r_hi = (bases[:, :2] + reach[:, None]).max(0)
+    for b in cell.static[: len(cell.spec.static)]:
+        if b.mount_for:
+            continue
+        lo, hi, top = _top_rect(b.T_world_box, b.size)
+        if top < floor_z:
+            continue
+        surface_tops.append(top)
+        if len(bases):
+            lo, hi = np.maximum(lo, r_lo - margin), np.minimum(hi, r_hi + margin)
+            if np.any(hi <= lo):
+                continue
+        rects.append((lo, hi))
+    if not rects:
+        raise ValueError(f"cell '{cell.name}' has nothing to map (no robot, pack or table)")
+    xy_lo = np.min([r[0] for r in rects], axis=0) - margin
+    xy_hi = np.max([r[1] for r in rects], axis=0) + margin
+    z_lo = min(levels + surface_tops) - BELOW_M
+    tops = [float(bases[:, 2].max()) + HEADROOM_M] if len(bases) else [z_lo + HEADROOM_M]
+    tops += [
+        float(r.observation_camera_pose[2, 3]) + margin
+        for r in cell.robots
+        if r.observation_camera_pose is not None
+    ]
+    lo = np.floor(np.array([*xy_lo, z_lo]) / resolution + 1e-6) * resolution
+    hi = np.ceil(np.array([*xy_hi, max(tops)]) / resolution - 1e-6) * resolution
+    return tuple(round(float(v), 9) for v in lo), tuple(round(float(v), 9) for v in hi)
 
 
 class WorkspaceMap:
@@ -38,7 +126,7 @@ class WorkspaceMap:
         cell: Cell,
         resolution: float = 0.03,
         field_cell: float = 0.03,
-        bounds=DEFAULT_BOUNDS,
+        bounds=None,
         robot_padding: float = 0.04,
         static_padding: float = 0.02,
         max_distance: float = 0.3,
@@ -47,6 +135,9 @@ class WorkspaceMap:
     ):
         self.cell = cell
         self.resolution = resolution
+        if bounds is None:
+            bounds = workspace_bounds(cell, resolution)
+        self.bounds = bounds
         self.map = OccupancyMap(
             resolution=resolution,
             max_range=3.0,
