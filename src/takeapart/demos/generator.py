@@ -75,11 +75,15 @@ class DemoGenerator(DemoChecks):
         if not self.classes:
             raise UserError(f"robot {robot!r}: its tool '{self.robot.tool_name}' handles no "
                             f"class that the cell has (lookup classes {labels})")
+        # the tray's inside in the pack frame (parts are drawn there, then put in the world by
+        # the cell's pack pose) and the height of its rim in the world
         tray = cell.spec.pack.tray
         c, s, w = np.asarray(tray.center, float), np.asarray(tray.size, float), float(tray.wall)
         self._tray_lo = c[:2] - s[:2] / 2 + w
         self._tray_hi = c[:2] + s[:2] / 2 - w
-        self._pack_top = float(c[2] + s[2])
+        self._T_pack = np.asarray(cell.T_world_pack, float)
+        self._pack_yaw = float(np.arctan2(self._T_pack[1, 0], self._T_pack[0, 0]))
+        self._pack_top = float(c[2] + s[2] + self._T_pack[2, 3])
         self.scene = PlanningScene(cell, robot)
         self.other_spheres = SphereScene(cell, self.other.name)
         self._own_caps = _ArmCapsules(self.robot)
@@ -132,8 +136,12 @@ class DemoGenerator(DemoChecks):
         gap = self.config.part_wall_gap_m
         lo = self._tray_lo + np.array([ex, ey]) + gap
         hi = self._tray_hi - np.array([ex, ey]) - gap
-        xy = rng.uniform(np.minimum(lo, hi), np.maximum(lo, hi))
-        return pose((xy[0], xy[1], pc.rest_z + pc.size[2] / 2), (0.0, 0.0, yaw))
+        xy = self._pack_xy(rng.uniform(np.minimum(lo, hi), np.maximum(lo, hi)))
+        return pose((xy[0], xy[1], pc.rest_z + pc.size[2] / 2), (0.0, 0.0, yaw + self._pack_yaw))
+
+    def _pack_xy(self, xy: np.ndarray) -> np.ndarray:
+        """A point of the pack frame's xy plane in world xy (the pack pose turns about z)."""
+        return self._T_pack[:2, :2] @ np.asarray(xy, float) + self._T_pack[:2, 3]
 
     def _perturbed(self, T: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         cfg = self.config
@@ -207,7 +215,7 @@ class DemoGenerator(DemoChecks):
     ) -> np.ndarray | None:
         cfg = self.config
         for _ in range(20):
-            xy = rng.uniform(self._tray_lo, self._tray_hi)
+            xy = self._pack_xy(rng.uniform(self._tray_lo, self._tray_hi))
             z = rng.uniform(*cfg.other_height_m)
             tilt = rng.uniform(-cfg.other_tilt_rad, cfg.other_tilt_rad, 2)
             yaw = rng.uniform(-cfg.other_yaw_rad, cfg.other_yaw_rad)

@@ -97,8 +97,10 @@ class SceneRandomizer:
         self._static_colors = {b.name: b.color for b in self.cell.static}
         tray = self.cell.spec.pack.tray
         inner = np.array(tray.size[:2]) / 2.0 - tray.wall
+        # the tray's inside in the pack frame; footprints are tested there (`_in_tray`)
         self._tray_lo = np.array(tray.center[:2]) - inner
         self._tray_hi = np.array(tray.center[:2]) + inner
+        self._T_pack = np.asarray(self.cell.T_world_pack, float)
         # which leaf cell holds each screw down (the one whose footprint contains it)
         self._host: dict[str, str] = {}
         cells = [c for c in self.components.values() if c.label == "leaf_cell"]
@@ -138,7 +140,7 @@ class SceneRandomizer:
                 x, y = T0[:2, 3] + rng.uniform(-dxy, dxy, 2)
                 T = _yaw_pose(x, y, T0[2, 3], yaw0 + rng.uniform(-dyaw, dyaw))
                 fp = _footprint(T, comp.size)
-                inside = np.all(fp >= self._tray_lo) and np.all(fp <= self._tray_hi)
+                inside = self._in_tray(fp)
                 if inside and not any(_overlap(fp, q) for q in prints.values()):
                     chosen = T
                     break
@@ -146,13 +148,30 @@ class SceneRandomizer:
             prints[comp.id] = _footprint(chosen, comp.size)
         return poses
 
+    def _in_tray(self, fp: np.ndarray) -> bool:
+        """Whether world footprint corners (N, 2) all lie inside the tray (pack frame)."""
+        local = (np.asarray(fp, float) - self._T_pack[:2, 3]) @ self._T_pack[:2, :2]
+        return bool(np.all(local >= self._tray_lo) and np.all(local <= self._tray_hi))
+
+    def _look(self, robot) -> tuple[np.ndarray, np.ndarray]:
+        """The world look-at point and image `up` of `robot`'s observation pose: as the file
+        gives them (turned by the pack pose for `frame: pack`), else the computed pose's
+        (looking at the pack centre)."""
+        o = self.cell.spec.robots[[r.name for r in self.cell.robots].index(robot.name)]
+        if o.observation is None:
+            return np.array(self.cell.pack_center, float), -robot.observation_camera_pose[:3, 1]
+        at = np.array(o.observation.look_at, dtype=float)
+        up = np.array(o.observation.up, dtype=float)
+        if o.observation.frame == "pack":
+            R = self._T_pack[:3, :3]
+            at, up = R @ at + self._T_pack[:3, 3], R @ up
+        return at, up
+
     def _camera_pose(self, rng: np.random.Generator, robot) -> tuple[np.ndarray, np.ndarray]:
         """A camera pose around `robot`'s observation pose that its arm reaches, and the
         joint configuration; raises RuntimeError after many unreachable draws."""
         T_obs = robot.observation_camera_pose
-        o = self.cell.spec.robots[[r.name for r in self.cell.robots].index(robot.name)]
-        target0 = np.array(o.observation.look_at, dtype=float)
-        up0 = np.array(o.observation.up, dtype=float)
+        target0, up0 = self._look(robot)
         for _ in range(50):
             eye = T_obs[:3, 3] + np.array(
                 [rng.uniform(-0.12, 0.12), rng.uniform(-0.12, 0.12), rng.uniform(-0.30, 0.10)]
