@@ -59,7 +59,6 @@ from takeapart.world.cell import Box, Cell
 LIFT_M = 0.15
 FINGER_STANDOFF_M = 0.012  # a finger gripper's TCP above the part's top face when it closes
 
-
 GOAL_IK = ("auto", "nearest", "sampled")
 GOAL_RETRIES = 3
 
@@ -72,9 +71,8 @@ def default_goal_ik(planner: str) -> str:
       state it is given, so the goal is any valid branch of the arm (shoulder left/right,
       elbow up/down, wrist flipped), here a uniform choice among the valid branches, each at
       the 2 pi shift nearest the start;
-    - "nearest" for the GMM-informed planner: the branch the demonstrations took, the
-      solution nearest the start (the expert-like goal the TP-GMM's reproduction ends at).
-    """
+    - "nearest" for the GMM-informed planner: the branch the demonstrations took, the valid
+      solution nearest the start (the expert-like goal the TP-GMM's reproduction ends at)."""
     return "sampled" if planner == "default" else "nearest"
 
 
@@ -272,14 +270,18 @@ class DisassemblyLoop(LoopMotions, LoopViews):
             self.ex.abort(robot, f"not done after {max_time:.0f} s")
 
     def _body_under(self, p: np.ndarray) -> str | None:
-        """What the gripper closes on in the world: the component whose top face is under p."""
-        best, best_d = None, 0.03
+        """What the gripper closes on in the world: a part whose top face p is over (1 cm to
+        spare, 3 cm in z), even off its middle (a cable seen partly); the nearest of several."""
+        best, best_d = None, np.inf
         for c in self.cell.components:
             if c.id in self.sim.attached():
                 continue
             T = self.sim.body_pose(c.id)
-            top = T[:3, 3] + [0, 0, c.size[2] / 2]
-            d = float(np.linalg.norm(top - p))
+            local = T[:3, :3].T @ (np.asarray(p, float) - T[:3, 3])
+            over = np.all(np.abs(local[:2]) <= c.size[:2] / 2 + 0.01)
+            if not over or abs(local[2] - c.size[2] / 2) > 0.03:
+                continue
+            d = float(np.linalg.norm(local - [0.0, 0.0, c.size[2] / 2]))
             if d < best_d:
                 best, best_d = c.id, d
         return best
