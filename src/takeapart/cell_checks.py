@@ -168,6 +168,7 @@ def run_checks(
         )
     if detector:
         checks.append(detector_sees_every_component(cell, frames, service))
+        checks.append(dropoffs_hold_the_measured_parts(cell, frames, service))
     return checks
 
 
@@ -383,6 +384,48 @@ def dropoffs_reachable_by_their_tool(
         "dropoffs_reachable_by_their_tool",
         not bad,
         f"unreachable: {'; '.join(bad)}" if bad else f"{n} slot(s) reachable with their tool",
+    )
+
+
+def dropoffs_hold_the_measured_parts(cell: Cell, frames: dict[str, Frame], service=None) -> Check:
+    """The loop plans each drop-off from the extents perception measures (every eye-in-hand
+    frame at once, as its scan does), not from the cell model's sizes: a part measured larger
+    (a mask that bleeds into a neighbour on a turned pack) can leave an area too small in the
+    run although the model's sizes fit. Plans each class with the larger of its model size
+    (+ `SIZE_ALLOWANCE_M`) and the extent measured of the detection matched to each part."""
+    if service is None:
+        from takeapart.perception.service import DetectionService
+
+        service = DetectionService()
+    cams = {r.camera.name: frames[r.camera.name] for r in cell.robots
+            if r.camera is not None and r.camera.name in frames}  # fmt: skip
+    dets = service.query(cams).detections if cams else []
+    bad, notes = [], []
+    for label, sizes in class_sizes(cell).items():
+        d = cell.dropoffs.get(label)
+        if d is None:
+            continue  # dropoffs_hold_their_parts says so
+        measured = []
+        for c in (c for c in cell.components if c.label == label):
+            size = np.asarray(c.size, float) + [SIZE_ALLOWANCE_M, SIZE_ALLOWANCE_M, 0.0]
+            p = c.T_world_part[:2, 3]
+            near = [x for x in dets if x.label == label and x.extent is not None
+                    and np.linalg.norm(x.position[:2] - p) < DETECTION_MATCH_M]  # fmt: skip
+            if near:
+                e = np.sort(np.asarray(near[0].extent, float)[:2])[::-1]
+                model = np.sort(size[:2])[::-1]
+                size = np.r_[np.maximum(e, model), size[2]]
+            measured.append(size)
+        try:
+            plan = plan_slots(label, d.center, d.size, measured, yaw=d.yaw,
+                              gap_m=set_down_gap_m(sizes))  # fmt: skip
+            notes.append(f"{label} {len(measured)}/{len(plan)}")
+        except AreaFull as exc:
+            bad.append(str(exc))
+    return Check(
+        "dropoffs_hold_the_measured_parts",
+        not bad,
+        "; ".join(bad) if bad else "as measured: " + ", ".join(notes),
     )
 
 
