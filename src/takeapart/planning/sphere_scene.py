@@ -50,9 +50,9 @@ def box_cover_spheres(size, max_radius: float = 0.045) -> tuple[np.ndarray, np.n
     """Spheres (centres in the box frame, radii) whose union contains the box: the box cut
     into n_x * n_y * n_z equal cells, one sphere per cell with the cell's half diagonal as
     radius. The cuts go to the longest cell edge until the radius is at most `max_radius`,
-    then to whichever edge helps most until the cover reaches at most `COVER_MAX_BULGE_M` past the side faces (x,
-    y: where the neighbours of a part set down stand), with at most `COVER_MAX_SPHERES`
-    spheres. A flat part (a leaf-cell module, 35 mm thick) is one layer of spheres, not a
+    then to whichever edge helps most until the cover reaches at most `COVER_MAX_BULGE_M`
+    past the side faces (x, y: where the neighbours of a part set down stand), with at most
+    `COVER_MAX_SPHERES` spheres. A flat part (a leaf-cell module, 35 mm thick) is one layer of spheres, not a
     grid of cubes; a thin cable 2.2 cm across is a row of 2 cm spheres, not four of 4 cm
     (which reached 3 cm past its sides and needed a 6 cm gap between cables set down)."""
     size = np.asarray(size, dtype=float)
