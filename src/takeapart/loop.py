@@ -20,8 +20,7 @@ a cell, on the simulated world: the place where the world and the planner meet.
 
 Perception is the real pipeline; the simulated world is used only to render the cameras, to
 carry out the grasp (the gripper closes on the body under it) and to judge real contacts.
-Tasks run one at a time in the lookup table's order by default (the paper's behaviour; its
-makespan is the sum of the per-object times).
+Tasks run one at a time in the lookup table's order (the paper's; makespan = sum of tasks).
 """
 
 from __future__ import annotations
@@ -35,7 +34,7 @@ import numpy as np
 from takeapart.execution.executor import ReactiveExecutor
 from takeapart.execution.replanner import make_planner
 from takeapart.grasping import top_down_grasp
-from takeapart.loop_model import match_components, never_detected
+from takeapart.loop_model import match_components, never_detected, outside_the_arms
 from takeapart.loop_motion import APPROACH_M, GRASP_CLEARANCE_M, LoopMotions
 from takeapart.loop_slots import DropoffSlots, plan_areas
 from takeapart.loop_views import MAX_EXTRA_SCANS, LoopViews
@@ -181,7 +180,7 @@ class DisassemblyLoop(LoopMotions, LoopViews):
         self.scans += 1
         for o in res.outages:
             self.outages.append({"t": self.ex.t, "camera": o.camera, "reason": o.reason})
-        # parts already set down are known and are not the pack's anymore
+        # parts already set down are known and are not the pack's anymore:
         dets = [d for d in res.detections if not self._at_dropoff(d.position)]
         self.book = self.book.update(dets, at_destination=at_destination)
         for o in self.book.objects:
@@ -189,15 +188,16 @@ class DisassemblyLoop(LoopMotions, LoopViews):
         self.cell_ids = match_components(self.cell.components, self.first_seen)
         for o in self.book.objects:  # the size of each instance, from its latest detection
             near = [d for d in dets if d.label == o.label and d.extent is not None]
-            if near:
-                d = min(near, key=lambda d: float(np.linalg.norm(d.position - o.position)))
-                if np.linalg.norm(d.position - o.position) < 0.05:
-                    self.extents[o.id] = np.asarray(d.extent, float)
+            d = min(near, key=lambda d: np.linalg.norm(d.position - o.position), default=None)
+            if d is not None and np.linalg.norm(d.position - o.position) < 0.05:
+                self.extents[o.id] = np.asarray(d.extent, float)
         boxes = [
             Box(f"seen_{o.id}", o.T_world_obj, self.extents.get(o.id, np.full(3, 0.05)))
             for o in self.book.objects
             if o.state != TaskState.COMPLETED
         ]
+        arms = [(r, self.ex.robots[r.name].controller.q) for r in self.cell.robots]
+        boxes = outside_the_arms(boxes, arms, lambda b: self._event("", "phantom", b.name))
         self.ex.set_known_objects(boxes + self.placed_boxes)
         if self.recorder is not None:
             self.recorder.add_detections(res.detections)

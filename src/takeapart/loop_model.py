@@ -54,3 +54,33 @@ def never_detected(components: Sequence[Component], matched: Mapping[str, str]) 
     order."""
     seen = set(matched.values())
     return [c.id for c in components if c.enabled and c.id not in seen]
+
+
+PHANTOM_DEPTH_M = 0.01  # a box this deep inside an arm cannot be a part
+
+
+def outside_the_arms(boxes: Sequence, arms: Sequence[tuple], on_phantom=None) -> list:
+    """Split localised boxes into those that can be parts and phantoms: a box that reaches
+    more than `PHANTOM_DEPTH_M` into an arm where its joint states put it (an arm link seen
+    as a part, or a part's pose gone wrong) is not a part there. As a known object it would
+    make the arm's own configuration invalid for every plan (seen with five modules: a
+    'seen_leaf_cell_7' through r2's shoulder, every later task `start_invalid`).
+    `arms`: (CellRobot, q) pairs; `on_phantom(box)` is told of each phantom. Returns the
+    boxes kept."""
+    from takeapart.planning.sphere_scene import box_signed_distance
+
+    spheres = []
+    for robot, q in arms:
+        c, r = robot.geometry.spheres_world(robot.kinematics.link_poses(np.asarray(q, float)))
+        spheres.append((c, r))
+    kept = []
+    for b in boxes:
+        deepest = min(
+            (float(np.min(box_signed_distance(c, b.T_world_box, b.size) - r)) for c, r in spheres),
+            default=np.inf,
+        )
+        if deepest >= -PHANTOM_DEPTH_M:
+            kept.append(b)
+        elif on_phantom is not None:
+            on_phantom(b)
+    return kept
