@@ -52,9 +52,10 @@ def box_cover_spheres(size, max_radius: float = 0.045) -> tuple[np.ndarray, np.n
     radius. The cuts go to the longest cell edge until the radius is at most `max_radius`,
     then to whichever edge helps most until the cover reaches at most `COVER_MAX_BULGE_M`
     past the side faces (x, y: where the neighbours of a part set down stand), with at most
-    `COVER_MAX_SPHERES` spheres. A flat part (a leaf-cell module, 35 mm thick) is one layer of spheres, not a
-    grid of cubes; a thin cable 2.2 cm across is a row of 2 cm spheres, not four of 4 cm
-    (which reached 3 cm past its sides and needed a 6 cm gap between cables set down)."""
+    `COVER_MAX_SPHERES` spheres. A flat part (a leaf-cell module, 35 mm thick) is one layer
+    of spheres, not a grid of cubes; a thin cable 2.2 cm across is a row of 2 cm spheres,
+    not four of 4 cm (which reached 3 cm past its sides and needed a 6 cm gap between cables
+    set down)."""
     size = np.asarray(size, dtype=float)
     n = np.ones(3, dtype=int)
 
