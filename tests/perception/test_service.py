@@ -110,3 +110,27 @@ def test_shipped_model_finds_the_leaf_cells(frames):
         if c.label == "leaf_cell":
             err = min(np.linalg.norm(d.position - c.T_world_part[:3, 3]) for d in cells)
             assert err < 0.02
+
+
+def _det(label, xy, yaw, extent, camera):
+    from takeapart.perception.detection import Detection
+    from takeapart.world.transforms import pose
+
+    T = pose((xy[0], xy[1], 0.02), (0.0, 0.0, yaw))
+    return Detection(label=label, T_world_obj=T, score=0.9, camera=camera, extent=extent)
+
+
+def test_two_views_of_one_long_part_merge_and_two_parts_side_by_side_do_not():
+    svc = DetectionService.__new__(DetectionService)
+    svc.merge_distance = 0.04
+    # one cable along x: the full view's centre, a partial view's centre 6 cm along it
+    full = _det("cable", (0.0, 0.0), 0.0, (0.30, 0.022, 0.022), "a")
+    part = _det("cable", (0.06, 0.004), 0.0, (0.17, 0.022, 0.022), "b")
+    merged, _ = svc._merge([(full, None), (part, None)])
+    assert len(merged) == 1 and merged[0].camera == "a+b"
+    # two cables side by side, 5 cm apart, and two modules 26 cm apart: never one
+    other = _det("cable", (0.0, 0.05), 0.0, (0.30, 0.022, 0.022), "b")
+    assert len(svc._merge([(full, None), (other, None)])[0]) == 2
+    m1 = _det("leaf_cell", (0.0, 0.0), 0.0, (0.36, 0.29, 0.035), "a")
+    m2 = _det("leaf_cell", (0.26, 0.0), 0.0, (0.36, 0.29, 0.035), "b")
+    assert len(svc._merge([(m1, None), (m2, None)])[0]) == 2

@@ -13,7 +13,9 @@ returns a `ServiceResult`:
 * an object seen by both cameras is reported once: detections of the same class whose
   centres lie within ``merge_distance`` (4 cm; the closest same-class neighbours in the pack,
   two screws, are 10 cm apart) are merged, keeping the pose of the best-scored one, the
-  score-weighted mean centre and both camera names;
+  score-weighted mean centre and both camera names; so are two of which one's centre lies
+  on the other's measured footprint (a long part seen partly by one camera: one cable's
+  centroids 5 cm apart along it became two cables, one of them then "nothing to grasp");
 * **a camera that gives no usable frame is an outage, never "no objects"**: None, an empty or
   mis-shaped image, a non-finite pose, or a depth image with no valid return is listed in
   ``result.outages`` with the reason, and ``result.complete`` is False. The task layer must
@@ -226,6 +228,7 @@ class DetectionService:
                 dj = found[j][0]
                 if dj.label == di.label and (
                     np.linalg.norm(dj.position - di.position) < self.merge_distance
+                    or _on_each_other(di, dj)
                 ):
                     group.append(j)
             used[group] = True
@@ -245,3 +248,19 @@ class DetectionService:
                 )
             )
         return out, fused_out
+
+
+def _on_each_other(a: Detection, b: Detection) -> bool:
+    """Whether one centre lies on the other's footprint (its oriented top-face extent, each
+    half 1 cm less, or half of it for a thin part): two views of one part (one of them
+    partial), not two parts side by side (those are apart by more than half a part)."""
+    for p, q in ((a, b), (b, a)):
+        if q.extent is None:
+            continue
+        T = np.asarray(q.T_world_obj, dtype=float)
+        local = T[:3, :3].T @ (np.asarray(p.position, float) - T[:3, 3])
+        e = np.asarray(q.extent, float)[:2]
+        half = np.maximum(e / 2 - 0.01, e / 4)
+        if np.all(np.abs(local[:2]) <= half):
+            return True
+    return False
