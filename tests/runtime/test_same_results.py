@@ -1,7 +1,9 @@
 """The fast paths change nothing but wall times: the default job with every fast path on
 gives the results it gave before the speed work (recorded from `takeapart run --reproducible
---seed 0` on the commit before it, fixtures/before_results_gmm_seed0.json), and one task of
-the loop gives the same results with every fast path off."""
+--seed 0` on the commit before it, fixtures/before_results_gmm_seed0.json; recorded again at
+7fcf262, when issue 15 changed the drop-off slots, the default drop-off areas and the held
+parts' sphere cover: 6 of 6 done, 0 contacts, makespan 78.13 s against 78.43 s), and one
+task of the loop gives the same results with every fast path off."""
 
 from __future__ import annotations
 
