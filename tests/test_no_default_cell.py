@@ -104,7 +104,7 @@ def findings(source: str, name: str = "<test>") -> list[str]:
         'part = "leaf_cell_1"',
         'msg = f"{x} next to busbar_1"',
         'help = "the part to pick"; target = "service_plug_1"',
-        "lo = np.array([0.31, -0.575, 0.0])",
+        "lo = np.array([0.29, -0.575, 0.0])",
         "base = (-0.85, 0.0)",
         'name = "dual_ur10e_ev_pack"',
     ],
