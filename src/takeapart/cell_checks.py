@@ -167,8 +167,9 @@ def run_checks(
             )
         )
     if detector:
-        checks.append(detector_sees_every_component(cell, frames, service))
-        checks.append(dropoffs_hold_the_measured_parts(cell, frames, service))
+        seen = detections_by_frame(cell, frames, service)
+        checks.append(detector_sees_every_component(cell, seen))
+        checks.append(dropoffs_hold_the_measured_parts(cell, seen))
     return checks
 
 
@@ -387,19 +388,34 @@ def dropoffs_reachable_by_their_tool(
     )
 
 
-def dropoffs_hold_the_measured_parts(cell: Cell, frames: dict[str, Frame], service=None) -> Check:
-    """The loop plans each drop-off from the extents perception measures (every eye-in-hand
-    frame at once, as its scan does), not from the cell model's sizes: a part measured larger
-    (a mask that bleeds into a neighbour on a turned pack) can leave an area too small in the
-    run although the model's sizes fit. Plans each class with the larger of its model size
-    (+ `SIZE_ALLOWANCE_M`) and the extent measured of the detection matched to each part."""
+def detections_by_frame(cell: Cell, frames: dict[str, Frame], service=None) -> dict[str, list]:
+    """The real detector once on each eye-in-hand frame at the observation poses: camera name
+    -> its detections (both detector checks read these; one inference a frame)."""
     if service is None:
         from takeapart.perception.service import DetectionService
 
         service = DetectionService()
-    cams = {r.camera.name: frames[r.camera.name] for r in cell.robots
-            if r.camera is not None and r.camera.name in frames}  # fmt: skip
-    dets = service.query(cams).detections if cams else []
+    cams = [r.camera.name for r in cell.robots if r.camera is not None and r.camera.name in frames]
+    return {name: service.query({name: frames[name]}).detections for name in cams}
+
+
+def _matches(c, dets: list) -> list:
+    """Detections of c's label within DETECTION_MATCH_M (xy) of its true centre."""
+    p = c.T_world_part[:2, 3]
+    return [
+        d
+        for d in dets
+        if d.label == c.label and np.linalg.norm(d.position[:2] - p) < DETECTION_MATCH_M
+    ]
+
+
+def dropoffs_hold_the_measured_parts(cell: Cell, seen: dict[str, list]) -> Check:
+    """The loop plans each drop-off from the extents perception measures, not from the cell
+    model's sizes: a part measured larger (a mask that bleeds into a neighbour on a turned
+    pack) can leave an area too small in the run although the model's sizes fit. Plans each
+    class with the larger of its model size (`measured_sizes`) and the extent of the
+    best-scored detection matched to each part over the frames (the one the loop's merge of
+    the cameras keeps)."""
     bad, notes = [], []
     for label, sizes in class_sizes(cell).items():
         d = cell.dropoffs.get(label)
@@ -407,14 +423,12 @@ def dropoffs_hold_the_measured_parts(cell: Cell, frames: dict[str, Frame], servi
             continue  # dropoffs_hold_their_parts says so
         measured = []
         for c in (c for c in cell.components if c.label == label):
-            size = np.asarray(c.size, float) + [SIZE_ALLOWANCE_M, SIZE_ALLOWANCE_M, 0.0]
-            p = c.T_world_part[:2, 3]
-            near = [x for x in dets if x.label == label and x.extent is not None
-                    and np.linalg.norm(x.position[:2] - p) < DETECTION_MATCH_M]  # fmt: skip
+            size = measured_sizes([c.size])[0]
+            near = [x for dets in seen.values() for x in _matches(c, dets) if x.extent is not None]
             if near:
-                e = np.sort(np.asarray(near[0].extent, float)[:2])[::-1]
-                model = np.sort(size[:2])[::-1]
-                size = np.r_[np.maximum(e, model), size[2]]
+                best = max(near, key=lambda x: x.score)
+                e = np.sort(np.asarray(best.extent, float)[:2])[::-1]
+                size = np.r_[np.maximum(e, np.sort(size[:2])[::-1]), size[2]]
             measured.append(size)
         try:
             plan = plan_slots(label, d.center, d.size, measured, yaw=d.yaw,
@@ -429,29 +443,16 @@ def dropoffs_hold_the_measured_parts(cell: Cell, frames: dict[str, Frame], servi
     )
 
 
-def detector_sees_every_component(cell: Cell, frames: dict[str, Frame], service=None) -> Check:
-    """The real detector, frame by frame at the observation poses: each enabled part matched
-    by a detection of its label within DETECTION_MATCH_M (xy) of its centre in some frame."""
-    if service is None:
-        from takeapart.perception.service import DetectionService
-
-        service = DetectionService()
-    cams = [r.camera.name for r in cell.robots if r.camera is not None and r.camera.name in frames]
-    found: set[str] = set()
-    for name in cams:
-        res = service.query({name: frames[name]})
-        for c in cell.components:
-            p = c.T_world_part[:3, 3]
-            if any(
-                d.label == c.label and np.linalg.norm(d.position[:2] - p[:2]) < DETECTION_MATCH_M
-                for d in res.detections
-            ):
-                found.add(c.id)
+def detector_sees_every_component(cell: Cell, seen: dict[str, list]) -> Check:
+    """The real detector, frame by frame at the observation poses (`detections_by_frame`):
+    each enabled part matched by a detection of its label within DETECTION_MATCH_M (xy) of
+    its centre in some frame."""
+    found = {c.id for c in cell.components for dets in seen.values() if _matches(c, dets)}
     missing = [c.id for c in cell.components if c.id not in found]
     return Check(
         "detector_sees_every_component",
-        bool(cams) and not missing,
-        f"never detected in {len(cams)} frame(s): {', '.join(missing)}"
-        if missing or not cams
-        else f"every part detected in {len(cams)} frame(s)",
+        bool(seen) and not missing,
+        f"never detected in {len(seen)} frame(s): {', '.join(missing)}"
+        if missing or not seen
+        else f"every part detected in {len(seen)} frame(s)",
     )
