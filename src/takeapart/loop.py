@@ -34,7 +34,7 @@ import numpy as np
 from takeapart.execution.executor import ReactiveExecutor
 from takeapart.execution.replanner import make_planner
 from takeapart.grasping import top_down_grasp
-from takeapart.loop_model import match_components, never_detected, outside_the_arms
+from takeapart.loop_model import at_dropoff, match_components, never_detected, outside_the_arms
 from takeapart.loop_motion import APPROACH_M, GRASP_CLEARANCE_M, LoopMotions
 from takeapart.loop_slots import DropoffSlots, plan_areas
 from takeapart.loop_views import MAX_EXTRA_SCANS, LoopViews
@@ -181,7 +181,7 @@ class DisassemblyLoop(LoopMotions, LoopViews):
         for o in res.outages:
             self.outages.append({"t": self.ex.t, "camera": o.camera, "reason": o.reason})
         # parts already set down are known and are not the pack's anymore:
-        dets = [d for d in res.detections if not self._at_dropoff(d.position)]
+        dets = [d for d in res.detections if not at_dropoff(self.cell, d)]
         self.book = self.book.update(dets, at_destination=at_destination)
         for o in self.book.objects:
             self.first_seen.setdefault(o.id, (o.label, np.asarray(o.position, float).copy()))
@@ -203,12 +203,6 @@ class DisassemblyLoop(LoopMotions, LoopViews):
             self.recorder.add_detections(res.detections)
             self.recorder.add_task_states(self.book.states())
         return dets
-
-    def _at_dropoff(self, p: np.ndarray) -> bool:
-        for d in self.cell.dropoffs.values():
-            if np.all(np.abs(p[:2] - d.center[:2]) <= d.size / 2 + 0.03):
-                return True
-        return False
 
     # -- one task -----------------------------------------------------------------------------
     def _capabilities(self) -> list[RobotCapability]:

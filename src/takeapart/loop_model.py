@@ -18,7 +18,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from takeapart.world.cell import Component
+from takeapart.world.cell import Cell, Component
 
 MATCH_GATE_M = 0.10
 _FAR = 1e6
@@ -84,3 +84,9 @@ def outside_the_arms(boxes: Sequence, arms: Sequence[tuple], on_phantom=None) ->
         elif on_phantom is not None:
             on_phantom(b)
     return kept
+
+
+def at_dropoff(cell: Cell, detection) -> bool:
+    """Whether a detection lies over a drop-off area (3 cm beyond its edges): a part set
+    down already, not one of the pack's."""
+    return cell.dropoff_for(np.asarray(detection.position, float), margin=0.03) is not None
