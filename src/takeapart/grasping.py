@@ -9,6 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 
+# what closing the tool does to the part, as the gripper's maker would state it: it draws the
+# part this far off its support and onto the tool (the simulated gripper does so; the loop
+# expects the held part there)
+GRASP_CLEARANCE_M = 0.015
+
 
 def top_down_grasp(T_world_part: np.ndarray, size: np.ndarray) -> np.ndarray:
     """TCP pose on the top face of a box-shaped part, tool z pointing down, fingers across

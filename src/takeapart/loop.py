@@ -33,9 +33,10 @@ import numpy as np
 
 from takeapart.execution.executor import ReactiveExecutor
 from takeapart.execution.replanner import make_planner
-from takeapart.grasping import top_down_grasp
+from takeapart.grasping import GRASP_CLEARANCE_M, top_down_grasp
+from takeapart.loop_confirm import LoopConfirmation
 from takeapart.loop_model import at_dropoff, match_components, never_detected, outside_the_arms
-from takeapart.loop_motion import APPROACH_M, GRASP_CLEARANCE_M, LoopMotions
+from takeapart.loop_motion import APPROACH_M, LoopMotions
 from takeapart.loop_slots import DropoffSlots, plan_areas
 from takeapart.loop_views import MAX_EXTRA_SCANS, LoopViews
 from takeapart.perception.detection import Detection
@@ -57,6 +58,8 @@ from takeapart.world.cell import Box, Cell
 
 LIFT_M = 0.15
 FINGER_STANDOFF_M = 0.012  # a finger gripper's TCP above the part's top face when it closes
+
+LOST_SEARCH_M = 0.6  # a part lost on the way is looked for this far from where it was lost
 
 GOAL_IK = ("auto", "nearest", "sampled")
 GOAL_RETRIES = 3
@@ -105,7 +108,7 @@ class ObjectRecord:
         }
 
 
-class DisassemblyLoop(LoopMotions, LoopViews):
+class DisassemblyLoop(LoopMotions, LoopViews, LoopConfirmation):
     def __init__(
         self,
         cell: Cell,
@@ -119,6 +122,7 @@ class DisassemblyLoop(LoopMotions, LoopViews):
         goal_ik: str = "auto",
         fast: FastPaths | None = None,
         max_extra_scans: int = MAX_EXTRA_SCANS,
+        runtime: SimRuntime | None = None,
     ):
         self.cell = cell
         self.planner = planner
@@ -128,10 +132,10 @@ class DisassemblyLoop(LoopMotions, LoopViews):
         self.goal_rng = np.random.default_rng([seed, 7])
         self.seed = seed
         fast = fast if fast is not None else FastPaths()
-        self.runtime = SimRuntime(cell, fast=fast)
-        self.sim = self.runtime.sim  # the grasp happens in the world: the loop closes the tool
-        for r in cell.robots:
-            self.sim.set_joint_positions(r.name, r.observation)
+        # the cell the loop works: simulated here; it is reached only through the runtime's
+        # robots, grippers and cameras (its truth stays in the world: `SimRuntime.seal`)
+        q0 = {r.name: r.observation for r in cell.robots}
+        self.runtime = runtime if runtime is not None else SimRuntime(cell, fast=fast, q0=q0)
         self.ex = ReactiveExecutor(
             cell,
             self.runtime,
@@ -158,6 +162,8 @@ class DisassemblyLoop(LoopMotions, LoopViews):
         self.first_seen: dict[str, tuple[str, np.ndarray]] = {}
         self.cell_ids: dict[str, str] = {}
         self.given_up: dict[str, str] = {}  # task id -> reason; never attempted again
+        self.lost_at: dict[str, np.ndarray] = {}  # task id -> where its part was lost
+        self.release_frames: dict = {}  # task id -> its wrist camera's frame above the slot
         # re-scans from other viewpoints (`loop_views`)
         self.max_extra_scans = max_extra_scans
         self.extra_scans = 0
@@ -263,22 +269,9 @@ class DisassemblyLoop(LoopMotions, LoopViews):
         if self.ex.busy(robot):
             self.ex.abort(robot, f"not done after {max_time:.0f} s")
 
-    def _body_under(self, p: np.ndarray) -> str | None:
-        """What the gripper closes on in the world: a part whose top face p is over (1 cm to
-        spare, 3 cm in z), even off its middle (a cable seen partly); the nearest of several."""
-        best, best_d = None, np.inf
-        for c in self.cell.components:
-            if c.id in self.sim.attached():
-                continue
-            T = self.sim.body_pose(c.id)
-            local = T[:3, :3].T @ (np.asarray(p, float) - T[:3, 3])
-            over = np.all(np.abs(local[:2]) <= c.size[:2] / 2 + 0.01)
-            if not over or abs(local[2] - c.size[2] / 2) > 0.03:
-                continue
-            d = float(np.linalg.norm(local - [0.0, 0.0, c.size[2] / 2]))
-            if d < best_d:
-                best, best_d = c.id, d
-        return best
+    def _tcp(self, robot: str) -> np.ndarray:
+        """The TCP pose the joint states give (forward kinematics of the arm's report)."""
+        return self.cell.robot(robot).kinematics.fk(self.runtime.robots[robot].read().q)
 
     def do_task(self, task_id: str, robot: str) -> ObjectRecord:
         obj = self.book.get(task_id)
@@ -320,29 +313,29 @@ class DisassemblyLoop(LoopMotions, LoopViews):
             c = np.asarray(obj.T_world_obj)[:3, 3]
             h = 0.5 * np.max(size[:2]) + 0.04
             region = (c - [h, h, size[2]], c + [h, h, APPROACH_M + LIFT_M + 0.2])
-            # the tool meets the part it is about to take: a contact by design in the world
-            # (for the part whose top the tool reaches; which one that is, the world decides)
-            part = self._body_under(T_grasp[:3, 3] - [0.0, 0.0, standoff])
-            if part is None:
-                raise RuntimeError("nothing to grasp under the pre-grasp")
-            self.sim.allow_contact(f"{robot}/tool_link", part)
+            # the tool opens over the part, descends and closes on what is under it; the part
+            # then sits in the tool where perception saw it, drawn GRASP_CLEARANCE_M up onto
+            # the tool, relative to the TCP that the joint states give
+            self.ex.open_gripper(robot)
             self._straight(robot, T_grasp, rec, region)
-            true_size = next(c.size for c in self.cell.components if c.id == part)
-            # closing the gripper (or the suction) draws the part GRASP_CLEARANCE_M off its
-            # support and onto the tool, so that the lift starts clear of the tray
-            T_part = self.sim.body_pose(part)
-            T_part[2, 3] += GRASP_CLEARANCE_M
-            self.sim.set_body_pose(part, T_part)
-            self.ex.attach(robot, part, true_size)
+            T_obj = np.array(obj.T_world_obj, float)
+            T_obj[2, 3] += GRASP_CLEARANCE_M
+            T_tcp_part = np.linalg.inv(self._tcp(robot)) @ T_obj
+            if not self.ex.grasp(robot, task_id, size, T_tcp_part):
+                raise RuntimeError("nothing to grasp under the pre-grasp: the gripper closed empty")
             self._straight(robot, lifted(T_grasp, LIFT_M), rec, region)
             setting_down = True  # from here on the part is let go of away from its source
             sl, T_above, slot_region = self._set_down(robot, task_id, obj.label, sl, T_grasp,
                                                       size, rec)  # fmt: skip
-            self.ex.detach(robot, part)
-            placed = Box(f"placed_{task_id}", self.sim.body_pose(part), true_size)
+            if self.ex.held(robot) is None:
+                raise RuntimeError(f"part lost: the gripper no longer holds {task_id}")
+            # the part set down: where the tool held it at the release, its measured size
+            placed = Box(f"placed_{task_id}", self._tcp(robot) @ T_tcp_part, size)
+            self.ex.release(robot)
             self._straight(robot, T_above, rec, slot_region)
-            self.sim.allow_contact(f"{robot}/tool_link", part, allowed=False)
-            # once the tool is clear, the part set down is a known object like the others
+            self._look_at_placed(robot, task_id, placed, rec)  # where no fixed camera sees it
+            # once the tool is clear, the part set down is a known object like the others; the
+            # fixed camera confirms it there after the task (`_confirmed_at_destination`)
             self.placed_boxes.append(placed)
             self.ex.set_known_objects(self.ex.known_boxes + [placed])
             self._move(robot, r.observation, f"{task_id}: back to observation", "pick", rec)
@@ -351,10 +344,18 @@ class DisassemblyLoop(LoopMotions, LoopViews):
             self._event(robot, "task_end", task_id)
         except RuntimeError as exc:
             rec.status, rec.reason = "failed", str(exc)
-            self.book = self.book.fail(task_id, str(exc))
+            lost = "part lost" in rec.reason
+            if lost:  # it lies where it fell: the next scans look for it there, then retake it
+                where = self._tcp(robot)[:3, 3]
+                self.lost_at[task_id] = where
+                self.book = self.book.fail(task_id, str(exc), lost_at=[*where[:2], obj.position[2]],
+                                           search_gate_m=LOST_SEARCH_M)  # fmt: skip
+                self._event(robot, "part_lost", f"{task_id} near ({where[0]:.2f}, {where[1]:.2f})")
+            else:
+                self.book = self.book.fail(task_id, str(exc))
             self.failed.append({"id": task_id, "reason": str(exc)})
             self._event(robot, "task_failed", f"{task_id}: {exc}")
-            if not setting_down:  # nothing happened at the slot: it is free again
+            if not setting_down or lost:  # nothing is at the slot: it is free again
                 self.slots.give_back(obj.label, task_id)
             else:  # let go of away from its source: a retry from there would find nothing
                 self.given_up[task_id] = str(exc)
@@ -390,23 +391,6 @@ class DisassemblyLoop(LoopMotions, LoopViews):
         """The run's recording (takeapart.recording), for replays and swept volumes."""
         return None if self.recorder is None else self.recorder.to_dict()
 
-    def _confirmed_at_destination(self) -> tuple[str, ...]:
-        """In-progress (finished) tasks whose drop-off slot the fixed camera sees occupied."""
-        self.ex.scan()
-        out = []
-        for o in self.book.objects:
-            if o.state != TaskState.IN_PROGRESS or o.T_world_dest is None:
-                continue
-            p = np.asarray(o.T_world_dest)[:3, 3]
-            grid = (-0.02, 0.0, 0.02)
-            probe = np.array([p + [dx, dy, 0.0] for dx in grid for dy in grid])
-            placed = self.ex.wmap.map.is_occupied(probe).any() or any(
-                np.linalg.norm(b.T_world_box[:3, 3][:2] - p[:2]) < 0.05 for b in self.placed_boxes
-            )
-            if placed:
-                out.append(o.id)
-        return tuple(out)
-
     # -- the loop -----------------------------------------------------------------------------
     def run(self, max_tasks: int = 30) -> dict:
         wall0 = time.perf_counter()
@@ -430,9 +414,15 @@ class DisassemblyLoop(LoopMotions, LoopViews):
             where = np.asarray(self.book.get(task_id).position, float).copy()
             rec = self.do_task(task_id, robot)
             self.scan(at_destination=self._confirmed_at_destination())
+            if rec.status == "done" and self.book.get(task_id).state == TaskState.PENDING:
+                rec.status, rec.reason = "failed", "not confirmed at its destination"
+                self.failed.append({"id": task_id, "reason": rec.reason})
             if rec.status == "failed" and rec.reason.startswith("nothing to grasp"):
                 # partly seen: its pose is off; look again from elsewhere before the retry
                 self.rescan_from_another_viewpoint(where, f"{task_id} ({rec.reason})")
+            for i, p in self.lost_at.items():  # a lost part not found yet: look near the loss
+                if self.book.get(i).search_gate_m is not None:
+                    self.rescan_from_another_viewpoint(p, f"{i} (lost on the way)")
         wall = time.perf_counter() - wall0
         return self.results(wall)
 
@@ -442,6 +432,7 @@ class DisassemblyLoop(LoopMotions, LoopViews):
         plan, so that the robot goes on with its other tasks (their precedence successors
         included: the loop does not keep the rest of the job waiting for a part it gave up)."""
         out = set(self.given_up) | {t for t, n in attempts.items() if n >= 2}
+        out |= {o.id for o in self.book.objects if o.search_gate_m is not None}  # lost, unfound
         book = replace(self.book, objects=tuple(o for o in self.book.objects if o.id not in out))
         plan = plan_tasks(book, self._capabilities(), self.table)
         release = plan.release(book.states())

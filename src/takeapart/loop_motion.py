@@ -23,6 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from takeapart.execution.trajectory import JointTrajectory
+from takeapart.grasping import GRASP_CLEARANCE_M
 from takeapart.planning.goals import LOOP_GOAL_MARGIN_M
 from takeapart.planning.queries import lifted
 from takeapart.robots.tcp import tcp_path_length
@@ -34,7 +35,6 @@ BACKOFF_M = 0.04
 ESCAPE_M = 0.15  # the recovery's straight retreat upwards
 SLOT_TRIES = 2  # a set-down stopped in its slot is tried once more in a replanned slot
 APPROACH_M = 0.10  # pre-grasp height above the part's top face; above the slot likewise
-GRASP_CLEARANCE_M = 0.015  # the grasp lifts the part this far off its support (> 1 cm margin)
 TOOL_COLUMN_M = 0.2  # half width of the tool's column in which an escape ignores the map
 
 
@@ -100,7 +100,7 @@ class LoopMotions:
             m = self._straight_once(robot, T_to, rec, region, speed)
             if m.status == "done":
                 return
-            if attempt == STRAIGHT_RETRIES:
+            if attempt == STRAIGHT_RETRIES or "part lost" in m.reason:
                 raise RuntimeError(
                     f"straight motion: {m.reason} ({STRAIGHT_RETRIES} retries from higher up)"
                 )
@@ -182,11 +182,9 @@ class LoopMotions:
 
     def _recover(self, robot: str, rec) -> None:
         """Get the arm back to its observation pose after a failed task, from wherever the
-        failure left it: held parts let go, a straight retreat upwards first when no plan can
+        failure left it: the gripper opened, a straight retreat upwards first when no plan can
         start there, then the planned motion home (once more from higher up if that fails)."""
-        held = [p for p, rb in self.sim.attached().items() if rb == robot]
-        for p in held:
-            self.ex.detach(robot, p)
+        self.ex.release(robot)  # the gripper opens: whatever it still holds stays here
         r = self.cell.robot(robot)
         for k in range(2):
             if not self._start_valid(robot):

@@ -60,9 +60,11 @@ def test_four_modules_in_an_area_for_three_fail_before_anything_moves(tmp_path):
         # nothing moved: no motion commanded, the arms and the parts where they were
         assert loop.ex.records == []
         for r in cell.robots:
-            np.testing.assert_allclose(loop.sim.joint_positions(r.name), q0[r.name], atol=1e-6)
+            np.testing.assert_allclose(
+                loop.runtime.sim.joint_positions(r.name), q0[r.name], atol=1e-6
+            )
         for cid, T in poses0.items():
-            np.testing.assert_allclose(loop.sim.body_pose(cid)[:3, 3], T[:3, 3], atol=1e-6)
+            np.testing.assert_allclose(loop.runtime.sim.body_pose(cid)[:3, 3], T[:3, 3], atol=1e-6)
     finally:
         loop.close()
     assert res["completed"] == []
@@ -81,7 +83,7 @@ def test_parts_set_down_side_by_side_in_the_planned_slots(tmp_path):
     cell = cell_with(tmp_path, keep, dropoffs={"leaf_cell": area})
     loop, res = _run(cell, max_extra_scans=0)
     try:
-        placed = {o["cell_id"]: loop.sim.body_pose(o["cell_id"]) for o in res["objects"]}
+        placed = {o["cell_id"]: loop.runtime.sim.body_pose(o["cell_id"]) for o in res["objects"]}
         sizes = {c.id: c.size for c in cell.components}
         slots = [sl.center for _, sl in loop.slot_of.values()]
     finally:

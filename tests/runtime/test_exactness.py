@@ -41,7 +41,7 @@ class CheckedCamera:
 
     def capture(self):
         frame = self.fast.capture()
-        full = self.fast.sim.render_fixed_camera(self.name, shadow=False)
+        full = self.fast._sim.render_fixed_camera(self.name, shadow=False)
         self.worst_depth = max(self.worst_depth, float(np.abs(frame.depth - full.depth).max()))
         self.ref.integrate(
             full.depth,

@@ -102,25 +102,3 @@ def test_camera_gives_the_same_frame_only_while_nothing_moves(cell):
         assert cam.capture() is None  # an outage
     finally:
         rt.close()
-
-
-def test_gripper_holds_the_part_at_the_pose_it_reports(cell):
-    rt = SimRuntime(cell)
-    try:
-        sim = rt.sim
-        r = cell.robot("r2")
-        T0 = sim.body_pose("leaf_cell_2")
-        q = r.ik.solve_nearest(pose(T0[:3, 3] + [0, 0, 0.0175], (np.pi, 0.0, 0.0)), r.home)
-        rt.robots["r2"].write(JointCommand(q))
-        rt.step()
-        T_tcp_part = rt.grippers["r2"].grasp("leaf_cell_2")
-        q2 = q + np.array([0.4, -0.2, 0.1, 0.0, 0.0, 0.3])
-        rt.robots["r2"].write(JointCommand(q2))
-        rt.step()
-        np.testing.assert_allclose(
-            sim.body_pose("leaf_cell_2"), r.kinematics.fk(q2) @ T_tcp_part, atol=1e-6
-        )
-        rt.grippers["r2"].release("leaf_cell_2")
-        assert "leaf_cell_2" not in sim.attached()
-    finally:
-        rt.close()

@@ -253,3 +253,23 @@ def test_assignment_is_gated_before_it_is_solved():
     assert book.last_report.missed == (a_id,)
     assert book.last_report.new == ("busbar_3",)
     assert book.get(b_id).position[:2] == pytest.approx([0.21, 0.25])
+
+
+def test_a_part_lost_on_the_way_is_matched_again_within_its_search_gate():
+    """A part the gripper lost is looked for around where it was lost (its search gate), far
+    beyond the usual second-chance gate, and is then the same task again."""
+    def det(x, y):
+        T = np.eye(4)
+        T[:3, 3] = [x, y, 0.05]
+        return Detection("leaf_cell", T, extent=np.array([0.3, 0.22, 0.035]))
+
+    book = TaskBook.empty(LookupTable.default()).update([det(0.0, 0.0)])
+    tid = book.ids[0]
+    book = book.start(tid, "a").fail(tid, "part lost", lost_at=[0.5, 0.0, 0.05], search_gate_m=0.6)
+    assert book.get(tid).search_gate_m == 0.6
+    found = book.update([det(0.9, 0.1)])  # 0.41 m from the loss point, 0.9 m from the source
+    assert found.ids == (tid,) and found.get(tid).search_gate_m is None
+    np.testing.assert_allclose(found.get(tid).position[:2], [0.9, 0.1])
+    # beyond the search gate it is another part (a new instance), and the lost one stays lost
+    far = book.update([det(1.5, 0.0)])
+    assert len(far.ids) == 2 and far.get(tid).search_gate_m == 0.6

@@ -1,7 +1,8 @@
-"""`takeapart stress --cells default|random --trials N [--seed S] [--jobs J]
-[--backend local|ray] [--resume] [--out DIR] [--json]`: N whole jobs, each a `takeapart run`
-in a process of its own (`takeapart.experiments.stress`), on the built-in cell with trial
-seeds derived from --seed, or on N random cells (trial i's cell from its seed).
+"""`takeapart stress --cells default|random --trials N [--faults LIST] [--seed S] [--jobs J]
+[--backend local|ray] [--resume] [--out DIR] [--json]`: N whole jobs (N per fault with
+--faults: `takeapart.experiments.faults`; the report then has a `faults` block), each a
+`takeapart run` in a process of its own (`takeapart.experiments.stress`), on the built-in
+cell with trial seeds derived from --seed, or on N random cells (trial i's cell from its seed).
 
 Per cell it reports what was done, what failed and why, contacts and makespan; the totals are
 `trials`, `seed`, `ok_rate`, `contacts` and `reasons` (keys in DESIGN.md). Every cell that
@@ -62,6 +63,10 @@ def register(app: typer.Typer) -> None:
         trial_function: Annotated[
             str | None, typer.Option("--trial-function", hidden=True)
         ] = None,  # tests only: another trial function ("module:name") through the same sweep
+        faults: Annotated[
+            str | None,
+            typer.Option("--faults", help="faults, --trials each: none,drop,outage"),
+        ] = None,
         json_out: Annotated[bool, typer.Option("--json")] = False,
     ) -> None:
         """Many whole jobs on the built-in cell or on random cells: done, failed, contacts."""
@@ -75,6 +80,14 @@ def register(app: typer.Typer) -> None:
         if trials < 1:
             raise UserError(f"--trials: expected a positive number, got {trials}")
         jobs = check_sweep_options(backend, address, jobs)
+        fault_names = None
+        if faults is not None:
+            from takeapart.experiments.faults import parse_faults
+
+            try:
+                fault_names = parse_faults(faults)
+            except ValueError as exc:
+                raise UserError(f"--faults: {exc}") from None
         if resume and out is None:
             raise UserError("--resume: give the folder of the sweep to continue with --out DIR")
         if out is not None:
@@ -99,13 +112,14 @@ def register(app: typer.Typer) -> None:
         folder = folder.resolve()
         function = trial_function or st.TRIAL_FUNCTION
         specs = st.trial_specs(
-            cells, trials, seed, folder, planner, goal_ik, not reproducible, env, function
+            cells, trials, seed, folder, planner, goal_ik, not reproducible, env, function,
+            faults=fault_names,
         )
         manifest = {
             "sweep": "stress", "cells": cells, "trials": trials, "seed": seed,
             "planner": planner, "reproducible": reproducible, "goal_ik": goal_ik,
             "allow_fallback_model": fallback_model, "models": env.get("TAKEAPART_MODELS"),
-            "trial_function": function,
+            "trial_function": function, "faults": fault_names,
         }  # fmt: skip
         finished = prepare_sweep(out, manifest, [s.key for s in specs], resume)
         from rich.console import Console
@@ -118,7 +132,7 @@ def register(app: typer.Typer) -> None:
             what = "kept" if line.get("resumed") else ("ok" if line["ok"] else "NOT ok")
             why = "; ".join(f"{f['id']}: {f['reason']}" for f in line["failed"][:3])
             err.print(
-                f"{count['done']}/{trials}: {line.get('key')} seed {line['seed']} {what}"
+                f"{count['done']}/{len(specs)}: {line.get('key')} seed {line['seed']} {what}"
                 + (f" ({why})" if why and not line["ok"] else "")
                 + (f", {line['contacts']} contacts" if line["contacts"] else ""),
                 soft_wrap=True, highlight=False,
@@ -140,7 +154,7 @@ def register(app: typer.Typer) -> None:
             sys.stdout.write(to_json(res) + "\n")
         else:
             _print(res)
-        if res["ok"] < res["trials"]:
+        if res["ok"] < len(res["cells"]):
             raise typer.Exit(1)
 
 
@@ -157,10 +171,16 @@ def _print(res: dict) -> None:
                   str(len(c["failed"])), str(c["contacts"]), ms)  # fmt: skip
     con.print(t)
     con.print(
-        f"ok {res['ok']}/{res['trials']} (ok_rate {res['ok_rate']:.3f}), contacts "
+        f"ok {res['ok']}/{len(res['cells'])} (ok_rate {res['ok_rate']:.3f}), contacts "
         f"{res['contacts']}, wall {res['wall_s']:.0f} s", highlight=False,
     )  # fmt: skip
     for reason, n in res["reasons"].items():
         con.print(f"  {n} x {reason}", soft_wrap=True, highlight=False)
-    if res["ok"] < res["trials"]:
+    for name, f in res.get("faults", {}).items():
+        extra = "-" if f["extra_time_s"] is None else f"{f['extra_time_s']:+.1f} s"
+        con.print(
+            f"fault {name}: recovered {f['recovered']}/{f['trials']}, contacts {f['contacts']}, "
+            f"not injected {f['not_injected']}, extra time {extra}", highlight=False,
+        )  # fmt: skip
+    if res["ok"] < len(res["cells"]):
         con.print(f"failing cells kept in {res['failing']}", soft_wrap=True)

@@ -113,6 +113,7 @@ class ReactiveExecutor(Reactions):
         self._known: list[str] = []
         self._known_boxes: list = []
         self._held: dict[str, tuple[str, np.ndarray, np.ndarray]] = {}  # robot -> part, size, T
+        self.lost: dict[str, str] = {}  # robot -> the part its gripper lost (until taken)
         self.robots: dict[str, ArmState] = {}
         for r in cell.robots:
             fast, exact = SphereScene(cell, r.name), PlanningScene(cell, r.name)
@@ -206,40 +207,66 @@ class ReactiveExecutor(Reactions):
         self._next_frame = self.t
         self._camera_due()
 
-    def attach(self, robot: str, part: str, size: np.ndarray) -> None:
-        """A grasp: the gripper closes on `part`, which then rides in every planning scene
-        (and is filtered out of the map) at the pose the gripper reports."""
-        T_tcp_part = self.runtime.grippers[robot].grasp(part)
-        size = np.asarray(size, float)
-        self._held[robot] = (part, size, T_tcp_part)
-        for name, rt in self.robots.items():
-            if name == robot:
-                rt.fast.attach(part, size, T_tcp_part)
-                rt.exact.attach(part, size, T_tcp_part)
-            else:
-                rt.fast.set_replica_attachment(robot, part, size, T_tcp_part)
-                rt.exact.set_replica_attachment(robot, part, size, T_tcp_part)
+    def open_gripper(self, robot: str) -> None:
+        """Open `robot`'s tool (before it descends onto a part, or to let one go)."""
+        if robot in self._held:
+            self.release(robot)
+        else:
+            self.runtime.grippers[robot].open()
 
-    def detach(self, robot: str, part: str) -> None:
-        self.runtime.grippers[robot].release(part)
-        self._held.pop(robot, None)
+    def grasp(self, robot: str, part: str, size: np.ndarray, T_tcp_part: np.ndarray) -> bool:
+        """Close `robot`'s tool; when the gripper then reports a part held, that part (the
+        caller's name, its measured size, and the pose in the TCP frame the caller expects it
+        in: where perception saw it, relative to the TCP the joint states give) rides in
+        every planning scene and is filtered out of the map. Whether the tool holds a part."""
+        if not self.runtime.grippers[robot].close():
+            return False
+        size = np.asarray(size, float)
+        T_tcp_part = np.asarray(T_tcp_part, float).copy()
+        self._held[robot] = (part, size, T_tcp_part)
+        self._scenes_attach(robot, part, size, T_tcp_part)
+        return True
+
+    def _scenes_attach(self, robot: str, part: str | None, size=None, T_tcp_part=None) -> None:
         for name, rt in self.robots.items():
             if name == robot:
-                rt.fast.detach()
-                rt.exact.detach()
+                for scene in (rt.fast, rt.exact):
+                    if part is None:
+                        scene.detach()
+                    else:
+                        scene.attach(part, size, T_tcp_part)
             else:
-                rt.fast.set_replica_attachment(robot, None)
-                rt.exact.set_replica_attachment(robot, None)
+                for scene in (rt.fast, rt.exact):
+                    if part is None:
+                        scene.set_replica_attachment(robot, None)
+                    else:
+                        scene.set_replica_attachment(robot, part, size, T_tcp_part)
+
+    def release(self, robot: str) -> None:
+        """Open the tool and take what it held out of the planning scenes."""
+        self.runtime.grippers[robot].open()
+        if self._held.pop(robot, None) is not None:
+            self._scenes_attach(robot, None)
+
+    def held(self, robot: str) -> tuple[str, np.ndarray, np.ndarray] | None:
+        """(name, size, T_tcp_part) of what `robot` was given to hold and still holds."""
+        return self._held.get(robot)
 
     def held_parts(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """robot -> (size, T_tcp_part) of what it holds (the map's self filter), at the pose
-        its gripper reports holding it in."""
-        out = {}
-        for r, (part, size, _) in self._held.items():
-            held = self.runtime.grippers[r].held()
-            if held is not None and held[0] == part:
-                out[r] = (size, held[1])
-        return out
+        """robot -> (size, T_tcp_part) of what it holds (the map's self filter)."""
+        return {r: (size, T) for r, (_, size, T) in self._held.items()}
+
+    def _check_grippers(self) -> None:
+        """A part the gripper no longer holds is lost: out of the scenes, its motion
+        stopped (a controlled stop), with the reason, for the caller to find it again."""
+        for r, (part, _, _) in list(self._held.items()):
+            if self.runtime.grippers[r].holding():
+                continue
+            self._held.pop(r)
+            self._scenes_attach(r, None)
+            self.lost[r] = part
+            self.log.append((self.t, r, "part_lost", part))
+            self.abort(r, f"part lost: the gripper no longer holds {part}")
 
     def abort(self, robot: str, reason: str) -> None:
         """End `robot`'s running motion as failed (a controlled stop)."""
@@ -361,6 +388,8 @@ class ReactiveExecutor(Reactions):
         w0 = time.perf_counter()
         plan0 = times.planning
         self._sync_replicas()
+        if self._held:
+            self._check_grippers()
         for rt in self.robots.values():
             self._decide(rt)
         dt = self.dt

@@ -89,12 +89,12 @@ def run_trial(
         ex.scan()
         loop.scan()
         # the disturbance: a box fixed under r1's TCP, real in the world, in r1's own scenes
-        T_tcp = loop.sim.link_pose("r1", "tcp")
+        T_tcp = loop.runtime.sim.link_pose("r1", "tcp")
         T_obj = T_tcp.copy()
         T_obj[:3, 3] += T_tcp[:3, 2] * (OBJECT_SIZE[2] / 2 + OBJECT_GAP_M)  # along the tool axis
         box = Box("moving_object", T_obj, OBJECT_SIZE, (0.85, 0.15, 0.15, 1.0))
-        loop.sim.add_obstacle(box)
-        loop.sim.attach(box.name, "r1", known=False)
+        loop.runtime.sim.add_obstacle(box)
+        loop.runtime.sim.attach(box.name, "r1", known=False)
         T_tcp_obj = np.linalg.inv(T_tcp) @ T_obj
         rt1 = ex.robots["r1"]
         rt1.fast.attach(box.name, OBJECT_SIZE, T_tcp_obj)

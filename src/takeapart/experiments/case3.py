@@ -29,8 +29,10 @@ def run_case3(
     progress: Callable[[str], None] | None = None,
     goal_ik: str = "auto",
     fast: FastPaths | None = None,
+    setup: Callable[[DisassemblyLoop], None] | None = None,
 ) -> tuple[dict, dict | None, dict[str, SweptSet]]:
-    """(results, recording or None, swept sets per robot)."""
+    """(results, recording or None, swept sets per robot). `setup` is called with the loop
+    before it runs (fault injection arms itself on the loop's runtime there)."""
     wall0 = time.perf_counter()
     loop = DisassemblyLoop(
         cell, planner, seed, count_planning_time=count_planning_time, progress=progress,
@@ -38,6 +40,8 @@ def run_case3(
     )
     try:
         initial = {r.name: r.observation for r in cell.robots}
+        if setup is not None:
+            setup(loop)
         res = loop.run()
         swept = run_swept_sets(cell, loop.ex.records, initial)
         names = [r.name for r in cell.robots]

@@ -41,7 +41,7 @@ RESULTS_FILE = "results.json"
 FAILING = "failing"
 CELLS_DIR = "cells"
 CELL_KEYS = ("seed", "cell", "ok", "completed", "failed", "contacts", "makespan_s", "fault",
-             "recovered")  # fmt: skip
+             "recovered", "fault_detail")  # fmt: skip
 
 
 def trial_seed(seed: int, index: int) -> int:
@@ -96,11 +96,13 @@ def cell_record(res: dict, seed: int, cell: Path) -> dict:
 
 def run_stress_trial(
     cells: str, seed: int, index: int, workdir: str, planner: str = "gmm",
-    goal_ik: str = "auto", count_planning_time: bool = True,
+    goal_ik: str = "auto", count_planning_time: bool = True, fault: str | None = None,
 ) -> dict:  # fmt: skip
-    """One stress trial: its cell, the whole job on it (`run_case3`), its report line;
-    the run's results.json is written beside the cell."""
+    """One stress trial: its cell, the whole job on it (`run_case3`) with its fault armed
+    (`experiments.faults`), its report line; the run's results.json is written beside the
+    cell."""
     from takeapart.experiments.case3 import run_case3
+    from takeapart.experiments.faults import install, plan_fault
     from takeapart.world.cell import Cell
 
     path = prepare_cell(cells, seed, Path(workdir))
@@ -110,24 +112,69 @@ def run_stress_trial(
         from takeapart.planning.guidance import check_models
 
         models = check_models(cell)
-    res, _, _ = run_case3(cell, planner, seed, count_planning_time, goal_ik=goal_ik)
+    plan = plan_fault(fault, seed, len(cell.components)) if fault else None
+    setup = (lambda loop: install(loop, plan)) if plan is not None else None
+    res, _, _ = run_case3(cell, planner, seed, count_planning_time, goal_ik=goal_ik, setup=setup)
     res["models"] = models
+    line = cell_record(res, seed, path)
+    if plan is not None:
+        res["fault"] = plan.as_dict()
+        line["fault"] = fault
+        line["fault_detail"] = plan.detail if plan.injected else "not injected"
+        # recovered: the fault happened, and every object was still done, with no contact
+        line["recovered"] = bool(plan.injected and line["ok"])
     atomic_write_json(Path(workdir) / RESULTS_FILE, res)
-    return {**cell_record(res, seed, path), "index": index, "wall_s": res.get("wall_s")}
+    return {**line, "index": index, "wall_s": res.get("wall_s")}
 
 
 def trial_specs(
     cells: str, trials: int, seed: int, out: Path, planner: str, goal_ik: str,
     count_planning_time: bool, env: dict[str, str], function: str = TRIAL_FUNCTION,
+    faults: list[str] | None = None,
 ) -> list[TrialSpec]:  # fmt: skip
+    """The trials: `trials` of them, or with `faults` `trials` per fault, trial i of every
+    fault on the same seed (and cell), so that the faults compare on the same jobs."""
     specs = []
-    for i in range(trials):
-        s, key = trial_seed(seed, i), trial_key(i)
-        kwargs = {"cells": cells, "seed": s, "index": i, "workdir": str(out / CELLS_DIR / key),
-                  "planner": planner, "goal_ik": goal_ik,
-                  "count_planning_time": count_planning_time}  # fmt: skip
-        specs.append(TrialSpec(key, function, kwargs, {"seed": s, "index": i}, dict(env)))
+    for fault in faults or [None]:
+        for i in range(trials):
+            s = trial_seed(seed, i)
+            key = trial_key(i) if fault is None else f"{fault}_{i:04d}"
+            kwargs = {"cells": cells, "seed": s, "index": i,
+                      "workdir": str(out / CELLS_DIR / key), "planner": planner,
+                      "goal_ik": goal_ik, "count_planning_time": count_planning_time}  # fmt: skip
+            if fault is not None:
+                kwargs["fault"] = fault
+            specs.append(TrialSpec(key, function, kwargs, {"seed": s, "index": i}, dict(env)))
     return specs
+
+
+def fault_block(lines: list[dict]) -> dict:
+    """Per fault: `trials`, `recovered`, `failed` (trials not recovered), `contacts`,
+    `reasons` (of the objects not done), `extra_time_s` (median makespan against the
+    `none` trials' median, where `none` ran), `not_injected`."""
+    out: dict = {}
+    by: dict[str, list[dict]] = {}
+    for c in lines:
+        if c.get("fault"):
+            by.setdefault(c["fault"], []).append(c)
+    base = [c["makespan_s"] for c in by.get("none", []) if c.get("makespan_s") is not None]
+    for name, cs in by.items():
+        spans = [c["makespan_s"] for c in cs if c.get("makespan_s") is not None]
+        extra = (
+            float(np.median(spans) - np.median(base)) if base and spans and name != "none"
+            else None
+        )  # fmt: skip
+        reasons = Counter(reason_class(f["reason"]) for c in cs for f in c["failed"])
+        out[name] = {
+            "trials": len(cs),
+            "recovered": sum(1 for c in cs if c.get("recovered")),
+            "failed": sum(1 for c in cs if not c.get("recovered")),
+            "not_injected": sum(1 for c in cs if c.get("fault_detail") == "not injected"),
+            "contacts": sum(c["contacts"] for c in cs),
+            "reasons": dict(sorted(reasons.items(), key=lambda kv: (-kv[1], kv[0]))),
+            "extra_time_s": extra,
+        }
+    return out
 
 
 _NUMBER = re.compile(r"[-+]?\d+(\.\d+)?(e[-+]?\d+)?")
@@ -181,6 +228,7 @@ def aggregate(trials: int, seed: int, cells: str, records: list[dict], out: Path
         "reasons": dict(sorted(reasons.items(), key=lambda kv: (-kv[1], kv[0]))),
         "failing": str(out / FAILING),
         "out": str(out),
+        **({"faults": fault_block(lines)} if any(c.get("fault") for c in lines) else {}),
     }
 
 

@@ -1,11 +1,11 @@
 """The runtime seam, in the spirit of ros2_control's hardware interfaces.
 
 The executor sees a cell only through these: one `RobotInterface` per arm (read the joint
-state, write this cycle's command), one `GripperInterface` per arm (close on a part, let it
-go), the `CameraInterface` of each fixed camera (a frame, or None for an outage), and the
-`Runtime` that owns the clock and advances it one control cycle at a time. The simulated
-cell implements all of them (`takeapart.sim.runtime`); a real UR driver, gripper and
-depth camera can implement them later. Nothing here imports a simulator.
+state, write this cycle's command), one `GripperInterface` per arm (open, close, and whether
+it holds a part), the `CameraInterface` of each fixed camera (a frame, or None for an
+outage), and the `Runtime` that owns the clock and advances it one control cycle at a
+time. The simulated cell implements all of them (`takeapart.sim.runtime`); a real UR
+driver, gripper and depth camera can implement them later. Nothing here imports a simulator.
 """
 
 from __future__ import annotations
@@ -57,14 +57,20 @@ class RobotInterface(Protocol):
 
 
 class GripperInterface(Protocol):
-    def grasp(self, part: str, known: bool = True) -> np.ndarray:
-        """Close on `part`; returns T_tcp_part, the pose it is now held in."""
+    """A tool as its driver offers it: commands and the object-detection signal (a finger
+    position past the part, a vacuum switch). It does not say *which* part it holds, or
+    where in the tool: the caller knows what it meant to take, from perception."""
+
+    def open(self) -> None:
+        """Open the fingers (suction off): let go of what is held; ready to close."""
         ...
 
-    def release(self, part: str) -> None: ...
+    def close(self) -> bool:
+        """Close on what is under the tool; whether the tool now holds a part."""
+        ...
 
-    def held(self) -> tuple[str, np.ndarray] | None:
-        """What the tool holds now and its T_tcp_part, or None."""
+    def holding(self) -> bool:
+        """Whether the tool holds a part now (False once it has lost it)."""
         ...
 
 

@@ -106,6 +106,9 @@ class TrackedObject:
     history: tuple[Transition, ...] = ()
     #: the latest detected extent (length, width, height; metres), None until one is seen
     extent: tuple[float, float, float] | None = None
+    #: a part known lost on the way (the gripper let go of it): matched again anywhere within
+    #: this of where it was lost, until a scan finds it (None: the usual gates)
+    search_gate_m: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "T_world_obj", _ro(self.T_world_obj))
@@ -269,13 +272,26 @@ class TaskBook:
             )
         return self._replace_obj(replace(o, finished=True))
 
-    def fail(self, task_id: str, reason: str = "failed") -> TaskBook:
-        """in_progress -> pending: the attempt failed; the task goes back to the queue."""
+    def fail(
+        self,
+        task_id: str,
+        reason: str = "failed",
+        lost_at: np.ndarray | None = None,
+        search_gate_m: float | None = None,
+    ) -> TaskBook:
+        """in_progress -> pending: the attempt failed; the task goes back to the queue. A part
+        lost on the way (`lost_at`, where it was lost) is looked for by the next scans within
+        `search_gate_m` of there (`TrackedObject.search_gate_m`)."""
         o = self.get(task_id)
         if o.state != TaskState.IN_PROGRESS:
             raise TaskStateError(
                 f"task {task_id!r} is {o.state}; only an in_progress task can fail ({reason})"
             )
+        changes: dict = {}
+        if lost_at is not None:
+            T = np.array(o.T_world_obj, float)
+            T[:3, 3] = np.asarray(lost_at, float)
+            changes = {"T_world_obj": T, "search_gate_m": search_gate_m}
         new = o._to(
             TaskState.PENDING,
             self.scan,
@@ -284,6 +300,7 @@ class TaskBook:
             T_world_dest=None,
             finished=False,
             disturbed=True,
+            **changes,
         )
         return self._replace_obj(new)
 
@@ -358,6 +375,16 @@ class TaskBook:
                         matched.append(
                             (lost[li].id, float(np.linalg.norm(lost[li].position - det_pos[di])))
                         )
+                # a part lost on the way: anywhere within its own search gate
+                far = [o for o in lost if o.search_gate_m and o.id not in seen_src]
+                free = [di for di in range(len(dets)) if di not in used]
+                for o in sorted(far, key=lambda o: o.id):
+                    near = _associate([o.position], det_pos[free], float(o.search_gate_m))
+                    if near:
+                        di = free.pop(near[0][1])
+                        used.add(di)
+                        seen_src[o.id] = dets[di]
+                        matched.append((o.id, float(np.linalg.norm(o.position - det_pos[di]))))
             rest = [dets[di] for di in range(len(dets)) if di not in used]
             if rest:
                 new_dets[label] = rest
@@ -381,6 +408,7 @@ class TaskBook:
                     misses=0,
                     disturbed=False,
                     extent=_extent(det, o.extent),
+                    search_gate_m=None,
                 )
             elif o.state == TaskState.IN_PROGRESS and o.id in seen_dst:
                 o = replace(o, last_seen_scan=scan, misses=0)

@@ -230,6 +230,29 @@ class SimulatedCell:
         if not keep_contact:
             self._allowed.discard(frozenset((f"{robot}/tool_link", part)))
 
+    def drop_to_support(self, part: str) -> None:
+        """Let a free part fall straight down onto the highest surface under its footprint
+        (the world has no gravity otherwise: a part let go of stays where it is)."""
+        T = self.body_pose(part)
+        size = next(
+            (c.size for c in self.cell.all_components if c.id == part), np.full(3, 0.05)
+        )
+        h = np.asarray(size, float) / 2
+        grid = (-1, 0, 1)
+        corners = np.array([[sx * h[0], sy * h[1], -h[2]] for sx in grid for sy in grid])
+        starts = corners @ T[:3, :3].T + T[:3, 3]
+        bottom = float(starts[:, 2].min())
+        starts[:, 2] = bottom - 1e-3
+        ends = starts.copy()
+        ends[:, 2] = bottom - 3.0
+        hits = pb.rayTestBatch(starts.tolist(), ends.tolist(), physicsClientId=self.client)
+        own = self._bodies[part]
+        zs = [hit[3][2] for hit in hits if hit[0] >= 0 and hit[0] != own]
+        if not zs:
+            return
+        T[2, 3] -= bottom - max(zs)
+        self.set_body_pose(part, T)
+
     def attached(self) -> dict[str, str]:
         return {p: r for p, (r, _) in self._attached.items()}
 

@@ -1,0 +1,127 @@
+"""Completion at the destination, judged by the cameras (a mixin of `DisassemblyLoop`).
+
+The paper re-scans after each action: an item removed from its source and confirmed at its
+destination is completed. The source side is the eye-in-hand scan (the task book: the part no
+longer detected there). The destination side is here: what the loop believes it set down (the
+pose the tool held the part in at the release, from the joint states and the detection at the
+grasp; the size its detection measured) is checked against the cameras' depth
+(`perception.placement_check`): the fixed cameras' depth now, or, where they cannot tell (the
+area beyond their range, or hidden), the frame the placing robot's wrist camera took from above
+the slot once the tool had lifted off. The world's record of where the part went is never read: a
+part dropped on the way, or set down off its slot, is not confirmed, and its task goes back to
+the queue (the task book's "not confirmed at its destination").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from takeapart.perception.placement_check import TopFaceEvidence, top_face_evidence
+from takeapart.perception.viewpoints import axis_hit
+from takeapart.tasks.objects import TaskState
+from takeapart.world.cell import Box
+
+CONFIRM_WAITS_S = (0.5, 1.0, 2.0, 4.0, 8.0)  # back-off before a placement counts as unconfirmed
+_FIELDS = ("present", "absent", "occluded", "no_return")
+LOOK_SPEED_MPS = 0.1  # the short move that brings the wrist camera over a part set down
+
+
+class LoopConfirmation:
+    def _confirmed_at_destination(self) -> tuple[str, ...]:
+        """Finished tasks whose part the cameras see on its slot: the expected top face of
+        the part set down (`placed_boxes`: the pose the tool held it in at the release, its
+        measured size) against the fixed cameras' depth (`perception.placement_check`), the
+        eye-in-hand cameras' where no fixed camera decides. An outage or a blocked view waits,
+        with a bounded back-off (`CONFIRM_WAITS_S`), before a part counts as not confirmed;
+        a part not confirmed leaves the known objects (it is not where it was believed)."""
+        self.ex.scan()
+        placed = {b.name: b for b in self.placed_boxes}
+        waiting = {
+            o.id: placed[f"placed_{o.id}"]
+            for o in self.book.objects
+            if o.state == TaskState.IN_PROGRESS and o.finished and f"placed_{o.id}" in placed
+        }
+        out, absent = [], []
+        evidence: dict[str, TopFaceEvidence] = {}
+        for wait in (0.0, *CONFIRM_WAITS_S):
+            if not waiting:
+                break
+            if wait:
+                self._event("", "confirm_wait", f"{', '.join(sorted(waiting))}: {wait:.1f} s")
+                self.ex.run(until=lambda: False, max_time=wait)
+            for i, (verdict, ev) in self._placement_verdicts(waiting).items():
+                evidence[i] = ev
+                if verdict != "unknown":
+                    (out if verdict == "present" else absent).append(i)
+                    waiting.pop(i)
+                elif ev is not None and ev.occluded == 0:
+                    waiting.pop(i)  # nothing stands in the way: looking again shows no more
+        for i in absent + sorted(waiting):
+            e = evidence.get(i)
+            seen = "no frame" if e is None else f"{e.present} present, {e.absent} absent pixels"
+            self._event("", "not_confirmed", f"{i}: {seen}")
+        gone = {f"placed_{i}" for i in absent + list(waiting)}
+        if gone:
+            self.placed_boxes = [b for b in self.placed_boxes if b.name not in gone]
+            self.ex.set_known_objects([b for b in self.ex.known_boxes if b.name not in gone])
+        return tuple(out)
+
+    def _placement_verdicts(self, boxes: dict[str, Box]) -> dict[str, tuple]:
+        """Per task: ("present" | "absent" | "unknown", the evidence): the fixed cameras'
+        live frames summed, else the frame the placing robot's wrist camera took above the
+        slot after the lift-off (`release_frames`), which looks straight down at it. The
+        evidence is None after an outage of every camera that could decide."""
+        fixed = [f for f in (c.capture() for c in self.runtime.cameras.values()) if f is not None]
+        verdicts: dict[str, tuple] = {}
+        for i, b in boxes.items():
+            verdicts[i] = ("unknown", None)
+            for frames in (fixed, [self.release_frames.get(i)]):  # fmt: skip
+                frames = [f for f in frames if f is not None]
+                if not frames:
+                    continue
+                ev = [top_face_evidence(f.depth, f.intrinsics, f.T_world_camera,
+                                        b.T_world_box, b.size) for f in frames]  # fmt: skip
+                total = TopFaceEvidence(*(sum(getattr(e, k) for e in ev) for k in _FIELDS))
+                verdicts[i] = (total.verdict(), total)
+                if total.verdict() != "unknown":
+                    break
+        return verdicts
+
+    def _fixed_cameras_see(self, box: Box) -> bool:
+        """Whether a fixed camera returns depth over the box's top face now (an arm above it
+        hides it for the moment, but the camera sees that place)."""
+        for cam in self.runtime.cameras.values():
+            f = cam.capture()
+            if f is None:
+                return True  # an outage: the camera is there; the confirmation waits for it
+            e = top_face_evidence(
+                f.depth, f.intrinsics, f.T_world_camera, box.T_world_box, box.size
+            )
+            if e.no_return < e.present + e.absent + e.occluded:
+                return True
+        return False
+
+    def _look_at_placed(self, robot: str, task_id: str, box: Box, rec) -> None:
+        """Where no fixed camera sees the part set down (beyond its range, say), the placing
+        robot's wrist camera looks straight down at it: the tool moves over, at the height it
+        lifted off to, until the camera's optical axis meets the part's top face at its
+        centre, and the frame is kept for the confirmation (`release_frames`)."""
+        cam = getattr(self.runtime, "hand_cameras", {}).get(robot)
+        if cam is None or self._fixed_cameras_see(box):
+            return
+        f = cam.capture()
+        if f is None:
+            return
+        top = float(box.T_world_box[2, 3] + 0.5 * box.size[2])
+        try:
+            hit = axis_hit(f.T_world_camera, top)
+        except ValueError:  # the camera does not look down
+            self.release_frames[task_id] = f
+            return
+        T = self._tcp(robot)
+        T[:2, 3] += np.asarray(box.T_world_box[:2, 3]) - hit[:2]
+        try:
+            self._straight(robot, T, rec, speed=LOOK_SPEED_MPS)
+        except RuntimeError as exc:  # the frame from here, then
+            self._event(robot, "look_failed", f"{task_id}: {exc}")
+        self.release_frames[task_id] = cam.capture()

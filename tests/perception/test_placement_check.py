@@ -1,0 +1,92 @@
+"""The drop-off confirmation's evidence: the expected top face of a part set down against a
+depth image. Analytic cases on a synthetic pinhole image, then the simulated fixed camera."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from takeapart.perception.placement_check import top_face_evidence, top_face_points
+from takeapart.runtime.intrinsics import CameraIntrinsics
+from takeapart.world.transforms import pose
+
+K = CameraIntrinsics(width=200, height=200, fx=200.0, fy=200.0, cx=99.5, cy=99.5, near=0.1, far=3.0)
+# a camera 1 m above the origin looking straight down (optical z = world -z)
+T_CAM = pose((0.0, 0.0, 1.0), (np.pi, 0.0, 0.0))
+
+
+def _depth_of_scene(heights: list[tuple[tuple[float, float, float, float], float]]):
+    """Depth image of a floor at z = 0 with flat-topped boxes (x0, x1, y0, y1) -> top z."""
+    v, u = np.mgrid[0 : K.height, 0 : K.width]
+    rays = np.stack([(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones_like(u, float)], -1)
+    d_world = rays @ T_CAM[:3, :3].T  # direction per unit depth, world frame
+    depth = np.full(u.shape, (0.0 - 1.0) / d_world[..., 2])  # the floor
+    for (x0, x1, y0, y1), top in heights:
+        t = (top - 1.0) / d_world[..., 2]
+        x, y = t * d_world[..., 0], t * d_world[..., 1]
+        inside = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+        depth = np.where(inside & (t < depth), t, depth)
+    return depth
+
+
+SIZE = np.array([0.20, 0.10, 0.04])
+T_BOX = pose((0.0, 0.0, 0.02))  # lying on the floor
+
+
+def test_top_face_points_lie_on_the_inner_part_of_the_top_face():
+    pts = top_face_points(T_BOX, SIZE)
+    np.testing.assert_allclose(pts[:, 2], 0.04)
+    # inset by a fifth of each side (at least 1 cm): |x| <= 0.06, |y| <= 0.03
+    assert np.abs(pts[:, 0]).max() <= 0.06 + 1e-9 and np.abs(pts[:, 1]).max() <= 0.03 + 1e-9
+    assert len(pts) == 13 * 7  # a 1 cm grid from -0.06 to 0.06 and -0.03 to 0.03
+
+
+def test_a_part_where_expected_is_present_and_a_missing_one_absent():
+    there = _depth_of_scene([((-0.1, 0.1, -0.05, 0.05), 0.04)])
+    ev = top_face_evidence(there, K, T_CAM, T_BOX, SIZE)
+    assert ev.present > 20 and ev.absent == 0 and ev.verdict() == "present"
+    empty = _depth_of_scene([])
+    ev = top_face_evidence(empty, K, T_CAM, T_BOX, SIZE)
+    assert ev.present == 0 and ev.absent > 20 and ev.verdict() == "absent"
+
+
+def test_a_part_that_slipped_off_its_place_is_absent():
+    shifted = _depth_of_scene([((0.08, 0.28, -0.05, 0.05), 0.04)])  # 18 cm along x
+    assert top_face_evidence(shifted, K, T_CAM, T_BOX, SIZE).verdict() == "absent"
+
+
+def test_something_above_or_no_return_is_no_evidence():
+    arm = _depth_of_scene([((-0.3, 0.3, -0.3, 0.3), 0.5)])  # an arm over the place
+    ev = top_face_evidence(arm, K, T_CAM, T_BOX, SIZE)
+    assert ev.present == ev.absent == 0 and ev.occluded > 0 and ev.verdict() == "unknown"
+    holes = np.zeros((K.height, K.width))  # no return at all (beyond range)
+    ev = top_face_evidence(holes, K, T_CAM, T_BOX, SIZE)
+    assert ev.no_return > 0 and ev.verdict() == "unknown"
+
+
+def test_a_measured_height_a_little_off_still_confirms():
+    there = _depth_of_scene([((-0.1, 0.1, -0.05, 0.05), 0.03)])  # 1 cm lower than expected
+    assert top_face_evidence(there, K, T_CAM, T_BOX, SIZE).verdict() == "present"
+
+
+@pytest.mark.parametrize("label", ["leaf_cell", "busbar", "service_plug"])
+def test_the_fixed_camera_confirms_a_part_on_its_dropoff_and_not_beside_it(label):
+    from takeapart.world.cell import Cell
+    from takeapart.world.sim import SimulatedCell
+
+    cell = Cell.load()
+    with SimulatedCell(cell) as sim:
+        comp = next(c for c in cell.components if c.label == label)
+        d = cell.dropoffs[label]
+        T = pose((d.center[0], d.center[1], d.center[2] + comp.size[2] / 2 + 0.015))
+        f0 = sim.render_fixed_camera(None, shadow=False)
+        assert (
+            top_face_evidence(f0.depth, f0.intrinsics, f0.T_world_camera, T, comp.size).verdict()
+            == "absent"
+        )
+        sim.set_body_pose(comp.id, T)
+        f = sim.render_fixed_camera(None, shadow=False)
+        assert (
+            top_face_evidence(f.depth, f.intrinsics, f.T_world_camera, T, comp.size).verdict()
+            == "present"
+        )
