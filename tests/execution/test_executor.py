@@ -115,3 +115,44 @@ def test_moving_obstacle_across_the_path_triggers_avoidance_and_replan(cell):
     assert rec.status == "done", (rec.reason, ex.log)
     np.testing.assert_allclose(rec.q_path[-1], rec.q_goal, atol=1e-3)
     assert sim.real_contacts == []
+
+
+def _straight_planner(req, fast, exact):
+    """A planner that knows no obstacle: the straight joint path, always (so that a box on
+    the way stops every attempt, as an obstacle parked on the route does)."""
+    from takeapart.execution.trajectory import JointTrajectory
+
+    q = np.linspace(req.q_start, req.q_goal, 20)
+    return JointTrajectory.from_positions(np.linspace(0.0, 2.0, 20), q), ""
+
+
+def _blocked_run(cell, blocked_for_s, clear_at_s):
+    sim = SimRuntime(cell)
+    for r in cell.robots:
+        sim.sim.set_joint_positions(r.name, r.observation)
+    give_up = GiveUp(max_replans=3, retry_wait_s=1.0, blocked_for_s=blocked_for_s)
+    ex = ReactiveExecutor(cell, sim, _straight_planner, count_planning_time=False, give_up=give_up)
+    r2 = cell.robot("r2")
+    q_goal = r2.observation + np.array([0.8, 0.0, 0.0, 0.0, 0.0, 0.0])  # a turn in free space
+    mid = r2.kinematics.fk(0.5 * (r2.observation + q_goal))[:3, 3]
+    ex.set_known_objects([Box("parked", pose(mid), np.array([0.25, 0.25, 0.25]))])
+    rec = ex.move("r2", q_goal, "through")
+    ex.run(until=lambda: ex.t >= clear_at_s or not ex.busy("r2"), max_time=60.0)
+    ex.set_known_objects([])  # the obstacle leaves
+    ex.run(max_time=30.0)
+    sim.close()
+    return ex, rec
+
+
+def test_a_blocked_route_is_waited_for_at_a_bounded_rate_then_taken(cell):
+    ex, rec = _blocked_run(cell, blocked_for_s=20.0, clear_at_s=8.0)
+    assert rec.status == "done", (rec.reason, ex.log)
+    assert rec.replans > 3  # more than the quick replans: it waited instead of giving up
+    waits = [t for t, r, ev, _ in ex.log if r == "r2" and ev == "wait"]
+    assert waits and min(np.diff(waits), default=1.0) >= 1.0 - 1e-9  # at most one a second
+
+
+def test_a_route_blocked_longer_than_the_users_time_is_given_up_with_the_reason(cell):
+    ex, rec = _blocked_run(cell, blocked_for_s=4.0, clear_at_s=30.0)
+    assert rec.status == "failed" and "blocked" in rec.reason, rec.reason
+    assert 4.0 <= rec.t_end <= 8.0

@@ -22,7 +22,8 @@ Planning costs simulated time: a robot that plans stands still for the planning 
 (the paper's end-to-end times include planning), while the others keep moving.
 
 Give-up rule (never an endless loop; the paper's deadlock near a singular configuration ends
-and is reported): a motion fails when it needed more than `max_replans` replans, when one
+and is reported): after `max_replans` quick replans a motion waits for its way to clear,
+replanning once every `retry_wait_s`, and fails once it has run `blocked_for_s`; it fails when one
 avoidance episode lasts longer than `max_avoid_s`, when avoidance drives the arm near a
 singularity (condition number of J J^T above `singular_condition`), when a replan finds no path
 `max_plan_failures` times in a row (retried every `retry_wait_s`), or after `timeout_s`.

@@ -50,7 +50,17 @@ class Reactions:
             if not ctl.moving:
                 rec.replans += 1
                 if rec.replans - rec.yield_replans > self.give_up.max_replans:
-                    self._fail(rt, f"gave up after {self.give_up.max_replans} replans")
+                    # past the quick replans: something stays in the way (an obstacle parked
+                    # on the route); wait for it to clear, replanning at a bounded rate, for
+                    # the user's time
+                    waited = self.t - rec.t_start
+                    if waited > self.give_up.blocked_for_s:
+                        self._fail(rt, f"gave up after {waited:.0f} s blocked "
+                                       f"({rec.replans} replans)")  # fmt: skip
+                        return
+                    rt.state, rt.busy_until = "waiting", self.t + self.give_up.retry_wait_s
+                    self._note(rt.name, "wait", f"the way is blocked; replans every "
+                                                f"{self.give_up.retry_wait_s:.0f} s")  # fmt: skip
                     return
                 # still (nearly) touching something: back off first, a plan from here would
                 # be stopped again at once

@@ -30,7 +30,12 @@ PlannerFn = Callable[[PlanRequest, SphereScene, PlanningScene], tuple[JointTraje
 
 @dataclass(frozen=True)
 class GiveUp:
+    """When a motion is given up. `max_replans` quick replans (each right after a stop); then
+    the way is waited for, replanning once every `retry_wait_s` (a bounded rate), until the
+    motion has run `blocked_for_s` (the user's time; at most `timeout_s`)."""
+
     max_replans: int = 15
+    blocked_for_s: float = 60.0
     max_avoid_s: float = 4.0
     singular_condition: float = 1e4
     max_plan_failures: int = 10
