@@ -32,6 +32,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from takeapart.execution.executor import ReactiveExecutor
+from takeapart.execution.records import GiveUp
 from takeapart.execution.replanner import make_planner
 from takeapart.grasping import GRASP_CLEARANCE_M, top_down_grasp
 from takeapart.loop_confirm import LoopConfirmation
@@ -123,6 +124,7 @@ class DisassemblyLoop(LoopMotions, LoopViews, LoopConfirmation):
         fast: FastPaths | None = None,
         max_extra_scans: int = MAX_EXTRA_SCANS,
         runtime: SimRuntime | None = None,
+        give_up: GiveUp | None = None,
     ):
         self.cell = cell
         self.planner = planner
@@ -143,6 +145,7 @@ class DisassemblyLoop(LoopMotions, LoopViews, LoopConfirmation):
             count_planning_time=count_planning_time,
             wmap=WorkspaceMap(cell, prune_filter=fast.filter, reuse_rays=fast.map),
             skip_same_frame=fast.map,
+            give_up=give_up,
         )
         self.service = service if service is not None else DetectionService()
         tools = {r.tool.name for r in cell.robots}

@@ -103,6 +103,9 @@ USER_MISTAKES = [
     # longer a mistake; a robot with no model at all is tested in learning/test_model_lookup)
     ("run-models-not-a-folder", ["run", "--models", "{tmp}/a_file"], "a_file"),
     ("stress-bad-cells", ["stress", "--cells", "square"], "--cells"),
+    ("stress-unknown-fault", ["stress", "--faults", "none,meteor"], "meteor"),
+    ("stress-fault-not-built", ["stress", "--faults", "deadlock"], "not built yet"),
+    ("run-negative-blocked-for", ["run", "--blocked-for", "-1"], "--blocked-for"),
     ("plan-no-model", [*PLAN, "--models", "{empty}"], "--allow-fallback-model"),
     ("plan-model-truncated", [*PLAN, "--models", "{truncate}"], "not valid JSON"),
     ("plan-model-nan", [*PLAN, "--models", "{nan}"], "means: contains NaN"),

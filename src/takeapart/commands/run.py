@@ -21,6 +21,7 @@ from takeapart.commands.options import (
     Reproducible,
     allow_fallback,
     check_goal_ik,
+    check_number,
     seed_option,
 )
 from takeapart.errors import UserError
@@ -87,10 +88,16 @@ def register(app: typer.Typer) -> None:
         goal_ik: GoalIk = "auto",
         fallback_model: AllowFallbackModel = False,
         models_dir: ModelsDir = None,
+        blocked_for: Annotated[
+            float,
+            typer.Option("--blocked-for", help="seconds a motion waits for a blocked way before it "
+                         "gives up (it replans once a second meanwhile)"),
+        ] = 60.0,
         json_out: Annotated[bool, typer.Option("--json")] = False,
     ) -> None:
         """Closed-loop disassembly of the pack: perception, tasks, planning, reactive execution."""
         check_goal_ik(goal_ik)
+        check_number("--blocked-for", blocked_for, positive=True)
         if planner not in ("gmm", "default"):
             raise UserError(f"--planner: expected 'gmm' or 'default', got '{planner}'")
         if out is not None:  # fail before the run, not after minutes of it
@@ -112,9 +119,12 @@ def register(app: typer.Typer) -> None:
         def progress(msg: str) -> None:
             print(f"takeapart run: {msg}", file=sys.stderr, flush=True)
 
+        from takeapart.execution.records import GiveUp
+
         res, recording, swept = run_case3(
             cell, planner, seed, count_planning_time=not reproducible,
             record=out is not None, progress=progress, goal_ik=goal_ik,
+            give_up=GiveUp(blocked_for_s=blocked_for),
         )
         from takeapart.planning.guidance import fallbacks
 

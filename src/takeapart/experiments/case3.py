@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
+from takeapart.execution.records import GiveUp
 from takeapart.experiments.schedule import schedule_metrics
 from takeapart.experiments.swept import SweptSet, overlap_m3, run_swept_sets
 from takeapart.loop import DisassemblyLoop
@@ -30,13 +31,14 @@ def run_case3(
     goal_ik: str = "auto",
     fast: FastPaths | None = None,
     setup: Callable[[DisassemblyLoop], None] | None = None,
+    give_up: GiveUp | None = None,
 ) -> tuple[dict, dict | None, dict[str, SweptSet]]:
     """(results, recording or None, swept sets per robot). `setup` is called with the loop
     before it runs (fault injection arms itself on the loop's runtime there)."""
     wall0 = time.perf_counter()
     loop = DisassemblyLoop(
         cell, planner, seed, count_planning_time=count_planning_time, progress=progress,
-        record=record, goal_ik=goal_ik, fast=fast,
+        record=record, goal_ik=goal_ik, fast=fast, give_up=give_up,
     )
     try:
         initial = {r.name: r.observation for r in cell.robots}

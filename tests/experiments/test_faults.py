@@ -1,0 +1,63 @@
+"""Fault injection's plumbing: the --faults list, the per-trial draw, the report's `faults`
+block. (The recoveries themselves are tested on hand-made scenes: tests/loop/test_truth_free.py,
+tests/execution/test_executor.py.)"""
+
+from __future__ import annotations
+
+import pytest
+
+from takeapart.experiments.faults import (
+    DROP_DELAY_S,
+    OUTAGE_LENGTH_S,
+    OUTAGE_START_S,
+    parse_faults,
+    plan_fault,
+)
+from takeapart.experiments.stress import fault_block, trial_specs
+
+
+def test_parse_faults_keeps_order_and_refuses_what_is_not_built():
+    assert parse_faults("drop, none,outage") == ["drop", "none", "outage"]
+    for bad, why in (("", "expected"), ("meteor", "unknown fault"), ("deadlock", "not built"),
+                     ("drop,drop", "twice")):  # fmt: skip
+        with pytest.raises(ValueError, match=why):
+            parse_faults(bad)
+
+
+def test_a_trials_fault_is_drawn_from_its_seed_within_the_stated_ranges():
+    for seed in range(50):
+        d = plan_fault("drop", seed, n_parts=6)
+        assert d == plan_fault("drop", seed, n_parts=6)  # reproducible
+        assert 0 <= d.carry < 3 and DROP_DELAY_S[0] <= d.delay_s <= DROP_DELAY_S[1]
+        assert plan_fault("drop", seed, n_parts=1).carry == 0  # one part: its carry
+        o = plan_fault("outage", seed, n_parts=6)
+        assert OUTAGE_START_S[0] <= o.t_start <= OUTAGE_START_S[1]
+        assert OUTAGE_LENGTH_S[0] <= o.duration_s <= OUTAGE_LENGTH_S[1]
+    assert len({plan_fault("drop", s, 6).delay_s for s in range(20)}) == 20
+
+
+def test_every_fault_runs_on_the_same_seeds(tmp_path):
+    specs = trial_specs("default", 3, 7, tmp_path, "gmm", "auto", False, {},
+                        faults=["none", "drop"])  # fmt: skip
+    assert [s.key for s in specs] == [f"{f}_{i:04d}" for f in ("none", "drop") for i in range(3)]
+    seeds = [s.kwargs["seed"] for s in specs]
+    assert seeds[:3] == seeds[3:] and len(set(seeds[:3])) == 3
+    assert {s.kwargs["fault"] for s in specs} == {"none", "drop"}
+
+
+def test_fault_block_counts_recoveries_and_the_extra_time_against_none():
+    def line(fault, ok, makespan, detail="x", reason=None):
+        failed = [] if ok else [{"id": "a", "reason": reason or "part lost 3"}]
+        return {"fault": fault, "recovered": ok and detail != "not injected", "ok": ok,
+                "contacts": 0, "failed": failed, "makespan_s": makespan,
+                "fault_detail": detail}  # fmt: skip
+
+    lines = [line("none", True, 80.0), line("none", True, 82.0), line("drop", True, 90.0),
+             line("drop", False, 100.0, reason="part lost 4"),
+             line("drop", True, 95.0, detail="not injected")]  # fmt: skip
+    block = fault_block(lines)
+    assert block["drop"]["trials"] == 3 and block["drop"]["recovered"] == 1
+    assert block["drop"]["failed"] == 2 and block["drop"]["not_injected"] == 1
+    assert block["drop"]["reasons"] == {"part lost #": 1}
+    assert block["drop"]["extra_time_s"] == pytest.approx(95.0 - 81.0)
+    assert block["none"]["extra_time_s"] is None and block["none"]["recovered"] == 2
