@@ -130,3 +130,23 @@ def test_a_sealed_runtime_gives_no_truth(cell):
         assert next(iter(rt.cameras.values())).capture() is not None
     finally:
         rt.close()
+
+
+def test_slip_shifts_and_turns_the_part_in_the_tool(cell):
+    rt = SimRuntime(cell)
+    try:
+        sim = rt.sim
+        robot = cell.robots[-1].name
+        part = next(c.id for c in cell.components if c.label == "leaf_cell")
+        _tcp_over(rt, robot, _top(sim, part), 0.0)
+        assert rt.grippers[robot].close()
+        T_tcp = sim.link_pose(robot, "tcp")
+        before = np.linalg.inv(T_tcp) @ sim.body_pose(part)
+        assert rt.grippers[robot].slip(np.array([0.02, -0.01]), np.radians(5.0)) == part
+        after = np.linalg.inv(T_tcp) @ sim.body_pose(part)
+        np.testing.assert_allclose(after[:2, 3] - before[:2, 3], [0.02, -0.01], atol=1e-9)
+        dyaw = np.arctan2(after[1, 0], after[0, 0]) - np.arctan2(before[1, 0], before[0, 0])
+        np.testing.assert_allclose(dyaw, np.radians(5.0), atol=1e-9)
+        assert rt.grippers[robot].holding()
+    finally:
+        rt.close()

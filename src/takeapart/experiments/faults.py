@@ -12,10 +12,13 @@ Built here:
 - `drop`: during the carry of the k-th part (k drawn among the first three carries, or fewer
   where the cell has fewer parts), 0.05 to 0.6 s after its transfer starts, the gripper loses
   the part: it falls straight down onto what lies under it (the pack, mostly, or the table);
+- `slip`: at the same kind of moment, the part shifts in the tool by 1 to 3 cm (a random
+  direction in the tool's plane) and turns by up to 10 degrees: it is then set down off where
+  the loop believes it;
 - `outage`: the fixed cameras return nothing for 1 to 10 s, starting 5 to 60 s into the run.
 
-The others the reliability issue names (`occlusion`, `slip`, `singular-start`, `deadlock`,
-`blocker`) are known names that are refused with that reason: they are not built yet.
+The others the reliability issue names (`occlusion`, `singular-start`, `deadlock`, `blocker`)
+are known names that are refused with that reason: they are not built yet.
 """
 
 from __future__ import annotations
@@ -24,8 +27,10 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-BUILT = ("none", "drop", "outage")
-NOT_BUILT = ("occlusion", "slip", "singular-start", "deadlock", "blocker")
+BUILT = ("none", "drop", "slip", "outage")
+NOT_BUILT = ("occlusion", "singular-start", "deadlock", "blocker")
+SLIP_SHIFT_M = (0.01, 0.03)
+SLIP_YAW_RAD = np.radians(10.0)
 DROP_DELAY_S = (0.05, 0.6)
 OUTAGE_START_S = (5.0, 60.0)
 OUTAGE_LENGTH_S = (1.0, 10.0)
@@ -40,6 +45,8 @@ class FaultPlan:
     delay_s: float | None = None  # drop: into that carry's transfer
     t_start: float | None = None  # outage
     duration_s: float | None = None  # outage
+    shift: list | None = None  # slip: (m, m) in the tool's plane
+    yaw: float | None = None  # slip: rad
     injected: bool = False
     detail: str = ""
     events: list = field(default_factory=list)
@@ -65,9 +72,15 @@ def parse_faults(text: str) -> list[str]:
 
 def plan_fault(name: str, seed: int, n_parts: int) -> FaultPlan:
     rng = np.random.default_rng([seed, 18])
-    if name == "drop":
+    if name in ("drop", "slip"):
         k = int(rng.integers(0, max(1, min(3, n_parts))))
-        return FaultPlan(name, carry=k, delay_s=float(rng.uniform(*DROP_DELAY_S)))
+        plan = FaultPlan(name, carry=k, delay_s=float(rng.uniform(*DROP_DELAY_S)))
+        if name == "slip":
+            a = rng.uniform(-np.pi, np.pi)
+            r = rng.uniform(*SLIP_SHIFT_M)
+            plan.shift = [float(r * np.cos(a)), float(r * np.sin(a))]
+            plan.yaw = float(rng.uniform(-SLIP_YAW_RAD, SLIP_YAW_RAD))
+        return plan
     if name == "outage":
         return FaultPlan(
             name,
@@ -93,7 +106,7 @@ def install(loop, plan: FaultPlan) -> None:
         for cam in runtime.cameras.values():
             cam.fail = out
         return
-    if plan.name != "drop":
+    if plan.name not in ("drop", "slip"):
         return
     state = {"carries": 0, "seen": set(), "at": None, "robot": None}
 
@@ -111,9 +124,16 @@ def install(loop, plan: FaultPlan) -> None:
                 state["at"], state["robot"] = ex.t + plan.delay_s, name
             state["carries"] += 1
         if state["at"] is not None and ex.t >= state["at"]:
-            part = runtime.grippers[state["robot"]].drop()
+            g = runtime.grippers[state["robot"]]
+            if plan.name == "drop":
+                part = g.drop()
+                what = f"dropped {part}"
+            else:
+                part = g.slip(np.array(plan.shift), plan.yaw)
+                cm, deg = np.hypot(*plan.shift) * 100, np.degrees(plan.yaw)
+                what = f"let {part} slip {cm:.1f} cm, {deg:.0f} deg"
             plan.injected = part is not None
-            plan.detail = f"{state['robot']} dropped {part} at {ex.t:.1f} s"
+            plan.detail = f"{state['robot']} {what} at {ex.t:.1f} s"
             state["at"] = None
 
     loop.ex.step_hooks.append(hook)

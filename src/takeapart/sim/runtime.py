@@ -70,7 +70,7 @@ class SimGripper:
       `GRASP_CLEARANCE_M` off its support and onto the tool, and it then moves rigidly with
       the tool; returns whether the tool holds a part;
     - `drop()` (fault injection) loses the part: it falls straight down onto whatever lies
-      under it.
+      under it; `slip()` shifts and turns it in the tool.
     """
 
     def __init__(self, sim: SimulatedCell, robot: str):
@@ -147,6 +147,21 @@ class SimGripper:
         self._sim.detach(part, keep_contact=False)
         self._sim.drop_to_support(part)
         self._set_ready(None)
+        return part
+
+    def slip(self, shift: np.ndarray, yaw: float) -> str | None:
+        """The held part shifts in the tool (fault injection): by `shift` (m, in the TCP's x-y
+        plane) and turns by `yaw` (rad) about the TCP's z axis."""
+        part = self._held()
+        if part is None:
+            return None
+        robot, T = self._sim._attached[part]
+        c, s = np.cos(yaw), np.sin(yaw)
+        M = np.eye(4)
+        M[:2, :2] = [[c, -s], [s, c]]
+        M[:2, 3] = np.asarray(shift, float)[:2]
+        self._sim._attached[part] = (robot, M @ T)
+        self._sim.set_body_pose(part, self._tcp() @ M @ T)
         return part
 
     def update(self) -> None:
