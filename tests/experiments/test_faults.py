@@ -19,7 +19,7 @@ from takeapart.experiments.stress import fault_block, trial_specs
 def test_parse_faults_keeps_order_and_refuses_what_is_not_built():
     assert parse_faults("drop, none,slip,outage") == ["drop", "none", "slip", "outage"]
     for bad, why in (("", "expected"), ("meteor", "unknown fault"), ("deadlock", "not built"),
-                     ("blocker", "not built"), ("drop,drop", "twice")):  # fmt: skip
+                     ("singular-start", "not built"), ("drop,drop", "twice")):  # fmt: skip
         with pytest.raises(ValueError, match=why):
             parse_faults(bad)
 

@@ -65,7 +65,8 @@ def register(app: typer.Typer) -> None:
         ] = None,  # tests only: another trial function ("module:name") through the same sweep
         faults: Annotated[
             str | None,
-            typer.Option("--faults", help="faults, --trials each: none,drop,slip,outage"),
+            typer.Option("--faults", help="faults (--trials each): none, drop, slip, outage, "
+                         "blocker, occlusion"),
         ] = None,
         json_out: Annotated[bool, typer.Option("--json")] = False,
     ) -> None:

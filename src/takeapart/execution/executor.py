@@ -26,7 +26,9 @@ and is reported): after `max_replans` quick replans a motion waits for its way t
 replanning once every `retry_wait_s`, and fails once it has run `blocked_for_s`; it fails when one
 avoidance episode lasts longer than `max_avoid_s`, when avoidance drives the arm near a
 singularity (condition number of J J^T above `singular_condition`), when a replan finds no path
-`max_plan_failures` times in a row (retried every `retry_wait_s`), or after `timeout_s`.
+`max_plan_failures` times in a row (retried every `retry_wait_s`; for as long as
+`blocked_for_s` when what stands in the way is the map's, an obstacle nobody knows, which may
+leave), or after `timeout_s`.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ from collections.abc import Callable
 import numpy as np
 
 from takeapart.execution.controller import JointController, Mode
+from takeapart.execution.held_refit import refit_held_pose
 from takeapart.execution.monitor import (
     CollisionMonitor,
     MonitorEvent,
@@ -257,6 +260,34 @@ class ReactiveExecutor(Reactions):
         """robot -> (size, T_tcp_part) of what it holds (the map's self filter)."""
         return {r: (size, T) for r, (_, size, T) in self._held.items()}
 
+    def _refit_held(self, robot: str) -> bool:
+        """Correct the pose of what `robot` holds from the map (`held_refit`): the occupied
+        voxels within 8 cm of the held box are what the self filter no longer covers of a
+        part that shifted in the tool. Whether the pose was corrected."""
+        held = self._held.get(robot)
+        if held is None:
+            return False
+        part, size, T_tcp_part = held
+        T_tcp = self.cell.robot(robot).kinematics.fk(self.robots[robot].controller.q)
+        T_part = T_tcp @ T_tcp_part
+        occ = self.wmap.map.occupied_centers()
+        local = (occ - T_part[:3, 3]) @ T_part[:3, :3]
+        near = occ[np.all(np.abs(local) <= size / 2 + 0.08, axis=1)]
+        if near.shape[0] == 0:
+            return False
+        slack = self.wmap.map.resolution * np.sqrt(3.0) / 2.0
+        v_tcp = (near - T_tcp[:3, 3]) @ T_tcp[:3, :3]
+        T_new = refit_held_pose(v_tcp, size, T_tcp_part, slack)
+        if T_new is None:
+            return False
+        moved = float(np.linalg.norm(T_new[:3, 3] - T_tcp_part[:3, 3]))
+        turn = float(np.degrees(np.arccos(np.clip(T_new[:3, 0] @ T_tcp_part[:3, 0], -1, 1))))
+        self._held[robot] = (part, size, T_new)
+        self._scenes_attach(robot, part, size, T_new)
+        self._note(robot, "held_refit", f"{part}: {moved * 100:.1f} cm, {turn:.0f} deg in the tool")
+        self.scan()
+        return True
+
     def _check_grippers(self) -> None:
         """A part the gripper no longer holds is lost: out of the scenes, its motion
         stopped (a controlled stop), with the reason, for the caller to find it again."""
@@ -316,10 +347,16 @@ class ReactiveExecutor(Reactions):
         if traj is None:
             rt.plan_failures += 1
             self._note(rt.name, "plan_failed", reason)
-            if rt.plan_failures >= self.give_up.max_plan_failures:
+            # something nobody knows (the map) in the way may leave: wait for the user's time
+            unknown = "octomap" in reason and self.t - rec.t_start <= self.give_up.blocked_for_s
+            if rt.plan_failures >= self.give_up.max_plan_failures and not unknown:
                 self._fail(rt, f"no path after {rt.plan_failures} attempts: {reason}")
                 return
             rt.pending_traj = None
+            if "held:" in reason and "octomap" in reason and self._refit_held(rt.name):
+                # the held part shifted in the tool: corrected, the next frame maps without it
+                rt.state, rt.busy_until = "waiting", self.t + self.give_up.retry_wait_s
+                return
             if reason.startswith("start_invalid") and self._retreat(rt):
                 return
             rt.state = "waiting"

@@ -15,10 +15,15 @@ Built here:
 - `slip`: at the same kind of moment, the part shifts in the tool by 1 to 3 cm (a random
   direction in the tool's plane) and turns by up to 10 degrees: it is then set down off where
   the loop believes it;
+- `blocker`: at the same kind of moment, a 15 cm box comes down from 0.8 m above onto the
+  carry's route (60 to 80 % of the way along), stays 2 to 20 s and leaves (case study II's
+  failure: an object parked on the route);
+- `occlusion`: when the k-th task's arm is back at its observation pose, a 45 cm sheet hides
+  a part still in the pack from the wrist cameras (0.35 m above it) for 2 to 10 s;
 - `outage`: the fixed cameras return nothing for 1 to 10 s, starting 5 to 60 s into the run.
 
-The others the reliability issue names (`occlusion`, `singular-start`, `deadlock`, `blocker`)
-are known names that are refused with that reason: they are not built yet.
+The others the reliability issue names (`singular-start`, `deadlock`) are known names that are
+refused with that reason: they are not built yet.
 """
 
 from __future__ import annotations
@@ -27,8 +32,11 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-BUILT = ("none", "drop", "slip", "outage")
-NOT_BUILT = ("occlusion", "singular-start", "deadlock", "blocker")
+BUILT = ("none", "drop", "slip", "outage", "blocker", "occlusion")
+NOT_BUILT = ("singular-start", "deadlock")
+BLOCKER_S = (2.0, 20.0)
+BLOCKER_CLEAR_M = 0.45  # the parked box's column keeps this from every robot link
+OCCLUSION_S = (2.0, 10.0)
 SLIP_SHIFT_M = (0.01, 0.03)
 SLIP_YAW_RAD = np.radians(10.0)
 DROP_DELAY_S = (0.05, 0.6)
@@ -45,6 +53,7 @@ class FaultPlan:
     delay_s: float | None = None  # drop: into that carry's transfer
     t_start: float | None = None  # outage
     duration_s: float | None = None  # outage
+    ahead: float | None = None  # blocker: how far along the route; occlusion: which part
     shift: list | None = None  # slip: (m, m) in the tool's plane
     yaw: float | None = None  # slip: rad
     injected: bool = False
@@ -72,9 +81,15 @@ def parse_faults(text: str) -> list[str]:
 
 def plan_fault(name: str, seed: int, n_parts: int) -> FaultPlan:
     rng = np.random.default_rng([seed, 18])
-    if name in ("drop", "slip"):
+    if name in ("drop", "slip", "blocker", "occlusion"):
         k = int(rng.integers(0, max(1, min(3, n_parts))))
         plan = FaultPlan(name, carry=k, delay_s=float(rng.uniform(*DROP_DELAY_S)))
+        if name == "blocker":
+            plan.ahead = float(rng.uniform(0.6, 0.8))
+            plan.duration_s = float(rng.uniform(*BLOCKER_S))
+        if name == "occlusion":
+            plan.ahead = float(rng.uniform(0.0, 1.0))
+            plan.duration_s = float(rng.uniform(*OCCLUSION_S))
         if name == "slip":
             a = rng.uniform(-np.pi, np.pi)
             r = rng.uniform(*SLIP_SHIFT_M)
@@ -106,7 +121,10 @@ def install(loop, plan: FaultPlan) -> None:
         for cam in runtime.cameras.values():
             cam.fail = out
         return
-    if plan.name not in ("drop", "slip"):
+    if plan.name == "occlusion":
+        loop.ex.step_hooks.append(_occlusion_hook(loop, plan))
+        return
+    if plan.name not in ("drop", "slip", "blocker"):
         return
     state = {"carries": 0, "seen": set(), "at": None, "robot": None}
 
@@ -124,16 +142,109 @@ def install(loop, plan: FaultPlan) -> None:
                 state["at"], state["robot"] = ex.t + plan.delay_s, name
             state["carries"] += 1
         if state["at"] is not None and ex.t >= state["at"]:
-            g = runtime.grippers[state["robot"]]
+            robot = state["robot"]
+            g = runtime.grippers[robot]
             if plan.name == "drop":
                 part = g.drop()
                 what = f"dropped {part}"
-            else:
+            elif plan.name == "slip":
                 part = g.slip(np.array(plan.shift), plan.yaw)
                 cm, deg = np.hypot(*plan.shift) * 100, np.degrees(plan.yaw)
                 what = f"let {part} slip {cm:.1f} cm, {deg:.0f} deg"
-            plan.injected = part is not None
-            plan.detail = f"{state['robot']} {what} at {ex.t:.1f} s"
+            else:
+                part = _park_blocker(loop, robot, plan)
+                what = part or ""
+                m = ex.robots[robot].motion
+                if part is None and m is not None and m.status == "running":
+                    return  # no clear place on the route yet: again next cycle
             state["at"] = None
+            plan.injected = part is not None
+            plan.detail = f"{robot} {what} at {ex.t:.1f} s"
 
     loop.ex.step_hooks.append(hook)
+
+
+def _park_blocker(loop, robot: str, plan: FaultPlan) -> str | None:
+    """A box comes down from 0.8 m above onto the running motion's route, stays
+    `plan.duration_s`, and leaves upwards. It parks on the TCP path, from `plan.ahead` of the
+    way along on, at the first point whose column keeps `BLOCKER_CLEAR_M` from every robot
+    link now (an object parked on the route ahead, not dropped onto an arm); None (tried again
+    next cycle) while no point does."""
+    from takeapart.robots.ur_params import LINK_NAMES
+    from takeapart.world.cell import Box
+    from takeapart.world.obstacles import ScriptedObstacle
+    from takeapart.world.transforms import pose
+
+    m = loop.ex.robots[robot].motion
+    if m is None or not m.planned_paths:
+        return None
+    sim = loop.runtime.sim  # the world's own act
+    links = np.array(
+        [sim.link_pose(r.name, n)[:3, 3] for r in loop.cell.robots for n in LINK_NAMES]
+    )
+    path = np.asarray(m.planned_paths[-1])
+    kin = loop.cell.robot(robot).kinematics
+    park = None
+    for i in range(int(plan.ahead * (len(path) - 1)), len(path)):
+        p = kin.fk(path[i])[:3, 3]
+        d = np.hypot(*(links[:, :2] - p[:2]).T)  # to the box's column, in plan view
+        if np.all((d > BLOCKER_CLEAR_M) | (links[:, 2] < p[2] - BLOCKER_CLEAR_M)):
+            park = p
+            break
+    if park is None:
+        return None
+    t = loop.runtime.t
+    up = park + [0.0, 0.0, 0.8]
+    gone = park + [0.0, 0.0, 3.0]
+    times = np.array([t, t + 2.0, t + 2.0 + plan.duration_s, t + 4.0 + plan.duration_s,
+                      t + 6.0 + plan.duration_s])  # fmt: skip
+    box = Box("blocker", pose(up), np.array([0.15, 0.15, 0.15]), (0.9, 0.3, 0.1, 1.0))
+    loop.runtime.add_obstacle(ScriptedObstacle(box, times, np.array([up, park, park, up, gone])))
+    return (
+        f"parked a box at ({park[0]:.2f}, {park[1]:.2f}, {park[2]:.2f}) for {plan.duration_s:.1f} s"
+    )
+
+
+def _occlusion_hook(loop, plan: FaultPlan):
+    """After the k-th task's arm is back at its observation pose (before the scan), a flat
+    box hides a part still in the pack from the eye-in-hand cameras: 0.35 m above it for
+    `plan.duration_s`, then it is taken away."""
+    from takeapart.world.cell import Box
+    from takeapart.world.obstacles import ScriptedObstacle
+    from takeapart.world.transforms import pose
+
+    state = {"ends": 0, "seen": set()}
+
+    def hook(ex) -> None:
+        if plan.injected:
+            return
+        for rt in ex.robots.values():
+            m = rt.motion
+            if m is None or m.status != "done" or not m.label.endswith("back to observation"):
+                continue
+            if id(m) in state["seen"]:
+                continue
+            state["seen"].add(id(m))
+            state["ends"] += 1
+            if state["ends"] - 1 != plan.carry:
+                continue
+            sim = loop.runtime.sim  # the world's own act: which parts are still in the pack
+            held = set(sim.attached())
+            left = [
+                c
+                for c in loop.cell.components
+                if c.id not in held and loop.cell.dropoff_for(sim.body_pose(c.id)[:3, 3]) is None
+            ]
+            if not left:
+                return
+            c = left[int(plan.ahead * len(left)) % len(left)]
+            p = sim.body_pose(c.id)[:3, 3] + [0.0, 0.0, 0.35]
+            t = loop.runtime.t
+            times = np.array([t, t + plan.duration_s, t + plan.duration_s + 1.0])
+            gone = p + [0.0, 0.0, 3.0]
+            box = Box("occluder", pose(p), np.array([0.45, 0.45, 0.02]), (0.2, 0.2, 0.2, 1.0))
+            loop.runtime.add_obstacle(ScriptedObstacle(box, times, np.array([p, p, gone])))
+            plan.injected = True
+            plan.detail = f"a sheet over {c.id} at {t:.1f} s for {plan.duration_s:.1f} s"
+
+    return hook

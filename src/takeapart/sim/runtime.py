@@ -28,6 +28,7 @@ GRASP_BELOW_M = 0.045  # the TCP at most this far above the top face when it clo
 GRASP_ABOVE_M = 0.03  # ... or this far below it (a suction cup pressed in)
 READY_DEPTH_M = 0.3  # the open tool may touch the part under it at most this far below
 READY_RANGE_M = 0.25  # ... until it has moved this far from where it opened
+LET_GO_FALLS_M = 0.04  # a part let go of more than this above its support falls onto it
 
 
 class TruthSealed(RuntimeError):
@@ -61,10 +62,12 @@ class SimGripper:
     it then sits in the tool, is the world's business (and is read from it here, never by the
     loop):
 
-    - `open()` lets go of what the tool holds (it stays where it is); the part under the open
-      tool (the highest whose top face the TCP is over, at most `READY_DEPTH_M` below) may be
-      touched from now on: the descent onto it and the release are contacts by design, until
-      the open tool has gone `READY_RANGE_M` from where it opened (`update`);
+    - `open()` lets go of what the tool holds (it stays where it is when set down, within
+      `LET_GO_FALLS_M` of what is under it; it falls onto that from higher up); the part
+      under the open tool (the highest whose top face the TCP is over, at most
+      `READY_DEPTH_M` below) may be touched from now on: the descent onto it and the release
+      are contacts by design, until the open tool has gone `READY_RANGE_M` from where it
+      opened (`update`);
     - `close()` closes on the part whose top face lies under the TCP (1 cm beyond its edges,
       within `GRASP_BELOW_M` below and `GRASP_ABOVE_M` above): closing draws it
       `GRASP_CLEARANCE_M` off its support and onto the tool, and it then moves rigidly with
@@ -116,6 +119,8 @@ class SimGripper:
         held = self._held()
         if held is not None:
             self._sim.detach(held)
+            # let go of in mid-air (not set down), it falls onto what lies under it
+            self._sim.drop_to_support(held, min_fall=LET_GO_FALLS_M)
         p = self._tcp()[:3, 3]
         under = self._parts_under(p, GRASP_ABOVE_M, READY_DEPTH_M)
         self._set_ready(held if held is not None else min(under, default=(0.0, None))[1])

@@ -230,9 +230,10 @@ class SimulatedCell:
         if not keep_contact:
             self._allowed.discard(frozenset((f"{robot}/tool_link", part)))
 
-    def drop_to_support(self, part: str) -> None:
+    def drop_to_support(self, part: str, min_fall: float = 0.0) -> None:
         """Let a free part fall straight down onto the highest surface under its footprint
-        (the world has no gravity otherwise: a part let go of stays where it is)."""
+        (the world has no gravity otherwise: a part let go of stays where it is), when it is
+        more than `min_fall` above it."""
         T = self.body_pose(part)
         size = next(
             (c.size for c in self.cell.all_components if c.id == part), np.full(3, 0.05)
@@ -248,7 +249,7 @@ class SimulatedCell:
         hits = pb.rayTestBatch(starts.tolist(), ends.tolist(), physicsClientId=self.client)
         own = self._bodies[part]
         zs = [hit[3][2] for hit in hits if hit[0] >= 0 and hit[0] != own]
-        if not zs:
+        if not zs or bottom - max(zs) <= min_fall:
             return
         T[2, 3] -= bottom - max(zs)
         self.set_body_pose(part, T)
