@@ -15,11 +15,11 @@ Built here:
 - `slip`: at the same kind of moment, the part shifts in the tool by 1 to 3 cm (a random
   direction in the tool's plane) and turns by up to 10 degrees: it is then set down off where
   the loop believes it;
-- `blocker`: at the same kind of moment, a 15 cm box comes down from 0.8 m above onto the
-  carry's route (60 to 80 % of the way along), stays 2 to 20 s and leaves (case study II's
-  failure: an object parked on the route);
-- `occlusion`: when the k-th task's arm is back at its observation pose, a 45 cm sheet hides
-  a part still in the pack from the wrist cameras (0.35 m above it) for 2 to 10 s;
+- `blocker`: 0.05 to 0.2 s into a carry's transfer, a 15 cm box comes down onto its route
+  ahead of the arm (60 to 80 % of the way along, or later), stays 2 to 20 s and leaves
+  (case study II's failure: an object parked on the route);
+- `occlusion`: when the k-th task's arm is back at its observation pose, a dark 25 cm box
+  hides a part still in the pack from the wrist cameras (0.35 m above it) for 2 to 10 s;
 - `outage`: the fixed cameras return nothing for 1 to 10 s, starting 5 to 60 s into the run.
 
 The others the reliability issue names (`singular-start`, `deadlock`) are known names that are
@@ -36,6 +36,8 @@ BUILT = ("none", "drop", "slip", "outage", "blocker", "occlusion")
 NOT_BUILT = ("singular-start", "deadlock")
 BLOCKER_S = (2.0, 20.0)
 BLOCKER_CLEAR_M = 0.45  # the parked box's column keeps this from every robot link
+BLOCKER_AHEAD_M = 0.8  # and lies at least this far ahead along the TCP's route
+BLOCKER_DELAY_S = (0.05, 0.2)  # into the carry's transfer (room left on the route)
 OCCLUSION_S = (2.0, 10.0)
 SLIP_SHIFT_M = (0.01, 0.03)
 SLIP_YAW_RAD = np.radians(10.0)
@@ -85,6 +87,7 @@ def plan_fault(name: str, seed: int, n_parts: int) -> FaultPlan:
         k = int(rng.integers(0, max(1, min(3, n_parts))))
         plan = FaultPlan(name, carry=k, delay_s=float(rng.uniform(*DROP_DELAY_S)))
         if name == "blocker":
+            plan.delay_s = float(rng.uniform(*BLOCKER_DELAY_S))
             plan.ahead = float(rng.uniform(0.6, 0.8))
             plan.duration_s = float(rng.uniform(*BLOCKER_S))
         if name == "occlusion":
@@ -165,11 +168,11 @@ def install(loop, plan: FaultPlan) -> None:
 
 
 def _park_blocker(loop, robot: str, plan: FaultPlan) -> str | None:
-    """A box comes down from 0.8 m above onto the running motion's route, stays
+    """A box comes down from 0.2 m above onto the running motion's route in 0.3 s, stays
     `plan.duration_s`, and leaves upwards. It parks on the TCP path, from `plan.ahead` of the
-    way along on, at the first point whose column keeps `BLOCKER_CLEAR_M` from every robot
-    link now (an object parked on the route ahead, not dropped onto an arm); None (tried again
-    next cycle) while no point does."""
+    way along on, at the first point at least `BLOCKER_AHEAD_M` ahead of the TCP whose column
+    keeps `BLOCKER_CLEAR_M` from every robot link now (an object parked on the route ahead,
+    not dropped onto an arm); None (tried again next cycle) while no point does."""
     from takeapart.robots.ur_params import LINK_NAMES
     from takeapart.world.cell import Box
     from takeapart.world.obstacles import ScriptedObstacle
@@ -184,20 +187,25 @@ def _park_blocker(loop, robot: str, plan: FaultPlan) -> str | None:
     )
     path = np.asarray(m.planned_paths[-1])
     kin = loop.cell.robot(robot).kinematics
+    tcp = np.array([kin.fk(q)[:3, 3] for q in path])
+    now = kin.fk(loop.ex.robots[robot].controller.q)[:3, 3]
+    i_now = int(np.argmin(np.linalg.norm(tcp - now, axis=1)))
+    along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(tcp, axis=0), axis=1))])
     park = None
-    for i in range(int(plan.ahead * (len(path) - 1)), len(path)):
-        p = kin.fk(path[i])[:3, 3]
+    for i in range(max(i_now, int(plan.ahead * (len(path) - 1))), len(path)):
+        p = tcp[i]
         d = np.hypot(*(links[:, :2] - p[:2]).T)  # to the box's column, in plan view
-        if np.all((d > BLOCKER_CLEAR_M) | (links[:, 2] < p[2] - BLOCKER_CLEAR_M)):
+        clear = np.all((d > BLOCKER_CLEAR_M) | (links[:, 2] < p[2] - BLOCKER_CLEAR_M))
+        if clear and along[i] - along[i_now] >= BLOCKER_AHEAD_M:
             park = p
             break
     if park is None:
         return None
     t = loop.runtime.t
-    up = park + [0.0, 0.0, 0.8]
+    up = park + [0.0, 0.0, 0.2]
     gone = park + [0.0, 0.0, 3.0]
-    times = np.array([t, t + 2.0, t + 2.0 + plan.duration_s, t + 4.0 + plan.duration_s,
-                      t + 6.0 + plan.duration_s])  # fmt: skip
+    times = np.array([t, t + 0.3, t + 0.3 + plan.duration_s, t + 1.3 + plan.duration_s,
+                      t + 3.3 + plan.duration_s])  # fmt: skip
     box = Box("blocker", pose(up), np.array([0.15, 0.15, 0.15]), (0.9, 0.3, 0.1, 1.0))
     loop.runtime.add_obstacle(ScriptedObstacle(box, times, np.array([up, park, park, up, gone])))
     return (
@@ -206,7 +214,7 @@ def _park_blocker(loop, robot: str, plan: FaultPlan) -> str | None:
 
 
 def _occlusion_hook(loop, plan: FaultPlan):
-    """After the k-th task's arm is back at its observation pose (before the scan), a flat
+    """After the k-th task's arm is back at its observation pose (before the scan), a dark
     box hides a part still in the pack from the eye-in-hand cameras: 0.35 m above it for
     `plan.duration_s`, then it is taken away."""
     from takeapart.world.cell import Box
@@ -242,9 +250,9 @@ def _occlusion_hook(loop, plan: FaultPlan):
             t = loop.runtime.t
             times = np.array([t, t + plan.duration_s, t + plan.duration_s + 1.0])
             gone = p + [0.0, 0.0, 3.0]
-            box = Box("occluder", pose(p), np.array([0.45, 0.45, 0.02]), (0.2, 0.2, 0.2, 1.0))
+            box = Box("occluder", pose(p), np.array([0.25, 0.25, 0.10]), (0.15, 0.15, 0.15, 1.0))
             loop.runtime.add_obstacle(ScriptedObstacle(box, times, np.array([p, p, gone])))
             plan.injected = True
-            plan.detail = f"a sheet over {c.id} at {t:.1f} s for {plan.duration_s:.1f} s"
+            plan.detail = f"a box over {c.id} at {t:.1f} s for {plan.duration_s:.1f} s"
 
     return hook
