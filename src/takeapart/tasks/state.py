@@ -43,9 +43,9 @@ from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from takeapart.perception.detection import Detection
+from takeapart.tasks.association import associate as _associate
 from takeapart.tasks.lookup import LookupTable
 from takeapart.tasks.objects import Skipped, Task, TaskState, position_order, split_detections
 
@@ -496,18 +496,3 @@ def _extent(
 def _number(task_id: str) -> int:
     _, _, num = task_id.rpartition("_")
     return int(num) if num.isdigit() else 0
-
-
-def _associate(
-    anchors: Sequence[np.ndarray], points: np.ndarray, gate: float
-) -> list[tuple[int, int]]:
-    """Hungarian matching of anchors to points on Euclidean distance; pairs beyond `gate`
-    are dropped (and never forced: out-of-gate entries carry a prohibitive cost)."""
-    if len(anchors) == 0 or len(points) == 0:
-        return []
-    A = np.asarray(anchors, dtype=np.float64).reshape(-1, 3)
-    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    C = np.linalg.norm(A[:, None, :] - P[None, :, :], axis=2)
-    big = 1e6 * (1.0 + gate + float(C.max()))
-    rows, cols = linear_sum_assignment(np.where(C <= gate, C, big))
-    return [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if C[r, c] <= gate]
