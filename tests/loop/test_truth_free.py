@@ -87,3 +87,33 @@ def test_a_part_dropped_on_the_way_is_found_by_the_next_scan_and_taken_again(tmp
         assert _on_its_dropoff(cell, rt, "leaf_cell_1")
     finally:
         loop.close()
+
+
+class OutageAtConfirmation(DisassemblyLoop):
+    """The fixed cameras return nothing for 3 s from the moment the first drop-off is to be
+    confirmed (an outage that ends)."""
+
+    out_from: float | None = None
+
+    def _confirmed_at_destination(self):
+        if self.out_from is None:
+            self.out_from = self.runtime.t
+            for cam in self.runtime.cameras.values():
+                cam.fail = lambda: self.out_from <= self.runtime.t < self.out_from + 3.0
+        return super()._confirmed_at_destination()
+
+
+def test_an_outage_at_the_confirmation_is_waited_out_and_the_part_confirmed(tmp_path):
+    cell = cell_with(tmp_path, {"leaf_cell_1": {}})
+    loop, rt = _loop(cell, loop_cls=OutageAtConfirmation, max_extra_scans=0)
+    try:
+        res = loop.run(max_tasks=2)
+        events = loop.recording()["events"]
+    finally:
+        loop.close()
+    waits = [e for e in events if e["kind"] == "confirm_wait"]
+    assert waits, "the confirmation waited for the camera"
+    # a bounded back-off: waits of 0.5, 1, 2 s ... until the camera is back after 3 s
+    assert sum(float(e["detail"].rsplit(": ", 1)[1].rstrip(" s")) for e in waits) >= 3.0
+    assert res["completed"] == ["leaf_cell_1"] and res["collisions"] == 0
+    assert not any(e["kind"] == "not_confirmed" for e in events)
