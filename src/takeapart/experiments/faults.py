@@ -134,13 +134,7 @@ def install(loop, plan: FaultPlan) -> None:
     def hook(ex) -> None:
         if plan.injected:
             return
-        for name, rt in ex.robots.items():
-            m = rt.motion
-            if m is None or m.status != "running" or not m.label.endswith("to drop-off"):
-                continue
-            if id(m) in state["seen"]:
-                continue
-            state["seen"].add(id(m))
+        for name, _ in _new_motions(ex, state["seen"], "running", "to drop-off"):
             if state["carries"] == plan.carry:
                 state["at"], state["robot"] = ex.t + plan.delay_s, name
             state["carries"] += 1
@@ -165,6 +159,17 @@ def install(loop, plan: FaultPlan) -> None:
             plan.detail = f"{robot} {what} at {ex.t:.1f} s"
 
     loop.ex.step_hooks.append(hook)
+
+
+def _new_motions(ex, seen: set, status: str, suffix: str):
+    """(robot, motion) for each robot's current motion in `status` whose label ends with
+    `suffix`, once each (`seen` keeps them)."""
+    for name, rt in ex.robots.items():
+        m = rt.motion
+        if m is None or m.status != status or not m.label.endswith(suffix) or id(m) in seen:
+            continue
+        seen.add(id(m))
+        yield name, m
 
 
 def _park_blocker(loop, robot: str, plan: FaultPlan) -> str | None:
@@ -226,13 +231,7 @@ def _occlusion_hook(loop, plan: FaultPlan):
     def hook(ex) -> None:
         if plan.injected:
             return
-        for rt in ex.robots.values():
-            m = rt.motion
-            if m is None or m.status != "done" or not m.label.endswith("back to observation"):
-                continue
-            if id(m) in state["seen"]:
-                continue
-            state["seen"].add(id(m))
+        for _ in _new_motions(ex, state["seen"], "done", "back to observation"):
             state["ends"] += 1
             if state["ends"] - 1 != plan.carry:
                 continue
