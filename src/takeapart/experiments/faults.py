@@ -11,7 +11,9 @@ Built here:
 - `none`: nothing happens (the baseline of `extra_time_s`);
 - `drop`: during the carry of the k-th part (k drawn among the first three carries, or fewer
   where the cell has fewer parts), 0.05 to 0.6 s after its transfer starts, the gripper loses
-  the part: it falls straight down onto what lies under it (the pack, mostly, or the table);
+  the part: it falls straight down onto what lies under it (the pack's tray, mostly, or the
+  table), at the first moment from then on when that is not another part: a part dropped
+  onto another would need an on-top rule in the precedence, which the loop does not have;
 - `slip`: at the same kind of moment, the part shifts in the tool by 1 to 3 cm (a random
   direction in the tool's plane) and turns by up to 10 degrees: it is then set down off where
   the loop believes it;
@@ -142,6 +144,8 @@ def install(loop, plan: FaultPlan) -> None:
             robot = state["robot"]
             g = runtime.grippers[robot]
             if plan.name == "drop":
+                if not _falls_clear(loop, robot):
+                    return  # it would land on another part: a moment later (not built: below)
                 part = g.drop()
                 what = f"dropped {part}"
             elif plan.name == "slip":
@@ -159,6 +163,18 @@ def install(loop, plan: FaultPlan) -> None:
             plan.detail = f"{robot} {what} at {ex.t:.1f} s"
 
     loop.ex.step_hooks.append(hook)
+
+
+def _falls_clear(loop, robot: str) -> bool:
+    """Whether what `robot` holds would fall onto the table, the tray or a drop-off, not onto
+    another part (a part on top of another needs an on-top rule in the precedence that the
+    loop does not have yet)."""
+    sim = loop.runtime.sim
+    held = [p for p, r in sim.attached().items() if r == robot]
+    if not held:
+        return True
+    _, top, bodies = sim.support_under(held[0])
+    return bool(bodies) and all(sim.body_kind(b) == "static" for b in bodies)
 
 
 def _new_motions(ex, seen: set, status: str, suffix: str):

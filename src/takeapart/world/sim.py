@@ -230,10 +230,10 @@ class SimulatedCell:
         if not keep_contact:
             self._allowed.discard(frozenset((f"{robot}/tool_link", part)))
 
-    def drop_to_support(self, part: str, min_fall: float = 0.0) -> None:
-        """Let a free part fall straight down onto the highest surface under its footprint
-        (the world has no gravity otherwise: a part let go of stays where it is), when it is
-        more than `min_fall` above it."""
+    def support_under(self, part: str) -> tuple[float, float, set[str]]:
+        """What a part would fall onto: (its bottom's height, the highest surface under its
+        footprint (-inf over nothing), the bodies that surface belongs to), by rays straight
+        down from nine points of its bottom face."""
         T = self.body_pose(part)
         size = next(
             (c.size for c in self.cell.all_components if c.id == part), np.full(3, 0.05)
@@ -248,11 +248,26 @@ class SimulatedCell:
         ends[:, 2] = bottom - 3.0
         hits = pb.rayTestBatch(starts.tolist(), ends.tolist(), physicsClientId=self.client)
         own = self._bodies[part]
-        zs = [hit[3][2] for hit in hits if hit[0] >= 0 and hit[0] != own]
-        if not zs or bottom - max(zs) <= min_fall:
+        hits = [(hit[3][2], hit[0]) for hit in hits if hit[0] >= 0 and hit[0] != own]
+        if not hits:
+            return bottom, -np.inf, set()
+        top = max(z for z, _ in hits)
+        return bottom, top, {self._names[u] for z, u in hits if z > top - 0.005}
+
+    def drop_to_support(self, part: str, min_fall: float = 0.0) -> None:
+        """Let a free part fall straight down onto the highest surface under its footprint
+        (the world has no gravity otherwise: a part let go of stays where it is), when it is
+        more than `min_fall` above it."""
+        bottom, top, _ = self.support_under(part)
+        if not np.isfinite(top) or bottom - top <= min_fall:
             return
-        T[2, 3] -= bottom - max(zs)
+        T = self.body_pose(part)
+        T[2, 3] -= bottom - top
         self.set_body_pose(part, T)
+
+    def body_kind(self, name: str) -> str:
+        """"static", "component", "robot" or "obstacle"."""
+        return self._body_kind.get(name, "")
 
     def attached(self) -> dict[str, str]:
         return {p: r for p, (r, _) in self._attached.items()}
