@@ -62,13 +62,17 @@ def test_the_layout_draws_stay_in_the_issues_ranges():
     assert kept > 100  # most draws fit the table
 
 
-def test_dropoff_size_holds_its_parts_side_by_side():
-    from takeapart.tasks.placement import plan_slots
+def test_dropoff_size_holds_its_parts_side_by_side_and_a_spare():
+    """Each area holds its class's parts as the self-check plans them (measured sizes, the
+    set-down's gap) and one place more, so that one blocked place does not make it full."""
+    from takeapart.cell_checks import plan_class_slots
 
+    assert rc.DROPOFF_SPARE >= 1
     for label, n in (("leaf_cell", 5), ("leaf_cell", 2), ("cable", 2), ("busbar", 1)):
         sizes = [np.array(rc.SIZES[label])] * n
         size = rc.dropoff_size(sizes)
-        assert len(plan_slots(label, np.zeros(3), np.array(size), sizes)) >= n
+        plan = plan_class_slots(label, np.zeros(3), np.array(size), 0.0, sizes)
+        assert len(plan) >= n + rc.DROPOFF_SPARE, (label, n, size)
 
 
 @pytest.mark.parametrize("seed", [0, 2])

@@ -14,7 +14,7 @@ gives the same file):
   0-2 service plugs on the terminal strip, at least one of them; screws in random numbers,
   all `enabled: false` as in the built-in cell: the shipped detector has AP 0 on screws
   (issue 19), so a cell whose screws must be taken out cannot pass the detector check;
-- one drop-off per class present, sized to hold the class's parts side by side
+- one drop-off per class present, sized to hold the class's parts side by side and one more
   (`takeapart.tasks.placement.plan_slots`), on the table outside the pack, at a place where a
   robot with the class's tool reaches every slot;
 - the fixed depth camera high over the long side that has no third robot, looking at the
@@ -60,6 +60,7 @@ SIZES = {
     "screw": [0.012, 0.012, 0.008],
 }
 DROPOFF_EDGE_M = 0.02  # the area's margin around its grid of parts
+DROPOFF_SPARE = 1  # places beyond the class's parts in every drop-off (`dropoff_size`)
 DROPOFF_CLEAR_M = 0.06  # between a drop-off and the tray, or another drop-off
 DROPOFF_STEP_M = 0.05  # candidate centres on the table
 
@@ -213,12 +214,16 @@ def _draw_layout(rng: np.random.Generator) -> dict | None:
 
 
 def dropoff_size(sizes: list, gap: float | None = None) -> list[float]:
-    """An area that holds parts of `sizes` side by side: one row along y, two when that row
-    would be longer than 0.8 m; `DROPOFF_EDGE_M` round the grid. The gap is the set-down's
-    (`set_down_gap_m`), the footprint as the self-check measures it (`measured_sizes`)."""
+    """An area that holds parts of `sizes` side by side and `DROPOFF_SPARE` more: one row
+    along y, two when that row would be longer than 0.8 m; `DROPOFF_EDGE_M` round the grid.
+    The gap is the set-down's (`set_down_gap_m`), the footprint as the self-check measures it
+    (`measured_sizes`). The spare place is the slack the run needs: a set-down the monitor
+    stops blocks its slot and goes on in another; an area sized exactly for its parts was
+    full after one blocked place (`drop-off 'busbar' ... holds 1 parts, 1 of them
+    occupied`)."""
     gap = set_down_gap_m(sizes) if gap is None else gap
     fp = footprint_of(measured_sizes(sizes))
-    n = len(sizes)
+    n = len(sizes) + DROPOFF_SPARE
     rows = 1 if n * fp[1] + (n - 1) * gap <= 0.8 else 2
     per = int(np.ceil(n / rows))
     return [
