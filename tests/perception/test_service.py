@@ -128,6 +128,12 @@ def test_two_views_of_one_long_part_merge_and_two_parts_side_by_side_do_not():
     part = _det("cable", (0.06, 0.004), 0.0, (0.17, 0.022, 0.022), "b")
     merged, _ = svc._merge([(full, None), (part, None)])
     assert len(merged) == 1 and merged[0].camera == "a+b"
+    # the partial view's centroid does not move the part: the full view's centre is kept
+    assert np.allclose(merged[0].position[:2], [0.0, 0.0], atol=1e-9)
+    # two whole views of one part: the score-weighted mean of their centres
+    near = _det("cable", (0.02, 0.0), 0.0, (0.29, 0.022, 0.022), "b")
+    merged, _ = svc._merge([(full, None), (near, None)])
+    assert len(merged) == 1 and np.allclose(merged[0].position[:2], [0.01, 0.0], atol=1e-9)
     # two cables side by side, 5 cm apart, and two modules 26 cm apart: never one
     other = _det("cable", (0.0, 0.05), 0.0, (0.30, 0.022, 0.022), "b")
     assert len(svc._merge([(full, None), (other, None)])[0]) == 2

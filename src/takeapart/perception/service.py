@@ -13,9 +13,11 @@ returns a `ServiceResult`:
 * an object seen by both cameras is reported once: detections of the same class whose
   centres lie within ``merge_distance`` (4 cm; the closest same-class neighbours in the pack,
   two screws, are 10 cm apart) are merged, keeping the pose of the best-scored one, the
-  score-weighted mean centre and both camera names; so are two of which one's centre lies
-  on the other's measured footprint (a long part seen partly by one camera: one cable's
-  centroids 5 cm apart along it became two cables, one of them then "nothing to grasp");
+  score-weighted mean centre of the whole views (a view cut off, its footprint shorter, is
+  merged but moves no centre: `_whole_views`) and both camera names; so are two of which
+  one's centre lies on the other's measured footprint (a long part seen partly by one
+  camera: one cable's centroids 5 cm apart along it became two cables, one of them then
+  "nothing to grasp");
 * **a camera that gives no usable frame is an outage, never "no objects"**: None, an empty or
   mis-shaped image, a non-finite pose, or a depth image with no valid return is listed in
   ``result.outages`` with the reason, and ``result.complete`` is False. The task layer must
@@ -232,8 +234,9 @@ class DetectionService:
                 ):
                     group.append(j)
             used[group] = True
-            w = np.array([found[k][0].score for k in group])
-            centre = (np.stack([found[k][0].position for k in group]) * w[:, None]).sum(0) / w.sum()
+            whole = [group[k] for k in _whole_views([found[k][0] for k in group])]
+            w = np.array([found[k][0].score for k in whole])
+            centre = (np.stack([found[k][0].position for k in whole]) * w[:, None]).sum(0) / w.sum()
             T = np.array(di.T_world_obj, dtype=float, copy=True)
             T[:3, 3] = centre
             cams = sorted({found[k][0].camera for k in group})
@@ -248,6 +251,26 @@ class DetectionService:
                 )
             )
         return out, fused_out
+
+
+PARTIAL_VIEW_M = 0.03  # a view whose footprint side is this much shorter is cut off
+
+
+def _whole_views(group: Sequence[Detection]) -> list[int]:
+    """The indices (into `group`) of the views that give the merged centre: those whose
+    footprint is not cut off, each side within `PARTIAL_VIEW_M` of the group's longest. A
+    partial view's centroid lies off the part's centre: five modules turned 90 deg, one
+    camera saw a module's near third (0.29 x 0.10 m, centroid 7 cm off), and the mean moved
+    the module 2.8 cm towards its neighbour, whose lift then stopped 8 mm from that box."""
+    sides = [
+        None if d.extent is None else np.sort(np.asarray(d.extent, float)[:2])[::-1]
+        for d in group
+    ]
+    known = [s for s in sides if s is not None]
+    if not known:
+        return list(range(len(group)))
+    top = np.max(np.stack(known), axis=0)
+    return [k for k, s in enumerate(sides) if s is None or np.all(s >= top - PARTIAL_VIEW_M)]
 
 
 def _on_each_other(a: Detection, b: Detection) -> bool:
