@@ -34,7 +34,7 @@ import numpy as np
 from takeapart.execution.executor import ReactiveExecutor
 from takeapart.execution.replanner import make_planner
 from takeapart.grasping import top_down_grasp
-from takeapart.loop_model import at_dropoff, match_components, never_detected, outside_the_arms
+from takeapart.loop_model import match_components, never_detected, outside_the_arms, set_down
 from takeapart.loop_motion import APPROACH_M, GRASP_CLEARANCE_M, LoopMotions
 from takeapart.loop_slots import DropoffSlots, plan_areas
 from takeapart.loop_views import MAX_EXTRA_SCANS, LoopViews
@@ -181,7 +181,7 @@ class DisassemblyLoop(LoopMotions, LoopViews):
         for o in res.outages:
             self.outages.append({"t": self.ex.t, "camera": o.camera, "reason": o.reason})
         # parts already set down are known and are not the pack's anymore:
-        dets = [d for d in res.detections if not at_dropoff(self.cell, d)]
+        dets = [d for d in res.detections if not set_down(self.cell, d, self.placed_boxes)]
         self.book = self.book.update(dets, at_destination=at_destination)
         for o in self.book.objects:
             self.first_seen.setdefault(o.id, (o.label, np.asarray(o.position, float).copy()))

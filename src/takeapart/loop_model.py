@@ -86,7 +86,72 @@ def outside_the_arms(boxes: Sequence, arms: Sequence[tuple], on_phantom=None) ->
     return kept
 
 
-def at_dropoff(cell: Cell, detection) -> bool:
-    """Whether a detection lies over a drop-off area (3 cm beyond its edges): a part set
-    down already, not one of the pack's."""
-    return cell.dropoff_for(np.asarray(detection.position, float), margin=0.03) is not None
+FOOTPRINT_PROBES = 9  # probes per side of a detection's footprint
+ON_AREA_SHARE = 1 / 3  # the share of a footprint over a drop-off that makes it a set-down part
+PLACED_SHARE = 0.3  # the share of a set-down part's footprint that a new detection may cover
+
+
+def footprint_points(T_world: np.ndarray, extent, n: int = FOOTPRINT_PROBES) -> np.ndarray:
+    """(n*n, 2) world xy points spread evenly over a box's footprint (its extent, turned with
+    its pose `T_world`); only its centre when it has no extent."""
+    T = np.asarray(T_world, float)
+    if extent is None:
+        return T[:2, 3].reshape(1, 2)
+    h = np.asarray(extent, float)[:2] / 2
+    u = (np.arange(n) + 0.5) / n * 2 - 1  # cell centres in (-1, 1)
+    uu, vv = np.meshgrid(u * h[0], u * h[1], indexing="ij")
+    local = np.column_stack([uu.ravel(), vv.ravel()])
+    return T[:2, 3] + local @ T[:2, :2].T
+
+
+def _yaw(T: np.ndarray) -> float:
+    return float(np.arctan2(T[1, 0], T[0, 0]))
+
+
+def _share_inside(points: np.ndarray, center, size, yaw: float, margin: float = 0.0) -> float:
+    """The share of `points` that lie over the rectangle (`center`, `size`, `yaw`)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    d = points - np.asarray(center, float)[:2]
+    local = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
+    inside = np.all(np.abs(local) <= np.asarray(size, float)[:2] / 2 + margin, axis=1)
+    return float(np.mean(inside))
+
+
+def at_dropoff(cell: Cell, detection, margin: float = 0.03) -> bool:
+    """Whether a detection is of a part set down already, not one of the pack's: its centre
+    lies over a drop-off area (`margin` beyond its edges) or a good share of its footprint
+    does (`ON_AREA_SHARE`; a box whose centre is off a rectangle has less than half of it on
+    the rectangle, so "most" would add nothing). A part beside the pack, or two side by side,
+    may be seen as one box reaching past the area with its centre off it (five modules:
+    boxes 0.45-0.54 m long at the drop-off). The pack's own parts do not reach that far onto
+    an area: the self-checks keep the areas clear of the tray."""
+    if cell.dropoff_for(np.asarray(detection.position, float), margin=margin) is not None:
+        return True
+    pts = footprint_points(detection.T_world_obj, detection.extent)
+    return any(
+        _share_inside(pts, d.center, d.size, float(getattr(d, "yaw", 0.0)), margin) >= ON_AREA_SHARE
+        for d in cell.dropoffs.values()
+    )
+
+
+def over_placed(detection, placed: Sequence, share: float = PLACED_SHARE) -> bool:
+    """Whether a detection lies on a part the loop has set down (a `Box` each): its centre
+    on that part's footprint, or its footprint covering more than `share` of that part's.
+    Such a detection is the set-down part seen again (often larger, merged with what stands
+    beside it), never a part still to take."""
+    Td = np.asarray(detection.T_world_obj, float)
+    for b in placed:
+        T = np.asarray(b.T_world_box, float)
+        if _share_inside(Td[:2, 3].reshape(1, 2), T[:2, 3], b.size, _yaw(T)) > 0:
+            return True
+        if detection.extent is not None:
+            theirs = footprint_points(T, b.size)
+            if _share_inside(theirs, Td[:2, 3], detection.extent, _yaw(Td)) > share:
+                return True
+    return False
+
+
+def set_down(cell: Cell, detection, placed: Sequence) -> bool:
+    """Whether a detection is of a part set down already (`at_dropoff`, `over_placed`): the
+    scan leaves it out of the pack's parts."""
+    return at_dropoff(cell, detection) or over_placed(detection, placed)
