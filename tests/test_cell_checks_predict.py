@@ -213,6 +213,25 @@ def test_the_issue_fixture_cells_pass_every_check(name, service):
     assert not failed
 
 
-def test_all_five_fixture_cells_are_there():
+def test_all_six_fixture_cells_are_there():
     names = {p.stem for p in FIXTURES.glob("*.yaml")}
-    assert names == {"base_turned", "pack_turned", "four_modules", "five_modules", "three_robots"}
+    assert names == {
+        "base_turned", "pack_turned", "four_modules", "five_modules", "three_robots",
+        "all_at_once",
+    }  # fmt: skip
+
+
+def test_a_drop_off_place_too_near_a_base_fails_the_hold_check():
+    """Five modules with the leaf cells' first area (0.34 x 1.36 m, centred 0.32 m in front of
+    the vacuum robot's base): its middle place left 0.075 m to the base housing and the run's
+    lift-off stopped there; the check now says so (one place of five dropped)."""
+
+    data = yaml.safe_load((FIXTURES / "five_modules.yaml").read_text())
+    leaf = next(d for d in data["dropoffs"] if d["label"] == "leaf_cell")
+    base = next(r for r in data["robots"] if r["tool"] == "vacuum_gripper")["base"]["xyz"]
+    leaf["center"] = [base[0] - 0.32, base[1], 0.0]
+    leaf["size"] = [0.34, 1.36]
+    cell = Cell(parse_cell(data, "<five modules, first area>"), "<five modules, first area>")
+    _, check = cell_checks.dropoffs_hold_their_parts(cell)
+    assert not check.passed
+    assert "1 of them too near a robot's base" in check.detail and "5 must go there" in check.detail

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from takeapart.grasping import top_down_grasp  # re-exported: loop.py imports it from here
+from takeapart.loop_slots import clear_of_bases
 from takeapart.planning.scene import PlanningScene
 from takeapart.planning.sphere_scene import set_down_gap_m
 from takeapart.robots.urdf import TCP_LINK
@@ -318,11 +319,14 @@ def measured_sizes(sizes: list[np.ndarray]) -> list[np.ndarray]:
     return [np.asarray(s, float) + [SIZE_ALLOWANCE_M, SIZE_ALLOWANCE_M, 0.0] for s in sizes]
 
 
-def plan_class_slots(label: str, center, size, yaw: float, sizes: list) -> SlotPlan:
+def plan_class_slots(label: str, center, size, yaw: float, sizes: list, cell=None) -> SlotPlan:
     """The slots a class's area must offer, as the self-checks and random cells plan them:
-    the parts as the loop may measure them, the set-down's gap (`set_down_gap_m`)."""
+    the parts as the loop may measure them, the set-down's gap (`set_down_gap_m`), with a
+    `cell` only the places clear of its robots' bases (`loop_slots.clear_of_bases`)."""
+    usable = None if cell is None else clear_of_bases(cell, max(float(s[2]) for s in sizes))
     return plan_slots(label, np.asarray(center, float), np.asarray(size, float),
-                      measured_sizes(sizes), yaw=yaw, gap_m=set_down_gap_m(sizes))  # fmt: skip
+                      measured_sizes(sizes), yaw=yaw, gap_m=set_down_gap_m(sizes),
+                      usable=usable)  # fmt: skip
 
 
 def dropoffs_hold_their_parts(cell: Cell) -> tuple[dict[str, SlotPlan], Check]:
@@ -335,7 +339,7 @@ def dropoffs_hold_their_parts(cell: Cell) -> tuple[dict[str, SlotPlan], Check]:
             bad.append(f"{label}: {len(sizes)} part(s), no drop-off")
             continue
         try:
-            plans[label] = plan_class_slots(label, d.center, d.size, d.yaw, sizes)
+            plans[label] = plan_class_slots(label, d.center, d.size, d.yaw, sizes, cell)
         except AreaFull as exc:
             bad.append(str(exc))
     detail = (
@@ -431,8 +435,9 @@ def dropoffs_hold_the_measured_parts(cell: Cell, seen: dict[str, list]) -> Check
                 size = np.r_[np.maximum(e, np.sort(size[:2])[::-1]), size[2]]
             measured.append(size)
         try:
+            clear = clear_of_bases(cell, max(float(s[2]) for s in sizes))
             plan = plan_slots(label, d.center, d.size, measured, yaw=d.yaw,
-                              gap_m=set_down_gap_m(sizes))  # fmt: skip
+                              gap_m=set_down_gap_m(sizes), usable=clear)  # fmt: skip
             notes.append(f"{label} {len(measured)}/{len(plan)}")
         except AreaFull as exc:
             bad.append(str(exc))

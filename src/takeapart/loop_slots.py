@@ -8,15 +8,17 @@ after the first scan, each task taking the next free slot of its class.
   plus the gap count as occupied): a part is never set on another; no room left is
   `AreaFull` for that part alone.
 - A task that fails before its part is set down gives its slot back.
+- No place lies where a part set down would stand within `BASE_CLEAR_M` of a robot's base or
+  shoulder (`clear_of_bases`), in any turn of the arm's first joint.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from takeapart.planning.sphere_scene import set_down_gap_m
+from takeapart.planning.sphere_scene import box_signed_distance, set_down_gap_m
 from takeapart.tasks.placement import (
     AreaFull,
     Occupied,
@@ -29,6 +31,48 @@ from takeapart.world.cell import Cell
 
 SIZE_TOLERANCE_M = 0.005  # a part this much larger than its slot's footprint still fits
 CLEAR_M = 0.05  # a replan keeps its places this far from what the map holds (its margin)
+# a part set down keeps this far from a robot's base and shoulder: the monitor counts the map
+# 5 cm nearer than it is and stops at 1 cm, and the part's voxels reach up to one voxel (3 cm)
+# past its sides; nearer, the lift-off after the release stops on the part it let go of
+BASE_CLEAR_M = 0.09
+BASE_TURNS = 24  # turns of the first joint the base and shoulder are swept over
+
+
+def base_spheres(robot, turns: int = BASE_TURNS) -> tuple[np.ndarray, np.ndarray]:
+    """The covering spheres of a robot's base and shoulder (those that the joints past the
+    first do not move), swept over `turns` turns of the first joint: (K, 3) centres, (K,)
+    radii."""
+    kin, geo = robot.kinematics, robot.geometry
+    q0 = np.zeros(6)
+    c0, r0 = geo.spheres_world(kin.link_poses(q0))
+    c1, _ = geo.spheres_world(kin.link_poses(q0 + np.r_[0.0, np.full(5, 0.7)]))
+    fixed = np.linalg.norm(c1 - c0, axis=1) < 1e-9
+    cs, rs = [], []
+    for a in np.linspace(0.0, 2 * np.pi, turns, endpoint=False):
+        c, r = geo.spheres_world(kin.link_poses(np.r_[a, np.zeros(5)]))
+        cs.append(c[fixed])
+        rs.append(r[fixed])
+    return np.concatenate(cs), np.concatenate(rs)
+
+
+def clear_of_bases(cell: Cell, height: float) -> Callable[[Slot], bool]:
+    """Whether a place keeps a part of `height` set down there `BASE_CLEAR_M` from every
+    robot's base and shoulder (`base_spheres`). Five modules: a place 0.17 m in front of a
+    base (0.075 m from its housing) stopped the lift-off after the release at d=0.007."""
+    spheres = [base_spheres(r) for r in getattr(cell, "robots", ())]
+
+    def usable(slot: Slot) -> bool:
+        c, s = np.cos(slot.yaw), np.sin(slot.yaw)
+        T = np.eye(4)
+        T[:2, :2] = [[c, -s], [s, c]]
+        T[:3, 3] = slot.center + [0.0, 0.0, height / 2]
+        size = np.array([*slot.footprint, height])
+        return all(
+            float(np.min(box_signed_distance(C, T, size) - R)) >= BASE_CLEAR_M
+            for C, R in spheres
+        )
+
+    return usable
 
 
 class DropoffSlots:
@@ -43,6 +87,15 @@ class DropoffSlots:
         self._slots: dict[str, list[Slot]] = {}  # every slot ever planned, by index
         self._stale: set[str] = set()  # areas whose free places must be planned again
         self.count: dict[str, int] = {}  # label -> how many parts the area was planned for
+        self.heights: dict[str, float] = {}  # label -> the tallest part planned for
+        self._clear: dict[float, Callable[[Slot], bool]] = {}
+
+    def _usable(self, label: str) -> Callable[[Slot], bool]:
+        """The places of `label`'s area clear of the robots' bases (`clear_of_bases`)."""
+        h = round(self.heights.get(label, 0.0), 4)
+        if h not in self._clear:
+            self._clear[h] = clear_of_bases(self.cell, h)
+        return self._clear[h]
 
     def _area(self, label: str):
         d = self.cell.dropoffs.get(label)
@@ -55,9 +108,10 @@ class DropoffSlots:
         area is recorded in `full` (the loop fails that class's parts with it)."""
         center, size, yaw = self._area(label)
         gap = self._gap(label, sizes)
+        self.heights[label] = max(float(np.asarray(s)[2]) for s in sizes)
         try:
-            p = plan_slots(label, center, size, list(sizes), count=count, yaw=yaw,
-                           gap_m=gap, occupied=self.occupied)  # fmt: skip
+            p = plan_slots(label, center, size, list(sizes), count=count, yaw=yaw, gap_m=gap,
+                           occupied=self.occupied, usable=self._usable(label))  # fmt: skip
         except AreaFull as exc:
             self.full[label] = str(exc)
             return
@@ -146,9 +200,9 @@ class DropoffSlots:
                 )
             return hit
 
-        new = plan_slots(
-            label, center, size, sizes, count=need, yaw=yaw, gap_m=gap, occupied=occupied
-        )  # fmt: skip (raises AreaFull)
+        self.heights[label] = max(self.heights.get(label, 0.0), float(part_size[2]))
+        new = plan_slots(label, center, size, sizes, count=need, yaw=yaw, gap_m=gap,
+                         occupied=occupied, usable=self._usable(label))  # fmt: skip (AreaFull)
         base = len(self._slots[label])
         renumbered = [Slot(base + i, s.center, s.yaw, s.footprint) for i, s in enumerate(new.slots)]
         self._slots[label] += renumbered

@@ -272,8 +272,10 @@ def _place_dropoffs(rng: np.random.Generator, data: dict, source: str) -> dict |
                 continue
             center = np.array([xy[0], xy[1], 0.0])
             try:
-                plan = plan_class_slots(label, center, np.array(size), yaw, sizes)
+                plan = plan_class_slots(label, center, np.array(size), yaw, sizes, cell)
             except AreaFull:
+                continue
+            if len(plan) < len(sizes) + DROPOFF_SPARE:  # the spare lost near a base
                 continue
             if enabled and not any(
                 all(_reach(r, None, _set_down_dict(r, s, height)) is None for s in plan.slots)

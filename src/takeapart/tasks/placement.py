@@ -100,12 +100,14 @@ def plan_slots(
     yaw: float = 0.0,
     gap_m: float = DEFAULT_GAP_M,
     occupied: Occupied | None = None,
+    usable: Callable[[Slot], bool] | None = None,
 ) -> SlotPlan:
     """The slots of the area `center` (3,), `size` (2,), `yaw` for parts of `part_sizes`.
 
     `count` is how many parts the area must hold (default: one per size given); fewer free
     places raise `AreaFull`. `occupied`, when given, drops the places where something
-    already stands (probed at `PROBE_HEIGHTS_M` above the surface)."""
+    already stands (probed at `PROBE_HEIGHTS_M` above the surface); `usable`, when given,
+    drops the places it says no to (`loop_slots.clear_of_bases`: too near a robot's base)."""
     center = np.asarray(center, float).reshape(3)
     size = np.asarray(size, float).reshape(2)
     need = len(part_sizes) if count is None else int(count)
@@ -126,7 +128,7 @@ def plan_slots(
     R = np.array([[c, -s], [s, c]])
     part_yaw = float(np.arctan2(np.sin(yaw + turn * np.pi / 2), np.cos(yaw + turn * np.pi / 2)))
     slots: list[Slot] = []
-    n_occupied = 0
+    n_occupied = n_unusable = 0
     for iy in range(ny):
         for ix in range(nx):
             local = np.array(
@@ -137,10 +139,14 @@ def plan_slots(
             if occupied is not None and bool(np.any(occupied(_probes(slot)))):
                 n_occupied += 1
                 continue
+            if usable is not None and not usable(slot):
+                n_unusable += 1
+                continue
             slots.append(slot)
     if len(slots) < need:
         what = f"{fp[0]:.3f} x {fp[1]:.3f} m"
         busy = f", {n_occupied} of them occupied" if n_occupied else ""
+        busy += f", {n_unusable} of them too near a robot's base" if n_unusable else ""
         raise AreaFull(
             f"drop-off '{label}' ({size[0]:.2f} x {size[1]:.2f} m) holds {nx * ny} parts of "
             f"{what} side by side with {gap_m:.3f} m between them{busy}; {need} must go there"
