@@ -134,6 +134,12 @@ def test_two_views_of_one_long_part_merge_and_two_parts_side_by_side_do_not():
     near = _det("cable", (0.02, 0.0), 0.0, (0.29, 0.022, 0.022), "b")
     merged, _ = svc._merge([(full, None), (near, None)])
     assert len(merged) == 1 and np.allclose(merged[0].position[:2], [0.01, 0.0], atol=1e-9)
+    # each view cut off along another side (0.30 x 0.10 and 0.22 x 0.20 m of one module): the
+    # centre of the one that saw the larger part of it
+    a = _det("leaf_cell", (0.0, 0.0), 0.0, (0.30, 0.10, 0.035), "a")
+    b = _det("leaf_cell", (0.02, 0.01), 0.0, (0.22, 0.20, 0.035), "b")
+    merged, _ = svc._merge([(a, None), (b, None)])
+    assert len(merged) == 1 and np.allclose(merged[0].position[:2], [0.02, 0.01], atol=1e-9)
     # two cables side by side, 5 cm apart, and two modules 26 cm apart: never one
     other = _det("cable", (0.0, 0.05), 0.0, (0.30, 0.022, 0.022), "b")
     assert len(svc._merge([(full, None), (other, None)])[0]) == 2

@@ -270,7 +270,11 @@ def _whole_views(group: Sequence[Detection]) -> list[int]:
     if not known:
         return list(range(len(group)))
     top = np.max(np.stack(known), axis=0)
-    return [k for k, s in enumerate(sides) if s is None or np.all(s >= top - PARTIAL_VIEW_M)]
+    whole = [k for k, s in enumerate(sides) if s is None or np.all(s >= top - PARTIAL_VIEW_M)]
+    if whole:
+        return whole
+    # each view cut off along another side: the one that saw the most of the part
+    return [max(range(len(group)), key=lambda k: -1.0 if sides[k] is None else np.prod(sides[k]))]
 
 
 def _on_each_other(a: Detection, b: Detection) -> bool:
