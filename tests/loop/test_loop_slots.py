@@ -152,3 +152,32 @@ def test_a_larger_part_replans_for_the_parts_still_to_come_not_every_free_place(
     assert len(slots.free("cable")) >= 3
     s = slots.take("cable", "cable_1", np.array([0.30, 0.06, 0.022]))
     assert s.footprint[1] >= 0.06 - 1e-9
+
+
+def test_a_place_in_front_of_a_base_is_not_usable_and_one_further_off_is():
+    """`clear_of_bases`: the five-module case (a module's near edge 0.17 m in front of a base,
+    0.075 m from its housing) is refused, the same place 0.30 m off is kept, and so is one
+    beside the base's axis far enough along y."""
+    from pathlib import Path
+
+    from takeapart.loop_slots import BASE_CLEAR_M, base_spheres, clear_of_bases
+    from takeapart.tasks.placement import Slot
+
+    cell = Cell.load(Path(__file__).parents[1] / "fixtures" / "cells" / "five_modules.yaml")
+    r = cell.robots[-1]
+    b = r.T_world_base[:3, 3]
+    inward = -np.sign(b[0])  # from the base towards the table's middle
+    usable = clear_of_bases(cell, 0.035)
+    fp = np.array([0.30, 0.22])
+
+    def at(edge: float, dy: float = 0.0) -> Slot:
+        return Slot(0, np.array([b[0] + inward * (edge + fp[0] / 2), b[1] + dy, 0.0]), 0.0, fp)
+
+    assert not usable(at(0.17))
+    assert usable(at(0.30))
+    assert usable(at(0.17, dy=0.45))
+    # the base and shoulder spheres: none of them moves with the joints past the first
+    c, rad = base_spheres(r, turns=4)
+    assert len(c) % 4 == 0 and np.all(rad > 0)
+    assert np.all(np.linalg.norm(c[:, :2] - b[:2], axis=1) < 0.3)
+    assert BASE_CLEAR_M > 0.05 + 0.01  # more than the monitor's map margin and contact margin
