@@ -1,6 +1,6 @@
 """The whole job on the cells of issue 15's "Why" (tests/fixtures/cells): a base turned 30 deg
 and moved back, a pack turned 90 deg and shifted, four and five modules, three robots that
-each do work. Each must complete every object of its cell model with 0 contacts in the
+each do work, and all of the first changes at once. Each must complete every object of its cell model with 0 contacts in the
 simulated world. A run takes 2-4 minutes on 2 cores: slow tests (`scripts/test.sh -m slow`).
 """
 
@@ -25,23 +25,10 @@ def _run(name: str) -> tuple[Cell, dict]:
         loop.close()
 
 
-FIVE_MODULES_OPEN = pytest.mark.xfail(
-    reason="issue 15, open: with five modules the third set-down is held at d=0.007 m and "
-    "parts placed beside the pack are seen again as pack parts (2 of 8 done in the last run)",
-    strict=False,
-)
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "name",
-    [
-        "base_turned",
-        "pack_turned",
-        "four_modules",
-        pytest.param("five_modules", marks=FIVE_MODULES_OPEN),
-        "three_robots",
-    ],
+    ["base_turned", "pack_turned", "four_modules", "five_modules", "three_robots", "all_at_once"],
 )
 def test_every_object_is_done_with_no_contact(name: str) -> None:
     cell, res = _run(name)
