@@ -1,7 +1,8 @@
 """The whole job on the cells of issue 15's "Why" (tests/fixtures/cells): a base turned 30 deg
 and moved back, a pack turned 90 deg and shifted, four and five modules, three robots that
-each do work, and all of the first changes at once. Each must complete every object of its cell model with 0 contacts in the
-simulated world. A run takes 2-4 minutes on 2 cores: slow tests (`scripts/test.sh -m slow`).
+each do work, and all of the first changes at once. Each must complete every object of its
+cell model with 0 contacts in the simulated world. A run takes 2-4 minutes on 2 cores: slow
+tests (`scripts/test.sh -m slow`).
 """
 
 from __future__ import annotations
