@@ -2,7 +2,10 @@
 gives the results it gave before the speed work (recorded from `takeapart run --reproducible
 --seed 0` on the commit before it, fixtures/before_results_gmm_seed0.json; recorded again at
 7fcf262, when issue 15 changed the drop-off slots, the default drop-off areas and the held
-parts' sphere cover: 6 of 6 done, 0 contacts, makespan 78.13 s against 78.43 s), and one
+parts' sphere cover: 6 of 6 done, 0 contacts, makespan 78.13 s against 78.43 s; recorded
+again when issue 18 made completion perception's alone (the held part's detected size and
+pose, the cameras' confirmation, the cable's look from the wrist camera) and issue 15 changed
+the merge of partial views: 6 of 6, 0 contacts, makespan 79.27 s), and one
 task of the loop gives the same results with every fast path off."""
 
 from __future__ import annotations

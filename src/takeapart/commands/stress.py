@@ -146,7 +146,7 @@ def register(app: typer.Typer) -> None:
             )  # fmt: skip
         except (KeyboardInterrupt, Terminated):
             kept = f"; they are in {folder / 'trials'}, continue with --resume" if out else ""
-            err.print(f"stress: stopped after {count['done']} of {trials} trials{kept}",
+            err.print(f"stress: stopped after {count['done']} of {len(specs)} trials{kept}",
                       soft_wrap=True)  # fmt: skip
             raise
         res.update({"planner": planner, "jobs": jobs, "backend": backend})
