@@ -233,14 +233,17 @@ class SimulatedCell:
     def support_under(self, part: str) -> tuple[float, float, set[str]]:
         """What a part would fall onto: (its bottom's height, the highest surface under its
         footprint (-inf over nothing), the bodies that surface belongs to), by rays straight
-        down from nine points of its bottom face."""
+        down from its bottom face, one every centimetre."""
         T = self.body_pose(part)
         size = next(
             (c.size for c in self.cell.all_components if c.id == part), np.full(3, 0.05)
         )
         h = np.asarray(size, float) / 2
-        grid = (-1, 0, 1)
-        corners = np.array([[sx * h[0], sy * h[1], -h[2]] for sx in grid for sy in grid])
+        # a ray every centimetre of the bottom face (a 2 cm cable lies between coarser rays)
+        n = [max(2, int(np.ceil(2 * h[i] / 0.01)) + 1) for i in (0, 1)]
+        gx, gy = (np.linspace(-h[i], h[i], n[i]) for i in (0, 1))
+        xx, yy = np.meshgrid(gx, gy, indexing="ij")
+        corners = np.column_stack([xx.ravel(), yy.ravel(), np.full(xx.size, -h[2])])
         starts = corners @ T[:3, :3].T + T[:3, 3]
         bottom = float(starts[:, 2].min())
         starts[:, 2] = bottom - 1e-3
