@@ -186,6 +186,10 @@ def _arm_watchdog(code: int, line: str) -> None:
     atomically and last, and trial processes die with their parent (PR_SET_PDEATHSIG)."""
     if _watchdog:
         return
+    # from now on the process is stopping: an exception that the signal's own exception sets
+    # off inside a finalizer (it can land in llvmlite's `__del__` while numba compiles) would
+    # print "Exception ignored ... Traceback"; the stop's one line is the whole report
+    sys.unraisablehook = lambda unraisable: None
 
     def fire() -> None:
         if _leaving.is_set():

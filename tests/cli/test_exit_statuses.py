@@ -9,6 +9,8 @@ import copy
 import json
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -362,3 +364,25 @@ def test_a_third_ur10e_plans_with_the_shipped_model_of_its_tool(places, tmp_path
     d = json.loads(r.out)
     assert d["fallback_model"] is False
     assert d["model_source"].endswith("ur10e.vacuum_gripper.pick.tpgmm.json")
+
+
+def test_once_a_signal_stops_the_process_a_finalizer_error_prints_no_traceback():
+    """The signal's exception can land inside a finalizer (llvmlite's `__del__` while numba
+    compiles, seen once in CI under load): Python then reports "Exception ignored ... Traceback"
+    on stderr. After a stop signal that report is silenced; before it, it is not."""
+    code = (
+        "import gc, os, sys\n"
+        "import takeapart.cli as cli\n"
+        "class Bad:\n"
+        "    def __del__(self):\n"
+        "        raise AttributeError('finalizer error')\n"
+        "Bad(); gc.collect()\n"  # before a signal: reported as usual
+        "print('--- stopping', file=sys.stderr, flush=True)\n"
+        "cli._arm_watchdog(143, 'terminated (SIGTERM)')\n"
+        "Bad(); gc.collect()\n"
+        "sys.stderr.flush(); os._exit(0)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    before, _, after = out.stderr.partition("--- stopping")
+    assert "Traceback" in before and "finalizer error" in before
+    assert "Traceback" not in after and "finalizer error" not in after
