@@ -165,7 +165,6 @@ class DisassemblyLoop(LoopMotions, LoopViews, LoopConfirmation):
         self.first_seen: dict[str, tuple[str, np.ndarray]] = {}
         self.cell_ids: dict[str, str] = {}
         self.given_up: dict[str, str] = {}  # task id -> reason; never attempted again
-        self.lost_at: dict[str, np.ndarray] = {}  # task id -> where its part was lost
         self.release_frames: dict = {}  # task id -> its wrist camera's frame above the slot
         # re-scans from other viewpoints (`loop_views`)
         self.max_extra_scans = max_extra_scans
@@ -334,7 +333,7 @@ class DisassemblyLoop(LoopMotions, LoopViews, LoopConfirmation):
                 raise RuntimeError(f"part lost: the gripper no longer holds {task_id}")
             # the part set down: where the tool held it at the release, its measured size
             placed = Box(f"placed_{task_id}", self._tcp(robot) @ T_tcp_part, size)
-            self.ex.release(robot)
+            self.ex.open_gripper(robot)
             self._straight(robot, T_above, rec, slot_region)
             self._look_at_placed(robot, task_id, placed, rec)  # where no fixed camera sees it
             # once the tool is clear, the part set down is a known object like the others; the
@@ -350,7 +349,6 @@ class DisassemblyLoop(LoopMotions, LoopViews, LoopConfirmation):
             lost = "part lost" in rec.reason
             if lost:  # it lies where it fell: the next scans look for it there, then retake it
                 where = self._tcp(robot)[:3, 3]
-                self.lost_at[task_id] = where
                 self.book = self.book.fail(task_id, str(exc), lost_at=[*where[:2], obj.position[2]],
                                            search_gate_m=LOST_SEARCH_M)  # fmt: skip
                 self._event(robot, "part_lost", f"{task_id} near ({where[0]:.2f}, {where[1]:.2f})")
@@ -423,9 +421,9 @@ class DisassemblyLoop(LoopMotions, LoopViews, LoopConfirmation):
             if rec.status == "failed" and rec.reason.startswith("nothing to grasp"):
                 # partly seen: its pose is off; look again from elsewhere before the retry
                 self.rescan_from_another_viewpoint(where, f"{task_id} ({rec.reason})")
-            for i, p in self.lost_at.items():  # a lost part not found yet: look near the loss
-                if self.book.get(i).search_gate_m is not None:
-                    self.rescan_from_another_viewpoint(p, f"{i} (lost on the way)")
+            for o in self.book.objects:  # a lost part not found yet: look near where it was lost
+                if o.search_gate_m is not None:
+                    self.rescan_from_another_viewpoint(o.position, f"{o.id} (lost on the way)")
         wall = time.perf_counter() - wall0
         return self.results(wall)
 

@@ -75,7 +75,7 @@ class LoopConfirmation:
         verdicts: dict[str, tuple] = {}
         for i, b in boxes.items():
             verdicts[i] = ("unknown", None)
-            for frames in (fixed, [self.release_frames.get(i)]):  # fmt: skip
+            for frames in (fixed, [self.release_frames.get(i)]):
                 frames = [f for f in frames if f is not None]
                 if not frames:
                     continue

@@ -184,7 +184,7 @@ class LoopMotions:
         """Get the arm back to its observation pose after a failed task, from wherever the
         failure left it: the gripper opened, a straight retreat upwards first when no plan can
         start there, then the planned motion home (once more from higher up if that fails)."""
-        self.ex.release(robot)  # the gripper opens: whatever it still holds stays here
+        self.ex.open_gripper(robot)  # the gripper opens: whatever it still holds stays here
         r = self.cell.robot(robot)
         for k in range(2):
             if not self._start_valid(robot):

@@ -117,7 +117,6 @@ class ReactiveExecutor(Reactions):
         self._known: list[str] = []
         self._known_boxes: list = []
         self._held: dict[str, tuple[str, np.ndarray, np.ndarray]] = {}  # robot -> part, size, T
-        self.lost: dict[str, str] = {}  # robot -> the part its gripper lost (until taken)
         self.robots: dict[str, ArmState] = {}
         for r in cell.robots:
             fast, exact = SphereScene(cell, r.name), PlanningScene(cell, r.name)
@@ -211,13 +210,6 @@ class ReactiveExecutor(Reactions):
         self._next_frame = self.t
         self._camera_due()
 
-    def open_gripper(self, robot: str) -> None:
-        """Open `robot`'s tool (before it descends onto a part, or to let one go)."""
-        if robot in self._held:
-            self.release(robot)
-        else:
-            self.runtime.grippers[robot].open()
-
     def grasp(self, robot: str, part: str, size: np.ndarray, T_tcp_part: np.ndarray) -> bool:
         """Close `robot`'s tool; when the gripper then reports a part held, that part (the
         caller's name, its measured size, and the pose in the TCP frame the caller expects it
@@ -246,8 +238,9 @@ class ReactiveExecutor(Reactions):
                     else:
                         scene.set_replica_attachment(robot, part, size, T_tcp_part)
 
-    def release(self, robot: str) -> None:
-        """Open the tool and take what it held out of the planning scenes."""
+    def open_gripper(self, robot: str) -> None:
+        """Open `robot`'s tool (before it descends onto a part, or to let one go): what it
+        held leaves the planning scenes."""
         self.runtime.grippers[robot].open()
         if self._held.pop(robot, None) is not None:
             self._scenes_attach(robot, None)
@@ -296,7 +289,6 @@ class ReactiveExecutor(Reactions):
                 continue
             self._held.pop(r)
             self._scenes_attach(r, None)
-            self.lost[r] = part
             self.log.append((self.t, r, "part_lost", part))
             self.abort(r, f"part lost: the gripper no longer holds {part}")
 

@@ -173,7 +173,7 @@ def _falls_clear(loop, robot: str) -> bool:
     held = [p for p, r in sim.attached().items() if r == robot]
     if not held:
         return True
-    _, top, bodies = sim.support_under(held[0])
+    _, _, bodies = sim.support_under(held[0])
     return bool(bodies) and all(sim.body_kind(b) == "static" for b in bodies)
 
 
