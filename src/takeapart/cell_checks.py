@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from takeapart.grasping import top_down_grasp  # re-exported: loop.py imports it from here
+from takeapart.grasping import FINGER_STANDOFF_M, top_down_grasp
 from takeapart.loop_slots import clear_of_bases
 from takeapart.planning.scene import PlanningScene
 from takeapart.planning.sphere_scene import set_down_gap_m
@@ -32,7 +32,6 @@ from takeapart.world.transforms import pose
 # the loop's approach geometry (takeapart.loop; a test keeps the two equal): importing the
 # loop here would load the planners for a command that plans nothing
 APPROACH_M = 0.10  # pre-grasp (and the pose above a slot) above the grasp
-FINGER_STANDOFF_M = 0.012  # a finger gripper's TCP above the part's top when it closes
 GRASP_CLEARANCE_M = 0.015  # the held part's bottom above its support at the set-down
 DETECTION_MATCH_M = 0.05  # a detection of the label within this (xy) of the true centre
 

@@ -13,6 +13,7 @@ import numpy as np
 # part this far off its support and onto the tool (the simulated gripper does so; the loop
 # expects the held part there)
 GRASP_CLEARANCE_M = 0.015
+FINGER_STANDOFF_M = 0.012  # a finger gripper's TCP above the part's top face when it closes
 
 
 def top_down_grasp(T_world_part: np.ndarray, size: np.ndarray) -> np.ndarray:

@@ -20,24 +20,28 @@ a cell, on the simulated world: the place where the world and the planner meet.
 
 Perception is the real pipeline; the simulated world is used only to render the cameras, to
 carry out the grasp (the gripper closes on the body under it) and to judge real contacts.
-Tasks run one at a time in the lookup table's order (the paper's; makespan = sum of tasks).
+Who works when is the schedule's (`loop_schedule`): `paper`, one task at a time in the lookup
+table's order (the paper's; makespan = sum of tasks), or `concurrent`, every robot at once
+whenever precedence allows, each robot's task in a worker of its own on the one clock
+(`loop_workers`).
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from takeapart.execution.executor import ReactiveExecutor
 from takeapart.execution.records import GiveUp
 from takeapart.execution.replanner import make_planner
-from takeapart.grasping import GRASP_CLEARANCE_M, top_down_grasp
+from takeapart.grasping import GRASP_CLEARANCE_M
 from takeapart.loop_confirm import LoopConfirmation
 from takeapart.loop_model import match_components, never_detected, outside_the_arms, set_down
 from takeapart.loop_motion import APPROACH_M, LoopMotions
+from takeapart.loop_schedule import SCHEDULES, LoopSchedule, schedule_policy
 from takeapart.loop_slots import DropoffSlots, plan_areas
 from takeapart.loop_views import MAX_EXTRA_SCANS, LoopViews
 from takeapart.perception.detection import Detection
@@ -53,12 +57,10 @@ from takeapart.tasks.allocation import RobotCapability
 from takeapart.tasks.lookup import LookupTable
 from takeapart.tasks.objects import TaskState
 from takeapart.tasks.placement import AreaFull
-from takeapart.tasks.planner import plan_tasks
 from takeapart.tasks.state import TaskBook
 from takeapart.world.cell import Box, Cell
 
 LIFT_M = 0.15
-FINGER_STANDOFF_M = 0.012  # a finger gripper's TCP above the part's top face when it closes
 
 LOST_SEARCH_M = 0.6  # a part lost on the way is looked for this far from where it was lost
 
@@ -109,7 +111,7 @@ class ObjectRecord:
         }
 
 
-class DisassemblyLoop(LoopMotions, LoopViews, LoopConfirmation):
+class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
     def __init__(
         self,
         cell: Cell,
@@ -125,6 +127,7 @@ class DisassemblyLoop(LoopMotions, LoopViews, LoopConfirmation):
         max_extra_scans: int = MAX_EXTRA_SCANS,
         runtime: SimRuntime | None = None,
         give_up: GiveUp | None = None,
+        schedule: str = "paper",
     ):
         self.cell = cell
         self.planner = planner
@@ -150,6 +153,11 @@ class DisassemblyLoop(LoopMotions, LoopViews, LoopConfirmation):
         self.service = service if service is not None else DetectionService()
         tools = {r.tool.name for r in cell.robots}
         self.table = table if table is not None else LookupTable.default(known_tools=tools)
+        if schedule not in SCHEDULES:
+            raise ValueError(f"schedule: expected one of {', '.join(SCHEDULES)}, got '{schedule}'")
+        self.schedule = schedule
+        self.policy = schedule_policy(schedule, self.table)
+        self._taken: set[str] = set()  # tasks whose part the tool is meant to meet now
         self.book = TaskBook.empty(self.table)
         self.progress = progress or (lambda msg: None)
         self.objects: list[ObjectRecord] = []
@@ -182,7 +190,7 @@ class DisassemblyLoop(LoopMotions, LoopViews, LoopConfirmation):
     def scan(self, at_destination: tuple[str, ...] = ()) -> list[Detection]:
         w0 = time.perf_counter()
         cams = self.runtime.hand_cameras
-        frames = {cams[r.name].name: cams[r.name].capture() for r in self.cell.robots}
+        frames = {cams[r.name].name: cams[r.name].capture() for r in self._scanning_robots()}
         res = self.service.query(frames)
         self.ex.times.scans += time.perf_counter() - w0
         self.scans += 1
@@ -190,6 +198,7 @@ class DisassemblyLoop(LoopMotions, LoopViews, LoopConfirmation):
             self.outages.append({"t": self.ex.t, "camera": o.camera, "reason": o.reason})
         # parts already set down are known and are not the pack's anymore:
         dets = [d for d in res.detections if not set_down(self.cell, d, self.placed_boxes)]
+        dets = self._near_working_arms(dets)  # none on an arm at work or in its tool
         self.book = self.book.update(dets, at_destination=at_destination)
         for o in self.book.objects:
             self.first_seen.setdefault(o.id, (o.label, np.asarray(o.position, float).copy()))
@@ -202,7 +211,7 @@ class DisassemblyLoop(LoopMotions, LoopViews, LoopConfirmation):
         boxes = [
             Box(f"seen_{o.id}", o.T_world_obj, self.extents.get(o.id, np.full(3, 0.05)))
             for o in self.book.objects
-            if o.state != TaskState.COMPLETED
+            if o.state != TaskState.COMPLETED and o.id not in self._taken
         ]
         arms = [(r, self.ex.robots[r.name].controller.q) for r in self.cell.robots]
         boxes = outside_the_arms(boxes, arms, lambda b: self._event("", "phantom", b.name))
@@ -267,7 +276,7 @@ class DisassemblyLoop(LoopMotions, LoopViews, LoopConfirmation):
 
     def _wait(self, robot: str, max_time: float) -> None:
         """Step the cell until `robot`'s motion has ended (the others go on meanwhile)."""
-        self.ex.run(until=lambda: not self.ex.busy(robot), max_time=max_time)
+        self._run(lambda: not self.ex.busy(robot), max_time)
         if self.ex.busy(robot):
             self.ex.abort(robot, f"not done after {max_time:.0f} s")
 
@@ -283,7 +292,7 @@ class DisassemblyLoop(LoopMotions, LoopViews, LoopConfirmation):
         size = self.extents.get(task_id, np.full(3, 0.05))
         # the grasp's x axis along the part's long side; the part is set down in the next free
         # slot of its class's area, turned to the slot's yaw about the tool's z axis
-        T_grasp = top_down_grasp(obj.T_world_obj, size)
+        T_pre, T_grasp = self._pick_poses(task_id, robot)
         try:
             sl = self.slots.take(obj.label, task_id, size)
         except AreaFull as exc:
@@ -298,16 +307,15 @@ class DisassemblyLoop(LoopMotions, LoopViews, LoopConfirmation):
         self.book = self.book.start(task_id, robot, self._dest_pose(sl, size))
         self._event(robot, "task_start", f"{task_id} -> slot {sl.index} of {obj.label}")
         setting_down = False
-        # the fingers close on the part from just above it: on a thin part lying on the tray
-        # floor (a busbar, 8 mm) the finger tips would otherwise reach the floor
-        standoff = FINGER_STANDOFF_M if r.tool.grasp == "fingers" else 0.0
-        T_grasp[2, 3] += standoff
-        T_pre = T_grasp.copy()
-        T_pre[2, 3] += APPROACH_M
         try:
+            part = (np.linalg.inv(T_grasp) @ np.asarray(obj.T_world_obj, float), size)
+            self._reserve(robot, [(f"pick {task_id}", [T_pre, T_grasp]),  # `loop_schedule`
+                                  (f"place {task_id}", self._slot_poses(T_grasp, sl, size))],
+                          part)  # fmt: skip
             self._move_to_pose(robot, T_pre, r.observation, f"{task_id}: to pre-grasp",
                                "pick", rec, "pre-grasp out of reach")  # fmt: skip
             # the target leaves the known objects: the tool is meant to meet it now
+            self._taken.add(task_id)
             self.ex.set_known_objects(
                 [b for b in self.ex.known_boxes if b.name != f"seen_{task_id}"]
             )
@@ -336,6 +344,7 @@ class DisassemblyLoop(LoopMotions, LoopViews, LoopConfirmation):
             self.ex.open_gripper(robot)
             self._straight(robot, T_above, rec, slot_region)
             self._look_at_placed(robot, task_id, placed, rec)  # where no fixed camera sees it
+            self._release_regions(robot)
             # once the tool is clear, the part set down is a known object like the others; the
             # fixed camera confirms it there after the task (`_confirmed_at_destination`)
             self.placed_boxes.append(placed)
@@ -363,6 +372,7 @@ class DisassemblyLoop(LoopMotions, LoopViews, LoopConfirmation):
                 self.slots.invalidate(obj.label)  # what stopped it may still stand there
             # get the arm home, from a valid state, so that the other robots' work goes on
             self._recover(robot, rec)
+        self._taken.discard(task_id)
         rec.t_end = self.ex.t
         return rec
 
@@ -398,50 +408,9 @@ class DisassemblyLoop(LoopMotions, LoopViews, LoopConfirmation):
         self.ex.scan()
         self.scan()
         self._plan_areas()
-        attempts: dict[str, int] = {}
-        tasks = 0
-        while tasks < max_tasks:
-            chosen = self._next_task(attempts)
-            if chosen is None:
-                # nothing left to release: a part of the model not seen yet gets another
-                # viewpoint before it is given up (`loop_views`)
-                if self.rescan_for_missing():
-                    continue
-                break
-            task_id, robot = chosen
-            attempts[task_id] = attempts.get(task_id, 0) + 1
-            tasks += 1
-            self.progress(f"{robot}: {task_id} (t = {self.ex.t:.1f} s)")
-            where = np.asarray(self.book.get(task_id).position, float).copy()
-            rec = self.do_task(task_id, robot)
-            self.scan(at_destination=self._confirmed_at_destination())
-            if rec.status == "done" and self.book.get(task_id).state == TaskState.PENDING:
-                rec.status, rec.reason = "failed", "not confirmed at its destination"
-                self.failed.append({"id": task_id, "reason": rec.reason})
-            if rec.status == "failed" and rec.reason.startswith("nothing to grasp"):
-                # partly seen: its pose is off; look again from elsewhere before the retry
-                self.rescan_from_another_viewpoint(where, f"{task_id} ({rec.reason})")
-            for o in self.book.objects:  # a lost part not found yet: look near where it was lost
-                if o.search_gate_m is not None:
-                    self.rescan_from_another_viewpoint(o.position, f"{o.id} (lost on the way)")
+        self._run_tasks(max_tasks)
         wall = time.perf_counter() - wall0
         return self.results(wall)
-
-    def _next_task(self, attempts: dict[str, int]) -> tuple[str, str] | None:
-        """The first robot (in the cell's order) with a released task. Tasks given up (a
-        full area, a part let go of away from its source) or tried twice are left out of the
-        plan, so that the robot goes on with its other tasks (their precedence successors
-        included: the loop does not keep the rest of the job waiting for a part it gave up)."""
-        out = set(self.given_up) | {t for t, n in attempts.items() if n >= 2}
-        out |= {o.id for o in self.book.objects if o.search_gate_m is not None}  # lost, unfound
-        book = replace(self.book, objects=tuple(o for o in self.book.objects if o.id not in out))
-        plan = plan_tasks(book, self._capabilities(), self.table)
-        release = plan.release(book.states())
-        for robot in (r.name for r in self.cell.robots):
-            dec = release.get(robot)
-            if dec is not None and dec.task_id is not None:
-                return dec.task_id, robot
-        return None
 
     def results(self, wall_s: float) -> dict:
         done = [o for o in self.objects if o.status == "done"]
@@ -466,6 +435,8 @@ class DisassemblyLoop(LoopMotions, LoopViews, LoopConfirmation):
             "planner": self.planner,
             "seed": self.seed,
             "goal_ik": self.goal_ik,
+            "schedule": self.schedule,
+            "release": self.policy.to_dict(),
             "completed": completed,
             "failed": failed,
             "objects": [o.to_dict() for o in self.objects],

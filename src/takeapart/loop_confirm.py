@@ -48,7 +48,7 @@ class LoopConfirmation:
                 break
             if wait:
                 self._event("", "confirm_wait", f"{', '.join(sorted(waiting))}: {wait:.1f} s")
-                self.ex.run(until=lambda: False, max_time=wait)
+                self._run(lambda: False, wait)
             for i, (verdict, ev) in self._placement_verdicts(waiting).items():
                 evidence[i] = ev
                 if verdict != "unknown":

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from takeapart.execution.trajectory import JointTrajectory
-from takeapart.grasping import GRASP_CLEARANCE_M
+from takeapart.grasping import FINGER_STANDOFF_M, GRASP_CLEARANCE_M, top_down_grasp
 from takeapart.planning.goals import LOOP_GOAL_MARGIN_M
 from takeapart.planning.queries import lifted
 from takeapart.robots.tcp import tcp_path_length
@@ -77,8 +77,7 @@ class LoopMotions:
         m = self.ex.execute(robot, traj, "escape" if escape else "straight",
                             allowed_region=region, escape=escape)  # fmt: skip
         budget = traj.duration + 30.0
-        self.ex.run(until=lambda: not self.ex.busy(robot) or self._held_too_long(robot),
-                    max_time=budget)  # fmt: skip
+        self._run(lambda: not self.ex.busy(robot) or self._held_too_long(robot), budget)
         if self.ex.busy(robot):
             why = "held" if self._held_too_long(robot) else "not done"
             t = STRAIGHT_HOLD_S if why == "held" else budget
@@ -107,6 +106,30 @@ class LoopMotions:
             self._event(robot, "straight_retry", f"{m.reason}; backing off {BACKOFF_M} m")
             self._escape_up(robot, rec, BACKOFF_M)
 
+    @staticmethod
+    def _slot_poses(T_grasp: np.ndarray, sl, size: np.ndarray) -> list[np.ndarray]:
+        """[above the slot, at it]: the TCP poses of a set-down of a part grasped at
+        `T_grasp`, turned to the slot's yaw (or yaw + pi, whichever needs less wrist turn)."""
+        yaw_now = float(np.arctan2(T_grasp[1, 0], T_grasp[0, 0]))
+        turn = place_yaw(sl.yaw, yaw_now) - yaw_now
+        c, s = np.cos(turn), np.sin(turn)
+        T_place = np.eye(4)
+        T_place[:3, :3] = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ T_grasp[:3, :3]
+        T_place[:3, 3] = sl.center + [0.0, 0.0, size[2] + GRASP_CLEARANCE_M]  # top face + lift
+        return [lifted(T_place, APPROACH_M), T_place]
+
+    def _pick_poses(self, task_id: str, robot: str) -> list[np.ndarray]:
+        """[pre-grasp, grasp]: the TCP poses of the task's pick, from its detection (the
+        grasp's x axis along the part's long side)."""
+        obj = self.book.get(task_id)
+        size = self.extents.get(task_id, np.full(3, 0.05))
+        T_grasp = top_down_grasp(obj.T_world_obj, size)
+        # the fingers close on the part from just above it: on a thin part lying on the tray
+        # floor (a busbar, 8 mm) the finger tips would otherwise reach the floor
+        if self.cell.robot(robot).tool.grasp == "fingers":
+            T_grasp[2, 3] += FINGER_STANDOFF_M
+        return [lifted(T_grasp, APPROACH_M), T_grasp]
+
     def _set_down(self, robot, task_id, label, sl, T_grasp, size, rec):
         """Carry the held part above its slot and set it down there, turned to the slot's yaw
         (or the slot's yaw + pi, whichever needs less wrist turn) about the tool's z axis.
@@ -115,16 +138,14 @@ class LoopMotions:
         against the map; returns (the slot, the pose above it, its lift-off region)."""
         for k in range(SLOT_TRIES):
             slot = sl.center
-            yaw_now = float(np.arctan2(T_grasp[1, 0], T_grasp[0, 0]))
-            turn = place_yaw(sl.yaw, yaw_now) - yaw_now
-            c, s = np.cos(turn), np.sin(turn)
-            T_place = np.eye(4)
-            T_place[:3, :3] = (
-                np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ T_grasp[:3, :3]
-            )
-            T_place[:3, 3] = slot + [0.0, 0.0, size[2] + GRASP_CLEARANCE_M]  # top face + lift
-            T_above = lifted(T_place, APPROACH_M)
+            T_above, T_place = self._slot_poses(T_grasp, sl, size)
             q_now = self.ex.robots[robot].controller.q
+            if k == 0:  # lifted: the part's region is free for the others
+                self._release_regions(robot, "pick")
+            else:  # a slot replanned after a blocked set-down
+                held = self.ex.held(robot)
+                self._reserve(robot, [(f"place {task_id}", [T_above, T_place])],
+                              None if held is None else (held[2], held[1]))  # fmt: skip
             self._move_to_pose(robot, T_above, q_now, f"{task_id}: to drop-off", "place", rec,
                                "drop-off out of reach")  # fmt: skip
             # the set-down ignores the map only at the area's surface (what stands in the slot

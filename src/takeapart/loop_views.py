@@ -45,7 +45,12 @@ class LoopViews:
 
     def _next_viewpoint(self, near: np.ndarray) -> tuple[str, Viewpoint] | None:
         """The untried viewpoint whose camera is nearest `near`."""
-        left = [(rb, v) for rb, v in self._all_viewpoints() if (rb, v.name) not in self._tried]
+        movable = self._movable()  # under the concurrent schedule: not an arm at work
+        left = [
+            (rb, v)
+            for rb, v in self._all_viewpoints()
+            if (rb, v.name) not in self._tried and rb in movable
+        ]
         if not left:
             return None
         return min(left, key=lambda rv: float(np.linalg.norm(rv[1].T_world_camera[:3, 3] - near)))

@@ -24,8 +24,10 @@ from takeapart.commands.options import (
     GoalIk,
     Reproducible,
     Resume,
+    Schedule,
     allow_fallback,
     check_goal_ik,
+    check_schedule,
     check_sweep_options,
     seed_option,
 )
@@ -46,6 +48,7 @@ def register(app: typer.Typer) -> None:
         config: Annotated[Path | None, typer.Option("--config", help="cell YAML")] = None,
         reproducible: Reproducible = False,
         goal_ik: GoalIk = "auto",
+        schedule: Schedule = "paper",
         backend: Backend = "local",
         address: Address = None,
         resume: Resume = False,
@@ -57,6 +60,9 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Default against GMM-informed RRTConnect over N trials of a case study."""
         check_goal_ik(goal_ik)
+        check_schedule(schedule)
+        if schedule != "paper" and case != 3:
+            raise UserError(f"--schedule: case {case} has no schedule (only case 3 has tasks)")
         if case not in (1, 2, 3):
             raise UserError(f"--case: expected 1, 2 or 3, got {case}")
         if trials < 1:
@@ -80,10 +86,12 @@ def register(app: typer.Typer) -> None:
         config_path = None if config is None else str(config.resolve())
         env = {FALLBACK_ENV: "1"} if fallback_model else {}
         function = trial_function or TRIAL_FUNCTION
-        specs = trial_specs(case, trials, seed, config_path, reproducible, goal_ik, env, function)
+        specs = trial_specs(case, trials, seed, config_path, reproducible, goal_ik, env, function,
+                            schedule=schedule)  # fmt: skip
         manifest = {
             "sweep": "compare", "case": case, "trials": trials, "seed": seed,
             "config": config_path, "reproducible": reproducible, "goal_ik": goal_ik,
+            "schedule": schedule,
             "allow_fallback_model": fallback_model, "trial_function": function,
         }  # fmt: skip
         finished = prepare_sweep(out, manifest, [s.key for s in specs], resume)
@@ -114,7 +122,7 @@ def register(app: typer.Typer) -> None:
             try:
                 res = compare(
                     case, trials, seed, jobs, config_path, reproducible, on_done=done,
-                    goal_ik=goal_ik, specs=specs, out_dir=out, manifest=manifest,
+                    goal_ik=goal_ik, schedule=schedule, specs=specs, out_dir=out, manifest=manifest,
                     finished=finished, backend=backend, address=address,
                 )  # fmt: skip
             except (KeyboardInterrupt, Terminated):

@@ -29,6 +29,23 @@ GoalIk = Annotated[
 ]
 
 
+Schedule = Annotated[
+    str,
+    typer.Option(
+        "--schedule",
+        help="who works when: concurrent (every robot whenever precedence allows), paper "
+        "(Table I, one task at a time) or table (the lookup table's release block)",
+    ),
+]
+
+
+def check_schedule(value: str) -> None:
+    from takeapart.loop_schedule import SCHEDULES
+
+    if value not in SCHEDULES:
+        raise UserError(f"--schedule: expected {', '.join(SCHEDULES)}, got '{value}'")
+
+
 def check_goal_ik(value: str) -> None:
     from takeapart.loop import GOAL_IK
 

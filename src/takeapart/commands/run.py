@@ -19,9 +19,11 @@ from takeapart.commands.options import (
     AllowFallbackModel,
     GoalIk,
     Reproducible,
+    Schedule,
     allow_fallback,
     check_goal_ik,
     check_number,
+    check_schedule,
     seed_option,
 )
 from takeapart.errors import UserError
@@ -86,6 +88,7 @@ def register(app: typer.Typer) -> None:
         config: Annotated[Path | None, typer.Option("--config", help="cell YAML")] = None,
         reproducible: Reproducible = False,
         goal_ik: GoalIk = "auto",
+        schedule: Schedule = "concurrent",
         fallback_model: AllowFallbackModel = False,
         models_dir: ModelsDir = None,
         blocked_for: Annotated[
@@ -97,6 +100,7 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Closed-loop disassembly of the pack: perception, tasks, planning, reactive execution."""
         check_goal_ik(goal_ik)
+        check_schedule(schedule)
         check_number("--blocked-for", blocked_for, positive=True)
         if planner not in ("gmm", "default"):
             raise UserError(f"--planner: expected 'gmm' or 'default', got '{planner}'")
@@ -124,7 +128,7 @@ def register(app: typer.Typer) -> None:
         res, recording, swept = run_case3(
             cell, planner, seed, count_planning_time=not reproducible,
             record=out is not None, progress=progress, goal_ik=goal_ik,
-            give_up=GiveUp(blocked_for_s=blocked_for),
+            give_up=GiveUp(blocked_for_s=blocked_for), schedule=schedule,
         )
         from takeapart.planning.guidance import fallbacks
 

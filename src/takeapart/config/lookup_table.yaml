@@ -36,6 +36,8 @@ classes:
   - class: busbar
     priority: 4
     tool: three_finger_gripper
+    # the fingers close across the bar; a module within 5 cm of it leaves them no room
+    held_by: [{class: leaf_cell, within_m: 0.05}]
     safety: "Conductive part: keep clear of other terminals while carrying."
   - class: cable
     priority: 5

@@ -95,6 +95,8 @@ class ReactiveExecutor(Reactions):
         self.flee_speed = 0.25  # m/s, the tool's speed when it gets out of an obstacle's way
         self.slow_m = 0.45  # speed and separation monitoring: full speed beyond this
         self.min_speed = 0.25  # and this fraction of it at epsilon
+        self.ssm_closing_mps = 0.01  # slower only while the gap shrinks faster than this
+        self._ssm_last_d: dict[str, float] = {}  # robot -> its gap to the others last cycle
         self.yield_patience_s = 1.0  # a robot yielded to that stands this long is passed by
         self.hold_s = 1.0  # a held straight motion goes on after this long without closing in
         self.give_up_brake = 2.0  # a stop from avoidance brakes at twice the planned limit

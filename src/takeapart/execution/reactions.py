@@ -163,10 +163,10 @@ class Reactions:
             self._avoid(rt, decision)
 
     def _separation_speed(self, rt: ArmState) -> None:
-        """Speed and separation monitoring: while another robot moves, and it (or anything
-        the map holds, such as what that robot carries unknown to the others) is within
-        `slow_m` of this one, this one's trajectory runs slower, down to `min_speed` at
-        epsilon, so that
+        """Speed and separation monitoring: while another robot moves, and it (or what it
+        carries) is within `slow_m` of this one and the gap between them shrinks (faster than
+        `ssm_closing_mps`), this one's trajectory runs slower, down to `min_speed` at epsilon,
+        so that
         two arms meet at the near-collision distance slowly enough to steer or stop (two arms
         closing at full speed cross epsilon in well under a tenth of a second)."""
         ctl = rt.controller
@@ -174,8 +174,20 @@ class Reactions:
             ctl.speed_target = 1.0
             return
         dist = rt.monitor.last_distances  # this cycle's check, at ctl.q
-        d = min(float(dist.d_robot[0]), float(dist.d_map[0]))  # the robot, or what it carries
+        # the other robots' bodies and what they carry (their replicas' attachments); not the
+        # map: a descent into the tray, which the map holds, would otherwise crawl whenever
+        # any robot anywhere moves (what a robot carries unknown to the others, case study
+        # II's disturbance, rides on that robot, whose body slows this one as it comes near)
+        d = float(dist.d_robot[0])
+        prev = self._ssm_last_d.get(rt.name, d)
+        self._ssm_last_d[rt.name] = d
         eps = rt.monitor.epsilon
+        if d > eps and (prev - d) / self.dt <= self.ssm_closing_mps:
+            # the gap does not shrink (the other moves away, or alongside): no need to slow;
+            # ISO/TS 15066's protective separation distance likewise grows with the speed at
+            # which the two close in, and is nothing for two that part
+            ctl.speed_target = 1.0
+            return
         f = (d - eps) / max(self.slow_m - eps, 1e-6)
         ctl.speed_target = float(np.clip(f, self.min_speed, 1.0))
 

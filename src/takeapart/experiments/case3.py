@@ -3,7 +3,7 @@ default pack, with the swept volume of each robot and their overlap on the 0.03 
 
 `run_case3` is what `takeapart run` does and what each trial of `takeapart compare --case 3`
 does: the loop's results (see `DisassemblyLoop.results`) plus `swept_volume_m3` (robot ->
-m^3), `schedule`, `idle_s` (robot -> s) and `concurrent_motion_s` (`experiments.schedule`),
+m^3), `timeline`, `idle_s` (robot -> s) and `concurrent_motion_s` (`experiments.schedule`),
 `overlap_m3`, `speedup` (simulated makespan / wall time of the loop, `loop_wall_s`)
 and `planning_wall_s`.
 """
@@ -32,13 +32,15 @@ def run_case3(
     fast: FastPaths | None = None,
     setup: Callable[[DisassemblyLoop], None] | None = None,
     give_up: GiveUp | None = None,
+    schedule: str = "paper",
 ) -> tuple[dict, dict | None, dict[str, SweptSet]]:
     """(results, recording or None, swept sets per robot). `setup` is called with the loop
-    before it runs (fault injection arms itself on the loop's runtime there)."""
+    before it runs (fault injection arms itself on the loop's runtime there). `schedule`:
+    `loop_schedule.SCHEDULES`; case study III is the paper's."""
     wall0 = time.perf_counter()
     loop = DisassemblyLoop(
         cell, planner, seed, count_planning_time=count_planning_time, progress=progress,
-        record=record, goal_ik=goal_ik, fast=fast, give_up=give_up,
+        record=record, goal_ik=goal_ik, fast=fast, give_up=give_up, schedule=schedule,
     )
     try:
         initial = {r.name: r.observation for r in cell.robots}
@@ -84,4 +86,5 @@ def trial_metrics(res: dict) -> dict:
     out["swept_volume_m3"] = dict(res["swept_volume_m3"])
     out["idle_s"] = dict(res.get("idle_s", {}))
     out["concurrent_motion_s"] = res.get("concurrent_motion_s")
+    out["schedule"] = res.get("schedule")
     return out

@@ -111,6 +111,7 @@ def trial_specs(
     goal_ik: str = "auto",
     env: dict[str, str] | None = None,
     function: str = TRIAL_FUNCTION,
+    schedule: str = "paper",
 ) -> list[TrialSpec]:
     """Every (planner, trial) of a comparison as a sweep's trial, in the order they run."""
     specs = []
@@ -119,6 +120,8 @@ def trial_specs(
             s = trial_seed(seed, i)
             kwargs = {"case": case, "planner": p, "seed": s, "index": i, "config": config,
                       "count_planning_time": not reproducible, "goal_ik": goal_ik}  # fmt: skip
+            if schedule != "paper":  # the key stays as it was for the paper's schedule
+                kwargs["schedule"] = schedule
             meta = {"case": case, "planner": p, "seed": s, "trial": i}
             specs.append(TrialSpec(trial_key(p, i), function, kwargs, meta, dict(env or {})))
     return specs
@@ -248,6 +251,7 @@ def compare(
     reproducible: bool = False,
     on_done: Callable[[dict], None] | None = None,
     goal_ik: str = "auto",
+    schedule: str = "paper",
     *,
     specs: list[TrialSpec] | None = None,
     out_dir: Path | None = None,
@@ -260,7 +264,7 @@ def compare(
     every trial is written to `out_dir/trials/` as it finishes (`experiments.sweep`)."""
     t0 = time.perf_counter()
     if specs is None:
-        specs = trial_specs(case, trials, seed, config, reproducible, goal_ik)
+        specs = trial_specs(case, trials, seed, config, reproducible, goal_ik, schedule=schedule)
     results = run_sweep(
         specs, out_dir=out_dir, manifest=manifest, finished=finished, backend=backend,
         jobs=jobs, address=address, on_done=on_done,
@@ -276,4 +280,5 @@ def compare(
     out["wall_s"] = time.perf_counter() - t0
     out["count_planning_time"] = not reproducible
     out["goal_ik"] = goal_ik
+    out["schedule"] = schedule
     return out

@@ -36,6 +36,7 @@ def run_trial(
     case: int, planner: str, seed: int, index: int, config: str | None = None,
     count_planning_time: bool = True,
     goal_ik: str = "auto",
+    schedule: str = "paper",
 ) -> dict:
     from takeapart.world.cell import Cell
 
@@ -54,7 +55,8 @@ def run_trial(
     elif case == 3:
         from takeapart.experiments.case3 import run_case3, trial_metrics
 
-        res, _, _ = run_case3(cell, planner, seed, count_planning_time, goal_ik=goal_ik)
+        res, _, _ = run_case3(cell, planner, seed, count_planning_time, goal_ik=goal_ik,
+                              schedule=schedule)  # fmt: skip
         out = trial_metrics(res)
     else:
         raise ValueError(f"case must be 1, 2 or 3, got {case}")

@@ -232,6 +232,7 @@ def plan_tasks(
                     table,
                     priority_gates=policy.priority_gates,
                     held_by=held,
+                    list_order=policy.list_order,
                 ),
             )
             for t, cost in ts

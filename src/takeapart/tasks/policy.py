@@ -12,8 +12,11 @@ it used.
 - `concurrency: concurrent` -- each idle robot starts the first released task of its own list.
 - `priority_gates: true` -- across robots, a class may only start when every task of a class
   with a smaller priority number is completed (strict table order). With `false` only the
-  explicit `after` precedence of the table gates across robots; within one robot's own list
-  the priority order always holds.
+  explicit `after` precedence of the table gates across robots.
+- `list_order: true` -- within one robot's own list the priority order holds (a task waits
+  for the list's tasks of a smaller priority number). With `false` the priorities only order
+  each robot's choice among the tasks whose precedence (`after`, `held_by`) is met: "every
+  robot works whenever precedence allows".
 
 The paper's behaviour is `sequential` with `priority_gates: true` (the default).
 """
@@ -39,6 +42,7 @@ class ReleasePolicy:
 
     concurrency: Concurrency = Concurrency.SEQUENTIAL
     priority_gates: bool = True
+    list_order: bool = True
 
     @classmethod
     def paper(cls) -> ReleasePolicy:
@@ -58,7 +62,7 @@ class ReleasePolicy:
             return cls()
         if not isinstance(data, Mapping):
             raise ConfigError(source, prefix, f"expected a mapping, got {type(data).__name__}")
-        allowed = {"concurrency", "priority_gates"}
+        allowed = {"concurrency", "priority_gates", "list_order"}
         for key in data:
             if key not in allowed:
                 raise ConfigError(
@@ -73,15 +77,19 @@ class ReleasePolicy:
                     source, f"{prefix}.concurrency", f"expected one of {choices}, got {value!r}"
                 )
             concurrency = Concurrency(value)
-        priority_gates = cls.priority_gates
-        if "priority_gates" in data:
-            value = data["priority_gates"]
+        flags = {}
+        for key in ("priority_gates", "list_order"):
+            value = data.get(key, getattr(cls, key))
             if not isinstance(value, bool):
                 raise ConfigError(
-                    source, f"{prefix}.priority_gates", f"expected true or false, got {value!r}"
+                    source, f"{prefix}.{key}", f"expected true or false, got {value!r}"
                 )
-            priority_gates = value
-        return cls(concurrency, priority_gates)
+            flags[key] = value
+        return cls(concurrency, **flags)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"concurrency": self.concurrency.value, "priority_gates": self.priority_gates}
+        return {
+            "concurrency": self.concurrency.value,
+            "priority_gates": self.priority_gates,
+            "list_order": self.list_order,
+        }

@@ -12,7 +12,8 @@ completed and
   module, the busbar joining it to its neighbour), or
 - has a class in the `after` closure of c (explicit precedence; a class that c's row also names
   in `held_by` gates through the instance rule above instead, once the plan has resolved it), or
-- is in r's own list with a smaller priority number (the priority order within one list), or
+- is in r's own list with a smaller priority number (the priority order within one list,
+  under the policy's `list_order`), or
 - has a smaller priority number at all, when the policy's `priority_gates` is on.
 
 Precedence in the table never contradicts priority (see `lookup.py`), so this relation is
@@ -75,6 +76,7 @@ def dependencies(
     *,
     priority_gates: bool,
     held_by: Mapping[str, frozenset[str]] | None = None,
+    list_order: bool = True,
 ) -> tuple[str, ...]:
     """Ids of the uncompleted tasks in `universe` that `task` depends on (module docstring).
     `held_by` is the resolved object-level relation (id -> ids holding it); None keeps the
@@ -91,7 +93,7 @@ def dependencies(
     for u in universe:
         if u.id == task.id or u.state == TaskState.COMPLETED:
             continue
-        same_list = task.robot is not None and u.robot == task.robot
+        same_list = list_order and task.robot is not None and u.robot == task.robot
         if (
             u.label in closure
             or u.id in holders
@@ -149,7 +151,8 @@ def release(
         pending = [by_id[t.id] for t in plan.plan[robot] if by_id[t.id].state == TaskState.PENDING]
         for k, ref in enumerate(pending):
             deps = dependencies(
-                ref, refs, table, priority_gates=policy.priority_gates, held_by=plan.held_by
+                ref, refs, table, priority_gates=policy.priority_gates, held_by=plan.held_by,
+                list_order=policy.list_order,
             )
             if not deps:
                 first_released[robot] = (ref.priority, k, ref.id)
@@ -194,4 +197,35 @@ def release(
             out[robot] = ReleaseDecision(robot, None, deps, "waits for " + ", ".join(deps))
         else:
             out[robot] = ReleaseDecision(robot, None, (), "nothing left to do")
+    return out
+
+
+def released_tasks(
+    plan: TaskPlan,
+    states: Mapping[str, TaskState] | None = None,
+    *,
+    policy: ReleasePolicy | None = None,
+) -> dict[str, tuple[str, ...]]:
+    """Every task each idle robot may start now, in its list's order (the robots of `plan`
+    in its order; a busy robot gets none): the choices among which `release` takes the first
+    and a caller may choose otherwise (a concurrent loop passing over a task whose place
+    another robot works at). The sequential rule (one task in the cell) is the caller's."""
+    policy = policy or plan.policy
+    refs = plan_refs(plan, states)
+    by_id = {r.id: r for r in refs}
+    busy = {r.robot for r in refs if r.state == TaskState.IN_PROGRESS and r.robot is not None}
+    out: dict[str, tuple[str, ...]] = {}
+    for robot, tasks in plan.plan.items():
+        if robot in busy:
+            out[robot] = ()
+            continue
+        out[robot] = tuple(
+            t.id
+            for t in tasks
+            if by_id[t.id].state == TaskState.PENDING
+            and not dependencies(
+                by_id[t.id], refs, plan.table, priority_gates=policy.priority_gates,
+                held_by=plan.held_by, list_order=policy.list_order,
+            )
+        )  # fmt: skip
     return out
