@@ -77,16 +77,20 @@ class Reservation:
 
 
 def box_spheres(T_world_box: np.ndarray, size) -> tuple[np.ndarray, np.ndarray]:
-    """Spheres that cover a box: centres along its longest side, as many as that side holds
-    of the next one, each of the radius of the box's cross-section."""
+    """Spheres that cover a box: centres along its longest side, from w/2 inside one end to
+    w/2 inside the other (w the next side), at most w apart; each reaches every point of the
+    slab of the box nearest its centre: half the spacing (or w/2 at the ends) along the side,
+    and the half cross-section's diagonal across it."""
     size = np.asarray(size, float)
     order = np.argsort(size)[::-1]
     long, w, h = size[order]
-    n = int(np.ceil(long / max(w, 1e-3))) + 1
+    span = max(long - w, 0.0)
+    n = int(np.ceil(span / max(w, 1e-3))) + 1
     axis = T_world_box[:3, order[0]]
-    offs = np.linspace(-0.5, 0.5, n) * max(long - w, 0.0)
+    offs = np.linspace(-0.5, 0.5, n) * span
     centres = T_world_box[:3, 3] + offs[:, None] * axis
-    return centres, np.full(n, 0.5 * float(np.hypot(w, h)))
+    along = max(span / max(n - 1, 1), w)  # twice the farthest reach along the side
+    return centres, np.full(n, 0.5 * float(np.sqrt(along**2 + w**2 + h**2)))
 
 
 def schedule_policy(schedule: str, table) -> ReleasePolicy:

@@ -58,7 +58,8 @@ def test_json_shape_and_numbers():
     assert d["unassigned"] == []
     assert [s["label"] for s in d["skipped"]] == ["xx"]
     assert d["cost_m"] == {"R1": pytest.approx(0.9), "R2": pytest.approx(0.3)}
-    assert d["release"] == {"concurrency": "sequential", "priority_gates": True}
+    assert d["release"] == {"concurrency": "sequential", "priority_gates": True,
+                            "list_order": True}  # fmt: skip
     assert d["robots"][1] == {"name": "R2", "tools": [VAC], "ee_position": [1.0, 0.0, 0.0]}
     assert d["in_progress"] == [] and d["completed"] == [] and d["blocked"] == []
 
