@@ -234,7 +234,7 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
         return [
             RobotCapability.from_pose(
                 r.name, {r.tool.name}, r.kinematics.fk(self.ex.robots[r.name].controller.q),
-                reaches=self._reach[r.name], places=places,
+                reaches=self._reach[r.name], places=places, busy_s=self._busy_s(r.name),
             )
             for r in self.cell.robots
         ]

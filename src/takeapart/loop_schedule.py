@@ -57,6 +57,7 @@ from takeapart.tasks.release import release, released_tasks
 SCHEDULES = ("paper", "concurrent", "table")
 WORKING_ARM_MARGIN_M = 0.05  # detections this close to an arm at work (or its tool) are dropped
 RESERVE_GAP_M = 0.2  # two robots' work volumes closer than this (epsilon + 5 cm) meet
+TYPICAL_TASK_S = 14.0  # the default job's measured per-object times: 12.6 to 14.5 s
 RESERVE_WAIT_S = 180.0  # the longest a robot waits for a region before its task fails
 
 
@@ -178,6 +179,14 @@ class LoopSchedule:
             self.ex.run(until=until, max_time=max_time)
         else:
             self.workers.wait(until, max_time)
+
+    def _busy_s(self, robot: str) -> float:
+        """How long until `robot` is free, estimated: a typical task's time less what its
+        running task has taken so far (0 for an idle robot; `tasks.allocation_time`)."""
+        running = [o for o in self.objects if o.robot == robot and o.status == "running"]
+        if not running:
+            return 0.0
+        return max(TYPICAL_TASK_S - (self.ex.t - running[-1].t_start), 0.0)
 
     # -- who may move, who may look -----------------------------------------------------------
     def _working(self) -> set[str]:

@@ -47,7 +47,8 @@ def test_a_cable_is_covered_by_small_spheres_not_one_large_one():
     centres, radii = box_spheres(np.eye(4), [0.3, 0.022, 0.022])
     assert len(centres) >= 10
     assert radii.max() == pytest.approx(0.5 * np.sqrt(3) * 0.022)
-    assert centres[:, 0].min() == pytest.approx(-0.139) and centres[:, 0].max() == pytest.approx(0.139)
+    assert centres[:, 0].min() == pytest.approx(-0.139)
+    assert centres[:, 0].max() == pytest.approx(0.139)
 
 
 def test_two_volumes_meet_within_the_gap_by_hand():

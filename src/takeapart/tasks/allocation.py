@@ -34,15 +34,17 @@ from takeapart.tasks.sorting import priority_levels
 class RobotCapability:
     """What the task layer knows about a robot: its name, the tools it can use, where its
     end effector is now (world frame, metres) and, optionally, which world points it reaches
-    (`reaches(point) -> bool`; None: every point) and where it would set each class's parts
+    (`reaches(point) -> bool`; None: every point), where it would set each class's parts
     down (`places`: label -> drop-off centre, world; a class not there is checked at the
-    part only)."""
+    part only) and, for the allocation of robots at work at once (`allocation_time`), how
+    long until it is free (`busy_s`)."""
 
     name: str
     tools: frozenset[str]
     ee_position: np.ndarray
     reaches: Callable[[np.ndarray], bool] | None = None
     places: Mapping[str, np.ndarray] | None = None
+    busy_s: float = 0.0  # how long until it is free (the rest of its task now), estimated
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -67,12 +69,13 @@ class RobotCapability:
         T_world_ee: np.ndarray,
         reaches: Callable[[np.ndarray], bool] | None = None,
         places: Mapping[str, np.ndarray] | None = None,
+        busy_s: float = 0.0,
     ) -> RobotCapability:
         """From the end effector's pose (4x4, world frame)."""
         T = np.asarray(T_world_ee, dtype=np.float64)
         if T.shape != (4, 4):
             raise ValueError(f"robot {name!r}: T_world_ee must be 4x4, got shape {T.shape}")
-        return cls(name, frozenset(tools), T[:3, 3], reaches, places)
+        return cls(name, frozenset(tools), T[:3, 3], reaches, places, busy_s)
 
     def unreached(self, task: Task) -> list[str]:
         """What of the task this robot cannot reach: "part", "drop-off" (empty: all)."""

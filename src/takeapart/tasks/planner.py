@@ -25,10 +25,11 @@ from typing import Any
 
 from takeapart.perception.detection import Detection
 from takeapart.tasks.allocation import RobotCapability, Unassigned, allocate, check_robots
+from takeapart.tasks.allocation_time import allocate_by_time
 from takeapart.tasks.lookup import LookupTable
 from takeapart.tasks.objects import Skipped, Task, TaskState, unknown_class_reason
 from takeapart.tasks.ordering import DEFAULT_EXACT_MAX, order_tasks
-from takeapart.tasks.policy import ReleasePolicy
+from takeapart.tasks.policy import Concurrency, ReleasePolicy
 from takeapart.tasks.precedence import held_by_relations, relations_dict
 from takeapart.tasks.release import ReleaseDecision, TaskRef, dependencies, release
 from takeapart.tasks.sorting import priority_sort
@@ -204,7 +205,10 @@ def plan_tasks(
             pending.append(Task(o.id, o.label, row.priority, row.tool, o.T_world_obj))
 
     held = held_by_relations(book.objects, table)
-    alloc = allocate(priority_sort(pending), robots)
+    # robots at work at once: the earliest estimated finish (`allocation_time`); one at a
+    # time: the paper's distance cost
+    by_time = policy.concurrency == Concurrency.CONCURRENT
+    alloc = (allocate_by_time if by_time else allocate)(priority_sort(pending), robots)
     ordered: dict[str, list[tuple[Task, float]]] = {}
     for r in robots:
         ordered[r.name] = list(order_tasks(alloc.assigned[r.name], r.ee_position, table, exact_max))
