@@ -309,9 +309,7 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
         setting_down = False
         try:
             part = (np.linalg.inv(T_grasp) @ np.asarray(obj.T_world_obj, float), size)
-            self._reserve(robot, [(f"pick {task_id}", [T_pre, T_grasp]),  # `loop_schedule`
-                                  (f"place {task_id}", self._slot_poses(T_grasp, sl, size))],
-                          part)  # fmt: skip
+            self._reserve(robot, [(f"pick {task_id}", [T_pre, T_grasp])], part)  # loop_schedule
             self._move_to_pose(robot, T_pre, r.observation, f"{task_id}: to pre-grasp",
                                "pick", rec, "pre-grasp out of reach")  # fmt: skip
             # the target leaves the known objects: the tool is meant to meet it now

@@ -139,13 +139,9 @@ class LoopMotions:
         for k in range(SLOT_TRIES):
             slot = sl.center
             T_above, T_place = self._slot_poses(T_grasp, sl, size)
+            # the slot's work volume, reserved before the arm goes there (`loop_schedule`)
+            self._reserve_place(robot, task_id, [T_above, T_place], rec)
             q_now = self.ex.robots[robot].controller.q
-            if k == 0:  # lifted: the part's region is free for the others
-                self._release_regions(robot, "pick")
-            else:  # a slot replanned after a blocked set-down
-                held = self.ex.held(robot)
-                self._reserve(robot, [(f"place {task_id}", [T_above, T_place])],
-                              None if held is None else (held[2], held[1]))  # fmt: skip
             self._move_to_pose(robot, T_above, q_now, f"{task_id}: to drop-off", "place", rec,
                                "drop-off out of reach")  # fmt: skip
             # the set-down ignores the map only at the area's surface (what stands in the slot

@@ -20,19 +20,20 @@
 - `table`: the lookup table's own `release` block.
 
 Where two robots would work next to each other (a part beside another robot's part, two
-drop-off slots side by side), they are coordinated by reserving regions: before a task's first
-motion its robot reserves two work volumes, both at once: the covering spheres of its arm at
-the pre-grasp and the grasp (IK nearest its observation pose), and at the poses above its
-drop-off slot and at it, each with the part in the tool (a 30 cm cable reaches well beyond
-the fingers). The part's is released once the part is lifted and the robot sets off
-for its slot, the slot's once the tool has lifted off and looked. Two robots' reservations may
+drop-off slots side by side), they are coordinated by reserving regions: a work volume is the
+covering spheres of the arm at the poses it works at (IK nearest its observation pose), with
+the part in the tool (a 30 cm cable reaches well beyond the fingers). Before a task's first
+motion its robot reserves the volume at the pre-grasp and the grasp; once the part is lifted,
+the one above its drop-off slot and at it (the part's is then released, as the arm leaves);
+the slot's is released once the tool has lifted off and looked. Two robots' reservations may
 not come within `RESERVE_GAP_M` (epsilon + 5 cm) of each other: two arms reaching across each
 other to neighbouring places meet there even where their tools are far apart. A robot whose
-volumes are taken waits at its observation pose until they are free. Between the regions the
-reactive layer keeps the arms apart. No deadlock: a robot takes all the regions of a task at
-once, before it holds any, so no robot waits while holding what another waits for (the one
-exception, a slot replanned after a blocked set-down, waits at most `RESERVE_WAIT_S`, and then
-its task fails with the reason).
+volume is taken waits at its observation pose until it is free: before its pick it is there
+already; a slot taken when the part is lifted sends the arm back there with the part, its
+pick region released. Between the regions the reactive layer keeps the arms apart. No
+deadlock: a robot waits only at its observation pose and while it holds no region, so a wait
+is never for a robot that waits for it; a wait longer than `RESERVE_WAIT_S` fails the task
+with its reason.
 
 A re-scan under `concurrent` uses only the wrist cameras of robots not at work in another
 task (a camera on an arm at work looks from wherever the arm is), and drops what
@@ -157,6 +158,25 @@ class LoopSchedule:
                 raise RuntimeError(f"{what}: its region stayed taken for {RESERVE_WAIT_S:.0f} s")
             self._event(robot, "region_free", f"{what}: after {self.ex.t - t0:.1f} s")
         self.reservations[robot] = mine
+
+    def _reserve_place(self, robot: str, task_id: str, poses, rec) -> None:
+        """Reserve the drop-off slot's work volume for the part `robot` holds: at once when it
+        is free (the part's own region is released as the arm leaves it); otherwise the arm
+        first takes the part back to its observation pose, out of the others' way, lets its
+        region go and waits there, so that no robot waits while it holds a region."""
+        if self.workers is None:
+            return
+        held = self.ex.held(robot)
+        part = None if held is None else (held[2], held[1])
+        what = f"place {task_id}"
+        vol = self._work_volume(robot, what, poses, part)
+        others = [o for r, rs in self.reservations.items() if r != robot for o in rs]
+        if vol is not None and any(o.meets(vol) for o in others):
+            self._release_regions(robot)
+            self._event(robot, "region_step_back", f"{what}: to its observation pose to wait")
+            self._move(robot, self.cell.robot(robot).observation, f"{task_id}: step back",
+                       "place", rec)  # fmt: skip
+        self._reserve(robot, [(what, poses)], part)
 
     def _release_regions(self, robot: str, what: str | None = None) -> None:
         """Release `robot`'s reservations (those whose `what` starts with `what`)."""
