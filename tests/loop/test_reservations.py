@@ -70,7 +70,7 @@ class HandLoop(LoopSchedule):
         self.workers = CooperativeTasks(self._step, lambda: self.t)
         self.reservations = {}
         self.events: list[tuple[float, str, str, str]] = []
-        self.ex = self  # `_reserve` reads the executor's clock as `ex.t`
+        self.ex = self  # `_reserve` reads the executor's clock as `ex.t`, `ex.held`
 
     def _step(self) -> None:
         self.t = round(self.t + 0.5, 9)
@@ -142,3 +142,57 @@ def test_regions_taken_all_at_once_never_deadlock():
     while loop.workers.active:
         loop.workers.advance()
     assert ends == {a: 3.0, b: 6.0}
+
+
+class HeldLoop(HandLoop):
+    """And what `_reserve_place` needs: what the tool holds, and motions (recorded)."""
+
+    def __init__(self, cell: Cell):
+        super().__init__(cell)
+        self.moves: list[tuple[float, str, str]] = []
+
+    def held(self, robot: str):
+        return None
+
+    def _move(self, robot, q_goal, label, stage, rec) -> None:
+        self.moves.append((self.t, robot, label))
+        self._run(lambda: False, 1.0)
+
+
+def test_a_robot_whose_slot_is_taken_steps_back_holding_no_region():
+    """r2 has lifted its part at the service plug (its pick region held) and needs a slot at
+    leaf_cell_1, where r1 works (their volumes meet there); r1 will then need r2's pick
+    region. Were r2 to wait where it stands, holding its region, both would wait for ever. r2
+    steps back to its observation pose, lets its region go, and waits; r1 takes the region,
+    finishes, and r2 goes on."""
+    cell = Cell.load()
+    a, b = cell.robots[0].name, cell.robots[1].name
+    loop = HeldLoop(cell)
+    plug, leaf1 = _pick(cell, "service_plug_1"), _pick(cell, "leaf_cell_1")
+    assert not loop._work_volume(a, "", leaf1).meets(loop._work_volume(b, "", plug))
+    assert loop._work_volume(a, "", leaf1).meets(loop._work_volume(b, "", leaf1))
+    order: list[str] = []
+
+    def r2_task():
+        loop._reserve(b, [("pick service_plug_1", plug)])
+        loop._run(lambda: False, 1.0)  # r1 starts meanwhile
+        loop._reserve_place(b, "service_plug_1", leaf1, None)
+        order.append(f"{b} placed at {loop.t}")
+        loop._release_regions(b)
+
+    def r1_task():
+        loop._reserve(a, [("work at leaf_cell_1", leaf1)])
+        loop._run(lambda: False, 2.0)
+        loop._reserve(a, [("pick service_plug_1", plug)])  # r2's region: free by now
+        order.append(f"{a} took the plug's region at {loop.t}")
+        loop._run(lambda: False, 2.0)
+        loop._release_regions(a)
+
+    loop.workers.start(b, r2_task)
+    loop.workers.start(a, r1_task)
+    while loop.workers.active:
+        loop.workers.advance()
+    assert loop.moves == [(1.0, b, "service_plug_1: step back")]
+    assert order == [f"{a} took the plug's region at 2.0", f"{b} placed at 4.0"]
+    assert [k for _, r, k, _ in loop.events if r == b] == [
+        "region_step_back", "region_wait", "region_free"]

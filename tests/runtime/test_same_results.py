@@ -5,7 +5,10 @@ gives the results it gave before the speed work (recorded from `takeapart run --
 parts' sphere cover: 6 of 6 done, 0 contacts, makespan 78.13 s against 78.43 s; recorded
 again when issue 18 made completion perception's alone (the held part's detected size and
 pose, the cameras' confirmation, the cable's look from the wrist camera) and issue 15 changed
-the merge of partial views: 6 of 6, 0 contacts, makespan 79.27 s), and one
+the merge of partial views: 6 of 6, 0 contacts, makespan 79.27 s; edited when issue 16 named
+the schedule: the old `schedule` timeline is `timeline`, `schedule` is "paper", `release`
+its policy, and `idle_s` counts only the time joints moved, the rest unchanged from a run),
+and one
 task of the loop gives the same results with every fast path off."""
 
 from __future__ import annotations
