@@ -18,12 +18,15 @@ def test_both_arms_work_at_once_in_precedence_order_without_contact():
     cell = Cell.load()
     rt = SimRuntime(cell, q0={r.name: r.observation for r in cell.robots})
     loop = DisassemblyLoop(cell, "gmm", 1, count_planning_time=False, runtime=rt,
-                           schedule="concurrent")  # fmt: skip
+                           schedule="concurrent", record=False)  # fmt: skip
+    events: list[dict] = []  # the loop's events (a recorder would read the world for replays)
+    loop._event = lambda robot, kind, detail: events.append(
+        {"t": loop.ex.t, "robot": robot, "kind": kind, "detail": detail}
+    )
     try:
         rt.seal()
         res = loop.run()
         rt._sealed = False
-        events = loop.recorder.task_events
         metrics = schedule_metrics(loop.ex.records, [r.name for r in cell.robots],
                                    res["makespan_s"])  # fmt: skip
     finally:
