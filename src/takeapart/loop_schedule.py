@@ -16,7 +16,8 @@
   (`loop_workers.CooperativeTasks`), so that the reactive layer (the monitor at epsilon,
   yielding with right of way, speed and separation monitoring, avoidance, replanning between
   the robots) meets a robot that really moves. A robot with nothing released waits at its
-  observation pose, which the cell's self-checks keep clear of the others' work.
+  observation pose, where it stands in the others' planning scenes as a replica (their plans
+  go around it) and where its camera takes the scans.
 - `table`: the lookup table's own `release` block.
 
 Where two robots would work next to each other (a part beside another robot's part, two
