@@ -27,7 +27,9 @@ def _bodies(rng: np.random.Generator) -> ExcludedBodies:
 
 
 @settings(max_examples=30, deadline=None)
-@given(seed=st.integers(0, 2**31 - 1), cutoff=st.floats(0.0, 0.2), sort=st.booleans())
+# a cutoff from 2 cm: at 0 no point lies within it, and the last check (both paths taken)
+# cannot hold (hypothesis found cutoff=0.0)
+@given(seed=st.integers(0, 2**31 - 1), cutoff=st.floats(0.02, 0.2), sort=st.booleans())
 def test_pruned_distances_are_exact_within_the_cutoff(seed, cutoff, sort):
     rng = np.random.default_rng(seed)
     ex = _bodies(rng)
