@@ -327,7 +327,8 @@ class ReactiveExecutor(Reactions):
     def _plan(self, rt: ArmState, replan: bool) -> None:
         rec = rt.motion
         assert rec is not None
-        req = PlanRequest(rt.name, rt.controller.q.copy(), rec.q_goal, replan, rec.stage)
+        req = PlanRequest(rt.name, rt.controller.q.copy(), rec.q_goal, replan, rec.stage,
+                          self.give_up.max_condition)  # fmt: skip
         self._sync_replicas()
         self._remember_others(rt)
         w0 = time.perf_counter()

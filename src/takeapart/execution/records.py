@@ -22,6 +22,8 @@ class PlanRequest:
     q_goal: np.ndarray
     replan: bool  # False for the first plan of a motion
     stage: str = "pick"  # which TP-GMM guides it: pick or place
+    # the condition-number limit of the plan's states (`planning.condition_limit`), or None
+    max_condition: float | None = None
 
 
 # A planner: (request, fast scene, exact scene) -> (trajectory or None, reason)
@@ -32,12 +34,20 @@ PlannerFn = Callable[[PlanRequest, SphereScene, PlanningScene], tuple[JointTraje
 class GiveUp:
     """When a motion is given up. `max_replans` quick replans (each right after a stop); then
     the way is waited for, replanning once every `retry_wait_s` (a bounded rate), until the
-    motion has run `blocked_for_s` (the user's time; at most `timeout_s`)."""
+    motion has run `blocked_for_s` (the user's time; at most `timeout_s`).
+
+    `max_condition` is not a give-up rule but the limit every plan keeps (the condition number
+    of J J^T, `planning.condition_limit`; None: none), here because this is the executor's
+    one user-set configuration (`takeapart run --max-condition`). `singular_condition` is
+    where the avoidance stops steering and the arm escapes in joint space
+    (`execution.singularity`); it gives up only when no escape is found."""
 
     max_replans: int = 15
     blocked_for_s: float = 60.0
     max_avoid_s: float = 4.0
     singular_condition: float = 1e4
+    max_condition: float | None = 1e4
+    max_escapes: int = 3  # joint-space escapes from a singularity per motion
     max_plan_failures: int = 10
     retry_wait_s: float = 1.0
     timeout_s: float = 120.0
@@ -67,6 +77,7 @@ class MotionRecord:
     # an escape (`execute(..., escape=True)`): a given motion out of a predicted contact, which
     # the monitor stops only while the gap closes
     escape: bool = False
+    escapes: int = 0  # joint-space escapes from a singularity (`singular_escape`)
 
 
 @dataclass

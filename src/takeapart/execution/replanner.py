@@ -62,6 +62,7 @@ def make_planner(
             time_limit_s=time_limit_s,
             store=store,
             exact_check=exact_check,
+            max_condition=req.max_condition,
         )
 
     return plan

@@ -35,6 +35,7 @@ import numpy as np
 from takeapart.learning.region import RegionQ
 from takeapart.learning.store import ModelStore
 from takeapart.learning.tpgmm import TPGMM
+from takeapart.planning.condition_limit import ConditionLimit
 from takeapart.planning.guidance import choose_model, query_frames, region_for
 from takeapart.planning.metrics import PathMetrics, fraction_in_region, path_metrics
 from takeapart.planning.ompl_planner import RRTConnectQuery
@@ -196,6 +197,7 @@ def plan_motion(
     exact_check: bool = True,
     time_parameterise_path: bool = True,
     goal_policy: str = "nearest",
+    max_condition: float | None = None,
 ) -> PlanResult:
     """Plan robot `robot` from `q_start` to the TCP pose `T_goal` (or the configuration
     `q_goal`) in `scenes` (the exact and the fast scene of that robot, kept in step by the
@@ -235,6 +237,13 @@ def plan_motion(
         )  # fmt: skip
     except ProblemError as exc:
         return failed(f"{exc.reason}: {exc.message}")
+    limit_stats = None
+    if max_condition is not None:
+        lim = ConditionLimit.for_query(r, max_condition, problem.q_start, problem.goal_states)
+        validity.condition = lim
+        validity.clear_cache()  # edges checked while the problem was set up
+        limit_stats = {"max_condition": lim.max_condition, "applies": lim.applies,
+                       "note": lim.note}  # fmt: skip
 
     # -- guidance and sampler ---------------------------------------------------------------
     model_source = None
@@ -298,6 +307,7 @@ def plan_motion(
         "goal_roots": query.goal_roots(),
         "q_constrained": sampler == "region" and planner == "gmm",
         "q_relaxed": q_relaxed,
+        "condition_limit": limit_stats,
     }
     if not solved.solved:
         res = failed(

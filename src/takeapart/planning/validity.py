@@ -67,6 +67,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from takeapart.planning import certify_kernels
+from takeapart.planning.condition_limit import ConditionLimit
 from takeapart.planning.exact_check import ExactCheck as ExactCheck
 from takeapart.planning.exact_check import exact_path_clearance as exact_path_clearance
 from takeapart.planning.reach import densify as densify
@@ -150,6 +151,8 @@ class FastValidity:
     local_reach: bool = True
     cache_size: int = 200_000
     stats: CheckStats = field(default_factory=CheckStats)
+    # a condition-number limit on every state and edge (`planning.condition_limit`), or None
+    condition: ConditionLimit | None = None
 
     def __post_init__(self) -> None:
         robot = self.scene.own.robot
@@ -236,7 +239,10 @@ class FastValidity:
         """(N,) bool: within the joint limits and d_total >= d_min in the fast scene (states
         are cached, see `clear_cache`)."""
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
-        return self.within_limits(Q) & (self._lookup(Q)[0] >= self.d_min)
+        ok = self.within_limits(Q) & (self._lookup(Q)[0] >= self.d_min)
+        if self.condition is not None and ok.any():
+            ok[ok] = self.condition.ok_states(Q[ok])
+        return ok
 
     def is_valid(self, q: np.ndarray) -> bool:
         return bool(self.valid(q)[0])
@@ -306,6 +312,8 @@ class FastValidity:
         if hit is not None:
             return hit
         ok = self._check_one(qa, qb)
+        if ok and self.condition is not None:
+            ok = bool(self.condition.ok_edges(qa, qb)[0])
         if len(self._edge_cache) > self.cache_size:
             self._edge_cache.clear()
         self._edge_cache[key] = ok
@@ -459,6 +467,8 @@ class FastValidity:
                 if bad.any():
                     ok[np.unique(iv.e[bad])] = False
                 iv = iv.split(tm, Gm - self.d_min, rm).select_pairs(ok)
+        if self.condition is not None and ok.any():
+            ok[ok] = self.condition.ok_edges(QA[ok], QB[ok])
         self.stats.edges_invalid += int((~ok).sum())
         return ok
 
