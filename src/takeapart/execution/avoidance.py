@@ -98,8 +98,10 @@ def dls_joint_velocity(
     J = np.asarray(J, dtype=float)
     m = J.shape[0]
     qd = J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(m), np.asarray(twist, dtype=float))
-    if v_max is not None:
-        scale = float(np.max(np.abs(qd) / np.asarray(v_max)))
-        if scale > 1.0:
-            qd = qd / scale
-    return qd
+    return qd if v_max is None else scale_to_limits(qd, v_max)
+
+
+def scale_to_limits(qd: np.ndarray, v_max: np.ndarray) -> np.ndarray:
+    """qd scaled down uniformly so that no joint exceeds its speed limit."""
+    scale = float(np.max(np.abs(qd) / np.asarray(v_max)))
+    return qd / scale if scale > 1.0 else qd

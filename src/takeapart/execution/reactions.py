@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from takeapart.execution.avoidance import dls_joint_velocity, steer
+from takeapart.execution.avoidance import dls_joint_velocity, scale_to_limits, steer
 from takeapart.execution.monitor import CLEAR, CONTACT, NEAR, Decision, MonitorEvent
 from takeapart.execution.records import ArmState
+from takeapart.execution.singularity import escape_path, keep_conditioned, sv_damping
 from takeapart.execution.trajectory import JointTrajectory
+from takeapart.robots.singularity import SingularityMeasure
 
 
 class Reactions:
@@ -42,7 +44,7 @@ class Reactions:
             ctl.follow(traj)
             rt.pending_traj, rt.state = None, "executing"
             return
-        if rt.state == "retreating":
+        if rt.state in ("retreating", "escaping"):
             if not ctl.moving:
                 self._plan(rt, replan=True)
             return
@@ -273,13 +275,15 @@ class Reactions:
         return True
 
     def _avoid(self, rt: ArmState, decision) -> None:
+        """avoid_collision: the paper's steering (eqs. 8-9) mapped to the joints by damped
+        least squares; ours (`execution.singularity`): the damping grows near a singularity,
+        a barrier keeps the condition number under half the singular limit, and an arm that
+        reaches the limit all the same escapes in joint space instead of failing."""
         robot = self.cell.robot(rt.name)
         T, J = robot.kinematics.fk_and_jacobian(rt.controller.q)
         m = float(np.linalg.cond(J @ J.T))
         if m > self.give_up.singular_condition:
-            self._fail(
-                rt, f"deadlock: avoidance reached a near-singular configuration (cond {m:.0f})"
-            )
+            self._escape_singularity(rt, m)
             return
         v = (J @ rt.controller.qd)[:3]
         s = steer(v, decision.vectors, retreat_speed=0.2)
@@ -291,7 +295,11 @@ class Reactions:
             if np.linalg.norm(c) > 1e-9:
                 v_out = -self.flee_speed * c / np.linalg.norm(c)
         twist = np.concatenate([v_out, np.zeros(3)])
-        qd = dls_joint_velocity(J, twist, damping=0.05, v_max=robot.params.velocity_limits)
+        qd = dls_joint_velocity(J, twist, damping=sv_damping(J), v_max=None)
+        qd, _ = keep_conditioned(
+            self._measure(rt.name), rt.controller.q, qd, 0.5 * self.give_up.singular_condition
+        )
+        qd = scale_to_limits(qd, robot.params.velocity_limits)
         # look ahead: where this velocity takes the arm in `lookahead_s` must stay clear of
         # everything (the steering only knows the near pairs); otherwise slow down, then stop
         # (the arm keeps part of its current velocity while it turns: both are looked at)
@@ -306,6 +314,39 @@ class Reactions:
             ctl.stop(self.give_up_brake)
             return
         ctl.command_velocity(scale * qd)
+
+    def _measure(self, robot: str) -> SingularityMeasure:
+        cache = self.__dict__.setdefault("_measures", {})
+        if robot not in cache:
+            cache[robot] = SingularityMeasure.of(self.cell.robot(robot))
+        return cache[robot]
+
+    def _escape_singularity(self, rt: ArmState, cond: float) -> None:
+        """The avoidance has driven the arm past the singular limit: leave in joint space
+        down the gradient of the condition number (a short path, checked against the fast
+        scene, `singularity.escape_path`), then replan (`singular_escape`). At most
+        `max_escapes` per motion; give-up stays the last resort, with its reason."""
+        rec = rt.motion
+        assert rec is not None
+        ctl = rt.controller
+        target = 0.1 * self.give_up.singular_condition
+        path = None
+        if rec.escapes < self.give_up.max_escapes:
+            path = escape_path(
+                self._measure(rt.name), ctl.q,
+                lambda Q: rt.fast.distances_batch(Q).d_total, target, ctl.v_max,
+            )  # fmt: skip
+        if path is None:
+            self._fail(rt, f"deadlock: avoidance reached a near-singular configuration "
+                           f"(cond {cond:.0f}) and found no escape "
+                           f"({rec.escapes} escapes before)")  # fmt: skip
+            return
+        rec.escapes += 1
+        ctl.follow(path)
+        rt.state = "escaping"
+        c_end = float(self._measure(rt.name).condition_numbers(path.q[-1])[0])
+        self._note(rt.name, "singular_escape", f"cond {cond:.0f} -> {c_end:.0f} in "
+                                                f"{path.duration:.2f} s")  # fmt: skip
 
     def _publish(self, rt: ArmState, decision) -> None:
         pairs = tuple(
