@@ -39,6 +39,7 @@ from collections.abc import Callable
 import numpy as np
 
 from takeapart.execution.controller import JointController, Mode
+from takeapart.execution.deadlock import DeadlockWatch
 from takeapart.execution.held_refit import refit_held_pose
 from takeapart.execution.monitor import (
     CollisionMonitor,
@@ -98,6 +99,7 @@ class ReactiveExecutor(Reactions):
         self.yield_patience_s = 1.0  # a robot yielded to that stands this long is passed by
         self.hold_s = 1.0  # a held straight motion goes on after this long without closing in
         self.give_up_brake = 2.0  # a stop from avoidance brakes at twice the planned limit
+        self.deadlock = DeadlockWatch()  # two robots that block each other (`deadlock`)
         cams = list(runtime.cameras.values())
         if camera is not None:
             cams = [c for c in cams if c.name == camera]
@@ -423,6 +425,7 @@ class ReactiveExecutor(Reactions):
             self._check_grippers()
         for rt in self.robots.values():
             self._decide(rt)
+        self.deadlock.observe(self)
         dt = self.dt
         t = self.t
         for name, rt in self.robots.items():

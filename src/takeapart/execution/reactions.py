@@ -29,6 +29,9 @@ class Reactions:
         if self.t - rec.t_start > self.give_up.timeout_s:
             self._fail(rt, f"timeout after {self.give_up.timeout_s:.0f} s")
             return
+        if rt.state in ("backing_off", "giving_way"):  # a deadlock's rule (`deadlock`)
+            self.deadlock.step_yielder(self, rt)
+            return
         if rt.state in ("planning", "waiting"):
             if self.t + 1e-12 < rt.busy_until:
                 return
