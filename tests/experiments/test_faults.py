@@ -4,6 +4,7 @@ tests/execution/test_executor.py.)"""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from takeapart.experiments.faults import (
@@ -16,10 +17,10 @@ from takeapart.experiments.faults import (
 from takeapart.experiments.stress import fault_block, trial_specs
 
 
-def test_parse_faults_keeps_order_and_refuses_what_is_not_built():
+def test_parse_faults_keeps_order_and_refuses_what_is_not_known():
     assert parse_faults("drop, none,slip,outage") == ["drop", "none", "slip", "outage"]
-    for bad, why in (("", "expected"), ("meteor", "unknown fault"), ("deadlock", "not built"),
-                     ("singular-start", "not built"), ("drop,drop", "twice")):  # fmt: skip
+    assert parse_faults("singular-start,deadlock") == ["singular-start", "deadlock"]
+    for bad, why in (("", "expected"), ("meteor", "unknown fault"), ("drop,drop", "twice")):
         with pytest.raises(ValueError, match=why):
             parse_faults(bad)
 
@@ -61,3 +62,28 @@ def test_fault_block_counts_recoveries_and_the_extra_time_against_none():
     assert block["drop"]["reasons"] == {"part lost #": 1}
     assert block["drop"]["extra_time_s"] == pytest.approx(95.0 - 81.0)
     assert block["none"]["extra_time_s"] is None and block["none"]["recovered"] == 2
+
+
+def test_the_singularity_faults_are_drawn_within_their_ranges():
+    from takeapart.experiments.faults_singular import PUSH_S, SINGULAR_DEG, near_singular
+    from takeapart.robots.singularity import SingularityMeasure
+    from takeapart.world.cell import Cell
+
+    r = Cell.load().robots[1]
+    m = SingularityMeasure.of(r)
+    kinds = set()
+    for seed in range(30):
+        s = plan_fault("singular-start", seed, n_parts=6)
+        assert s == plan_fault("singular-start", seed, n_parts=6)
+        assert 0 <= s.carry < 3 and SINGULAR_DEG[0] <= s.degrees <= SINGULAR_DEG[1]
+        kinds.add(s.kind)
+        q = near_singular(r.observation, s.kind, s.degrees)
+        j = 4 if s.kind == "wrist" else 2
+        # a few degrees from sin q = 0, on the side the joint was on, the rest unchanged
+        assert abs(np.degrees(np.arcsin(abs(np.sin(q[j])))) - s.degrees) < 1e-9
+        assert np.sign(np.sin(q[j])) == np.sign(np.sin(r.observation[j]))
+        assert np.count_nonzero(q != r.observation) == 1
+        assert m.condition_numbers(q)[0] > 1e4  # past the default limit of plans
+        d = plan_fault("deadlock", seed, n_parts=6)
+        assert PUSH_S[0] <= d.duration_s <= PUSH_S[1] and 0.05 <= d.delay_s <= 0.6
+    assert kinds == {"wrist", "elbow"}

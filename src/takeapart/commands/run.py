@@ -93,11 +93,17 @@ def register(app: typer.Typer) -> None:
             typer.Option("--blocked-for", help="seconds a motion waits for a blocked way before it "
                          "gives up (it replans once a second meanwhile)"),
         ] = 60.0,
+        max_condition: Annotated[
+            float,
+            typer.Option("--max-condition", help="condition-number limit (of J J^T) every "
+                         "planned state keeps"),
+        ] = 1e4,
         json_out: Annotated[bool, typer.Option("--json")] = False,
     ) -> None:
         """Closed-loop disassembly of the pack: perception, tasks, planning, reactive execution."""
         check_goal_ik(goal_ik)
         check_number("--blocked-for", blocked_for, positive=True)
+        check_number("--max-condition", max_condition, positive=True)
         if planner not in ("gmm", "default"):
             raise UserError(f"--planner: expected 'gmm' or 'default', got '{planner}'")
         if out is not None:  # fail before the run, not after minutes of it
@@ -124,7 +130,7 @@ def register(app: typer.Typer) -> None:
         res, recording, swept = run_case3(
             cell, planner, seed, count_planning_time=not reproducible,
             record=out is not None, progress=progress, goal_ik=goal_ik,
-            give_up=GiveUp(blocked_for_s=blocked_for),
+            give_up=GiveUp(blocked_for_s=blocked_for, max_condition=max_condition),
         )
         from takeapart.planning.guidance import fallbacks
 

@@ -30,6 +30,7 @@ from takeapart.commands.options import (
     Resume,
     allow_fallback,
     check_goal_ik,
+    check_number,
     check_sweep_options,
     seed_option,
 )
@@ -66,8 +67,13 @@ def register(app: typer.Typer) -> None:
         faults: Annotated[
             str | None,
             typer.Option("--faults", help="faults (--trials each): none, drop, slip, outage, "
-                         "blocker, occlusion"),
+                         "blocker, occlusion, singular-start, deadlock"),
         ] = None,
+        max_condition: Annotated[
+            float,
+            typer.Option("--max-condition", help="condition-number limit (of J J^T) every "
+                         "planned state keeps"),
+        ] = 1e4,
         json_out: Annotated[bool, typer.Option("--json")] = False,
     ) -> None:
         """Many whole jobs on the built-in cell or on random cells: done, failed, contacts."""
@@ -81,6 +87,7 @@ def register(app: typer.Typer) -> None:
         if trials < 1:
             raise UserError(f"--trials: expected a positive number, got {trials}")
         jobs = check_sweep_options(backend, address, jobs)
+        check_number("--max-condition", max_condition, positive=True)
         fault_names = None
         if faults is not None:
             from takeapart.experiments.faults import parse_faults
@@ -114,13 +121,13 @@ def register(app: typer.Typer) -> None:
         function = trial_function or st.TRIAL_FUNCTION
         specs = st.trial_specs(
             cells, trials, seed, folder, planner, goal_ik, not reproducible, env, function,
-            faults=fault_names,
+            faults=fault_names, max_condition=max_condition,
         )
         manifest = {
             "sweep": "stress", "cells": cells, "trials": trials, "seed": seed,
             "planner": planner, "reproducible": reproducible, "goal_ik": goal_ik,
             "allow_fallback_model": fallback_model, "models": env.get("TAKEAPART_MODELS"),
-            "trial_function": function, "faults": fault_names,
+            "trial_function": function, "faults": fault_names, "max_condition": max_condition,
         }  # fmt: skip
         finished = prepare_sweep(out, manifest, [s.key for s in specs], resume)
         from rich.console import Console

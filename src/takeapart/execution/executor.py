@@ -156,6 +156,7 @@ class ReactiveExecutor(Reactions):
         rt.monitor.set_allowed_region(lo, hi)
         if rt.motion is not None and rt.motion.status == "running":
             raise RuntimeError(f"robot {robot} is still executing {rt.motion.label}")
+        self._adopt_joint_state(rt)
         rec = MotionRecord(robot, label, np.asarray(q_goal, float).copy(), self.t, stage=stage)
         rt.motion, rt.plan_failures = rec, 0
         self.records.append(rec)
@@ -178,6 +179,7 @@ class ReactiveExecutor(Reactions):
         rt = self.robots[robot]
         if rt.motion is not None and rt.motion.status == "running":
             raise RuntimeError(f"robot {robot} is still executing {rt.motion.label}")
+        self._adopt_joint_state(rt)
         rec = MotionRecord(robot, label, traj.q[-1].copy(), self.t, straight=traj, escape=escape)
         rt.motion, rt.plan_failures = rec, 0
         self.records.append(rec)
@@ -318,6 +320,19 @@ class ReactiveExecutor(Reactions):
     def _joint_states(self) -> dict[str, np.ndarray]:
         return {name: rt.controller.q for name, rt in self.robots.items()}
 
+    def _adopt_joint_state(self, rt: ArmState) -> None:
+        """An arm that stands (its controller not moving) but is not where its controller
+        holds it was moved by something else (a hand-guided move while it was idle): the
+        controller takes the joint states the robot reports (`moved` event)."""
+        if rt.controller.moving:
+            return
+        q = np.asarray(self.runtime.robots[rt.name].read().q, float)
+        gap = float(np.max(np.abs(q - rt.controller.q)))
+        if gap > 1e-4:
+            rt.controller.q = q.copy()
+            rt.controller.qd = np.zeros(6)
+            self._note(rt.name, "moved", f"joint states {gap:.3f} rad from the command: taken")
+
     def _sync_replicas(self) -> None:
         js = self._joint_states()
         for rt in self.robots.values():
@@ -420,6 +435,9 @@ class ReactiveExecutor(Reactions):
         self._camera_due()
         w0 = time.perf_counter()
         plan0 = times.planning
+        for rt in self.robots.values():
+            if rt.motion is None or rt.motion.status != "running":
+                self._adopt_joint_state(rt)
         self._sync_replicas()
         if self._held:
             self._check_grippers()

@@ -22,10 +22,11 @@ Built here:
   (case study II's failure: an object parked on the route);
 - `occlusion`: when the k-th task's arm is back at its observation pose, a dark 25 cm box
   hides a part still in the pack from the wrist cameras (0.35 m above it) for 2 to 10 s;
-- `outage`: the fixed cameras return nothing for 1 to 10 s, starting 5 to 60 s into the run.
-
-The others the reliability issue names (`singular-start`, `deadlock`) are known names that are
-refused with that reason: they are not built yet.
+- `outage`: the fixed cameras return nothing for 1 to 10 s, starting 5 to 60 s into the run;
+- `singular-start` and `deadlock`: `experiments.faults_singular` (an idle arm moved by the
+  world to within 1-4 degrees of a wrist or elbow singularity before its next task; a box
+  that pushes a carrying arm's tool towards a singularity while the world puts the other
+  arm in the way).
 """
 
 from __future__ import annotations
@@ -34,8 +35,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-BUILT = ("none", "drop", "slip", "outage", "blocker", "occlusion")
-NOT_BUILT = ("singular-start", "deadlock")
+BUILT = ("none", "drop", "slip", "outage", "blocker", "occlusion", "singular-start", "deadlock")
+NOT_BUILT: tuple[str, ...] = ()
 BLOCKER_S = (2.0, 20.0)
 BLOCKER_CLEAR_M = 0.45  # the parked box's column keeps this from every robot link
 BLOCKER_AHEAD_M = 0.8  # and lies at least this far ahead along the TCP's route
@@ -60,6 +61,8 @@ class FaultPlan:
     ahead: float | None = None  # blocker: how far along the route; occlusion: which part
     shift: list | None = None  # slip: (m, m) in the tool's plane
     yaw: float | None = None  # slip: rad
+    kind: str | None = None  # singular-start: wrist or elbow
+    degrees: float | None = None  # singular-start: how far from the singularity
     injected: bool = False
     detail: str = ""
     events: list = field(default_factory=list)
@@ -85,6 +88,12 @@ def parse_faults(text: str) -> list[str]:
 
 def plan_fault(name: str, seed: int, n_parts: int) -> FaultPlan:
     rng = np.random.default_rng([seed, 18])
+    if name in ("singular-start", "deadlock"):
+        from takeapart.experiments.faults_singular import draw
+
+        plan = FaultPlan(name)
+        draw(plan, rng, n_parts)
+        return plan
     if name in ("drop", "slip", "blocker", "occlusion"):
         k = int(rng.integers(0, max(1, min(3, n_parts))))
         plan = FaultPlan(name, carry=k, delay_s=float(rng.uniform(*DROP_DELAY_S)))
@@ -129,7 +138,7 @@ def install(loop, plan: FaultPlan) -> None:
     if plan.name == "occlusion":
         loop.ex.step_hooks.append(_occlusion_hook(loop, plan))
         return
-    if plan.name not in ("drop", "slip", "blocker"):
+    if plan.name not in ("drop", "slip", "blocker", "singular-start", "deadlock"):
         return
     state = {"carries": 0, "seen": set(), "at": None, "robot": None}
 
@@ -143,6 +152,19 @@ def install(loop, plan: FaultPlan) -> None:
         if state["at"] is not None and ex.t >= state["at"]:
             robot = state["robot"]
             g = runtime.grippers[robot]
+            if plan.name in ("singular-start", "deadlock"):
+                what = _singular(loop, plan, robot)
+                if what is None:
+                    m = ex.robots[robot].motion
+                    if m is not None and m.status == "running":
+                        return  # not clear yet: again next cycle
+                    state["at"] = None  # the carry ended: the next one
+                    plan.carry = state["carries"]
+                    return
+                state["at"] = None
+                plan.injected = True
+                plan.detail = f"{what} at {ex.t:.1f} s"
+                return
             if plan.name == "drop":
                 if not _falls_clear(loop, robot):
                     return  # it would land on another part: a moment later (not built: below)
@@ -163,6 +185,20 @@ def install(loop, plan: FaultPlan) -> None:
             plan.detail = f"{robot} {what} at {ex.t:.1f} s"
 
     loop.ex.step_hooks.append(hook)
+
+
+def _singular(loop, plan: FaultPlan, carrier: str) -> str | None:
+    """singular-start (the other robot, idle, moved near a singularity) or deadlock (the
+    carrier pushed towards one): what was done, or None while it cannot be done yet."""
+    from takeapart.experiments import faults_singular as fs
+
+    if plan.name == "deadlock":
+        return fs.push_towards_singularity(loop, plan, carrier)
+    for r in loop.cell.robots:
+        m = loop.ex.robots[r.name].motion
+        if r.name != carrier and (m is None or m.status != "running"):
+            return fs.put_near_singular(loop, plan, r.name, carrier)
+    return None
 
 
 def _falls_clear(loop, robot: str) -> bool:

@@ -97,10 +97,12 @@ def cell_record(res: dict, seed: int, cell: Path) -> dict:
 def run_stress_trial(
     cells: str, seed: int, index: int, workdir: str, planner: str = "gmm",
     goal_ik: str = "auto", count_planning_time: bool = True, fault: str | None = None,
+    max_condition: float = 1e4,
 ) -> dict:  # fmt: skip
     """One stress trial: its cell, the whole job on it (`run_case3`) with its fault armed
     (`experiments.faults`), its report line; the run's results.json is written beside the
     cell."""
+    from takeapart.execution.records import GiveUp
     from takeapart.experiments.case3 import run_case3
     from takeapart.experiments.faults import install, plan_fault
     from takeapart.world.cell import Cell
@@ -114,7 +116,8 @@ def run_stress_trial(
         models = check_models(cell)
     plan = plan_fault(fault, seed, len(cell.components)) if fault else None
     setup = (lambda loop: install(loop, plan)) if plan is not None else None
-    res, _, _ = run_case3(cell, planner, seed, count_planning_time, goal_ik=goal_ik, setup=setup)
+    res, _, _ = run_case3(cell, planner, seed, count_planning_time, goal_ik=goal_ik, setup=setup,
+                          give_up=GiveUp(max_condition=max_condition))  # fmt: skip
     res["models"] = models
     line = cell_record(res, seed, path)
     if plan is not None:
@@ -130,7 +133,7 @@ def run_stress_trial(
 def trial_specs(
     cells: str, trials: int, seed: int, out: Path, planner: str, goal_ik: str,
     count_planning_time: bool, env: dict[str, str], function: str = TRIAL_FUNCTION,
-    faults: list[str] | None = None,
+    faults: list[str] | None = None, max_condition: float = 1e4,
 ) -> list[TrialSpec]:  # fmt: skip
     """The trials: `trials` of them, or with `faults` `trials` per fault, trial i of every
     fault on the same seed (and cell), so that the faults compare on the same jobs."""
@@ -144,6 +147,8 @@ def trial_specs(
                       "goal_ik": goal_ik, "count_planning_time": count_planning_time}  # fmt: skip
             if fault is not None:
                 kwargs["fault"] = fault
+            if max_condition != 1e4:
+                kwargs["max_condition"] = max_condition
             specs.append(TrialSpec(key, function, kwargs, {"seed": s, "index": i}, dict(env)))
     return specs
 

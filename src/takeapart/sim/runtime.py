@@ -274,6 +274,13 @@ class SimRuntime:
     def min_separation(self) -> float:
         return self.judge.separation
 
+    def displace(self, robot: str, q: np.ndarray) -> None:
+        """The world moves an arm's joints to `q` now (a hand-guided move, a jog from the
+        pendant while the loop leaves the arm idle: fault injection). The command pending
+        for this cycle is dropped; the loop learns of it only from the joint states."""
+        self._sim.set_joint_positions(robot, np.asarray(q, float))
+        self.robots[robot]._cmd = None
+
     def add_obstacle(self, obstacle: ScriptedObstacle) -> None:
         """A scripted body that moves through the cell on the runtime's clock; the robots
         know of it only through the cameras."""
