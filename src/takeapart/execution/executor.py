@@ -321,9 +321,10 @@ class ReactiveExecutor(Reactions):
         return {name: rt.controller.q for name, rt in self.robots.items()}
 
     def _adopt_joint_state(self, rt: ArmState) -> None:
-        """An arm that stands (its controller not moving) but is not where its controller
-        holds it was moved by something else (a hand-guided move while it was idle): the
-        controller takes the joint states the robot reports (`moved` event)."""
+        """An arm that stands (its controller not moving: idle, or planning, waiting) but is
+        not where its controller holds it was moved by something else (a hand-guided move):
+        the controller takes the joint states the robot reports (`moved` event); a
+        trajectory planned from where it stood is then replanned from here (`_decide`)."""
         if rt.controller.moving:
             return
         q = np.asarray(self.runtime.robots[rt.name].read().q, float)
@@ -436,8 +437,7 @@ class ReactiveExecutor(Reactions):
         w0 = time.perf_counter()
         plan0 = times.planning
         for rt in self.robots.values():
-            if rt.motion is None or rt.motion.status != "running":
-                self._adopt_joint_state(rt)
+            self._adopt_joint_state(rt)  # an arm that stands: where it really is
         self._sync_replicas()
         if self._held:
             self._check_grippers()

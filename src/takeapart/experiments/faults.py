@@ -23,8 +23,8 @@ Built here:
 - `occlusion`: when the k-th task's arm is back at its observation pose, a dark 25 cm box
   hides a part still in the pack from the wrist cameras (0.35 m above it) for 2 to 10 s;
 - `outage`: the fixed cameras return nothing for 1 to 10 s, starting 5 to 60 s into the run;
-- `singular-start` and `deadlock`: `experiments.faults_singular` (an idle arm moved by the
-  world to within 1-4 degrees of a wrist or elbow singularity before its next task; a box
+- `singular-start` and `deadlock`: `experiments.faults_singular` (an arm moved by the
+  world to within 1-4 degrees of a wrist or elbow singularity as its task starts; a box
   that pushes a carrying arm's tool towards a singularity while the world puts the other
   arm in the way).
 """
@@ -141,9 +141,14 @@ def install(loop, plan: FaultPlan) -> None:
     if plan.name not in ("drop", "slip", "blocker", "singular-start", "deadlock"):
         return
     state = {"carries": 0, "seen": set(), "at": None, "robot": None}
+    if plan.name in ("singular-start", "deadlock"):
+        loop.ex.step_hooks.append(_recovery_events(loop, plan))
 
     def hook(ex) -> None:
         if plan.injected:
+            return
+        if plan.name == "singular-start":
+            _singular_start(loop, plan, state, ex)
             return
         for name, _ in _new_motions(ex, state["seen"], "running", "to drop-off"):
             if state["carries"] == plan.carry:
@@ -152,8 +157,10 @@ def install(loop, plan: FaultPlan) -> None:
         if state["at"] is not None and ex.t >= state["at"]:
             robot = state["robot"]
             g = runtime.grippers[robot]
-            if plan.name in ("singular-start", "deadlock"):
-                what = _singular(loop, plan, robot)
+            if plan.name == "deadlock":
+                from takeapart.experiments.faults_singular import push_towards_singularity
+
+                what = push_towards_singularity(loop, plan, robot)
                 if what is None:
                     m = ex.robots[robot].motion
                     if m is not None and m.status == "running":
@@ -187,18 +194,55 @@ def install(loop, plan: FaultPlan) -> None:
     loop.ex.step_hooks.append(hook)
 
 
-def _singular(loop, plan: FaultPlan, carrier: str) -> str | None:
-    """singular-start (the other robot, idle, moved near a singularity) or deadlock (the
-    carrier pushed towards one): what was done, or None while it cannot be done yet."""
-    from takeapart.experiments import faults_singular as fs
+RECOVERY_EVENTS = ("moved", "singular_escape", "deadlock", "deadlock_resolved", "failed")
 
-    if plan.name == "deadlock":
-        return fs.push_towards_singularity(loop, plan, carrier)
-    for r in loop.cell.robots:
-        m = loop.ex.robots[r.name].motion
-        if r.name != carrier and (m is None or m.status != "running"):
-            return fs.put_near_singular(loop, plan, r.name, carrier)
-    return None
+
+def _recovery_events(loop, plan: FaultPlan):
+    """A step hook that copies the executor's recovery events (and failures) into the
+    plan's `events` once the fault has happened (the trial's results keep them), and the
+    first moment of each pair in contact (the judge's, for the reproduction)."""
+    seen = {"n": 0, "contacts": 0, "pairs": set()}
+
+    def hook(ex) -> None:
+        log = ex.log
+        if plan.injected:
+            for t, robot, event, detail in log[seen["n"] :]:
+                if event in RECOVERY_EVENTS:
+                    plan.events.append([round(t, 3), robot, event, detail])
+        seen["n"] = len(log)
+        contacts = loop.runtime.real_contacts
+        for t, a, b, _ in contacts[seen["contacts"] :]:
+            if (a, b) not in seen["pairs"] and len(seen["pairs"]) < 5:
+                seen["pairs"].add((a, b))
+                plan.events.append([round(t, 3), "", "contact", f"{a} - {b}"])
+        seen["contacts"] = len(contacts)
+
+    return hook
+
+
+def _singular_start(loop, plan: FaultPlan, state: dict, ex) -> None:
+    """singular-start: at the k-th task's first motion (to its pre-grasp), while the arm
+    still stands (planning), the world moves it near a singularity; it starts from there."""
+    from takeapart.experiments.faults_singular import put_near_singular
+
+    for name, _ in _new_motions(ex, state["seen"], "running", "to pre-grasp"):
+        if state["carries"] == plan.carry:
+            state["robot"] = name
+        state["carries"] += 1
+    robot = state["robot"]
+    if robot is None:
+        return
+    rt = ex.robots[robot]
+    m = rt.motion
+    if m is None or m.status != "running" or rt.controller.moving:
+        # it set off before it could be moved (planning took no time): the next task
+        state["robot"], plan.carry = None, state["carries"]
+        return
+    what = put_near_singular(loop, plan, robot)
+    if what is not None:
+        state["robot"] = None
+        plan.injected = True
+        plan.detail = f"{what} at {ex.t:.1f} s, as its task starts"
 
 
 def _falls_clear(loop, robot: str) -> bool:

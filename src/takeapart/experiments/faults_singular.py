@@ -1,20 +1,23 @@
 """The singularity faults of `takeapart stress --faults` (issue 18), the world's doing like the
 others (`experiments.faults`): injected through the simulated runtime, never through the loop.
 
-- `singular-start`: when the k-th carry starts (k among the first three), the other robot,
-  standing idle, is moved by the world (`SimRuntime.displace`: a hand-guided move while the
-  loop leaves it idle) to within 1 to 4 degrees of its wrist (sin q5 = 0) or elbow
-  (sin q3 = 0) singularity, drawn from the seed, the other kind if the first is not clear
-  (a state at least 5 cm from everything, and from the carrying arm along its planned
-  path). Its next task starts there: the loop learns of it only from the joint states.
+- `singular-start`: when the k-th task (k among the first three) starts its first motion (to
+  its pre-grasp), while the arm still stands (the plan's time), the world moves it
+  (`SimRuntime.displace`: a hand-guided move) to within 1 to 4 degrees of its wrist
+  (sin q5 = 0) or elbow (sin q3 = 0) singularity, drawn from the seed, the other kind if the
+  first is not clear (a state at least 5 cm from everything, and from the other arms along
+  their planned paths). The task starts there: the loop learns of it only from the joint
+  states (the executor takes them and replans from there). Where planning takes no
+  simulated time (`--reproducible`) the arm sets off at once and the next task is tried.
   The shoulder singularity is not drawn (no closed form for "a few degrees" from it).
 - `deadlock`: 0.05 to 0.6 s into the k-th carry's transfer, a 10 cm box comes at the
   carrying arm's tool from the side opposite to the tool direction that drives the arm
-  fastest towards a singularity (u = the linear part of J^-T d log cond / dq), stops 16 cm
-  from where the tool was, stays 2 to 6 s and leaves upwards: the avoidance flees along u,
-  towards the singularity. Where it can, the world also puts the other (idle) robot in the
-  way (its tool, pointing down, 0.45 m along u from the carrying tool, at least 15 cm from
-  the carrying arm): the other robot blocks the way out.
+  fastest towards a singularity (u = the linear part of J^-T d log cond / dq), in 2.5 s
+  from 0.45 m to 0.16 m from where the tool was (plus half the held part's diagonal and
+  5 cm), stays 2 to 6 s and leaves upwards: the avoidance flees along u, towards the
+  singularity. Where it can, the world also puts the other (idle) robot in the way (its
+  tool, pointing down, 0.35-0.55 m along u beyond the carrying tool, at least 15 cm from
+  the carrying arm along its path): the other robot blocks the way out.
 """
 
 from __future__ import annotations
@@ -26,7 +29,8 @@ SINGULAR_KINDS = ("wrist", "elbow")
 PUSH_S = (2.0, 6.0)
 PUSH_FROM_M, PUSH_TO_M = 0.45, 0.16
 PUSH_CLEAR_M = 0.10  # the box's way keeps this from every link (the tool's excepted)
-BLOCK_AT_M = 0.45
+PUSH_APPROACH_S = 2.5  # the box's approach (0.12 m/s on average: the map sees it coming)
+BLOCK_AT_M = (0.35, 0.45, 0.55)
 
 
 def draw(plan, rng: np.random.Generator, n_parts: int) -> None:
@@ -79,23 +83,22 @@ def _clear_of(loop, robot: str, q: np.ndarray, other: str, margin: float) -> boo
     return True
 
 
-def put_near_singular(loop, plan, robot: str, carrier: str) -> str | None:
-    """singular-start: the world moves idle `robot` near a singularity; its detail or None."""
+def put_near_singular(loop, plan, robot: str) -> str | None:
+    """singular-start: the world moves `robot`, standing, near a singularity; its detail or
+    None (nothing clear)."""
     from takeapart.robots.singularity import SingularityMeasure
 
     sim = loop.runtime.sim
     q_now = sim.joint_positions(robot)
     kinds = [plan.kind] + [k for k in SINGULAR_KINDS if k != plan.kind]
+    others = [r.name for r in loop.cell.robots if r.name != robot]
     for kind in kinds:
         q = near_singular(q_now, kind, plan.degrees)
-        if not _clear_of(loop, robot, q, carrier, 0.05):
+        if not all(_clear_of(loop, robot, q, o, 0.05) for o in others):
             continue
         loop.runtime.displace(robot, q)
         cond = float(SingularityMeasure.of(loop.cell.robot(robot)).condition_numbers(q)[0])
-        return (
-            f"{robot} put {plan.degrees:.1f} deg from its {kind} singularity "
-            f"(cond {cond:.0f}) while {carrier} carries"
-        )
+        return f"{robot} put {plan.degrees:.1f} deg from its {kind} singularity (cond {cond:.0f})"
     return None
 
 
@@ -129,7 +132,10 @@ def push_towards_singularity(loop, plan, robot: str) -> str | None:
     if u is None:
         return None
     p = sim.link_pose(robot, "tcp")[:3, 3]
-    start, stop = p - PUSH_FROM_M * u, p - PUSH_TO_M * u
+    held = loop.ex.held(robot)  # what it carries: the box stops clear of that too
+    reach = 0.0 if held is None else 0.5 * float(np.linalg.norm(held[1])) + 0.05
+    start = p - (PUSH_FROM_M + reach) * u
+    stop = p - (PUSH_TO_M + reach) * u
     if start[2] < 0.1 or stop[2] < 0.1:
         return None  # it would come through the table or the pack
     links = np.array([
@@ -141,7 +147,8 @@ def push_towards_singularity(loop, plan, robot: str) -> str | None:
     if np.min(np.linalg.norm(way[:, None] - links[None], axis=2)) < PUSH_CLEAR_M + 0.05:
         return None
     t = loop.runtime.t
-    times = np.array([t, t + 1.2, t + 1.2 + plan.duration_s, t + 3.2 + plan.duration_s])
+    a = PUSH_APPROACH_S
+    times = np.array([t, t + a, t + a + plan.duration_s, t + a + 2.0 + plan.duration_s])
     box = Box("pusher", pose(start), np.array([0.10, 0.10, 0.10]), (0.6, 0.2, 0.8, 1.0))
     gone = stop + [0.0, 0.0, 3.0]
     loop.runtime.add_obstacle(ScriptedObstacle(box, times, np.array([start, stop, stop, gone])))
@@ -153,13 +160,26 @@ def push_towards_singularity(loop, plan, robot: str) -> str | None:
                                 or loop.ex.robots[c.name].motion.status != "running")
     ]  # fmt: skip
     for other in others:
-        ro = loop.cell.robot(other)
-        T = pose(tuple(p + BLOCK_AT_M * u), (np.pi, 0.0, 0.0))
-        qo = ro.ik.solve_nearest(T, sim.joint_positions(other))
-        if qo is not None and _clear_of(loop, other, qo, robot, 0.15):
-            loop.runtime.displace(other, qo)
+        if _block(loop, other, robot, p, u, reach):
             detail += f"; {other} put in the way"
             break
     else:
         detail += "; no other robot could be put in the way"
     return detail
+
+
+def _block(loop, other: str, robot: str, p: np.ndarray, u: np.ndarray, reach: float) -> bool:
+    """Put `other` (idle) with its tool down along u beyond `robot`'s tool, 15 cm clear of
+    `robot` along its path; whether it could be."""
+    from takeapart.world.transforms import pose
+
+    sim = loop.runtime.sim
+    ro = loop.cell.robot(other)
+    for dist in BLOCK_AT_M:
+        for up in (0.0, 0.1):
+            T = pose(tuple(p + (dist + reach) * u + [0.0, 0.0, up]), (np.pi, 0.0, 0.0))
+            qo = ro.ik.solve_nearest(T, sim.joint_positions(other))
+            if qo is not None and _clear_of(loop, other, qo, robot, 0.15):
+                loop.runtime.displace(other, qo)
+                return True
+    return False
