@@ -1,12 +1,15 @@
 """Keeping the avoidance away from singularities (`execution.singularity`): a forced
-avoidance episode that pushes the tool towards the wrist singularity, with the paper's
-mapping alone (it crosses the limit) and with ours (it keeps under it); the joint-space
-escape of an arm already past the limit; give-up as the last resort."""
+avoidance episode (an obstacle comes at the tool from behind, and the avoidance flees along
+the direction that stretches the arm into its elbow singularity), through the executor's
+`_avoid` with the paper's mapping alone (it passes 1e6) and with ours (it keeps under the
+barrier's level, and flees as far); the joint-space escape of an arm already past the limit;
+give-up as the last resort."""
+
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from takeapart.execution.avoidance import dls_joint_velocity
 from takeapart.execution.executor import GiveUp, MotionRecord, ReactiveExecutor
 from takeapart.execution.monitor import NEAR, Decision
 from takeapart.execution.replanner import make_planner
@@ -54,52 +57,56 @@ def _push(u: np.ndarray) -> Decision:
     return Decision(NEAR, 0.1, 1.0, vectors=-0.5 * u[None])
 
 
+def _coming(u: np.ndarray) -> Decision:
+    # a map obstacle behind the tool that comes at it: the avoidance flees along u
+    pair = SimpleNamespace(b="octomap", kind="map")
+    return Decision(NEAR, 0.1, 1.0, vectors=-0.5 * u[None], pairs=(pair,))
+
+
 def _q_start(cell) -> np.ndarray:
     q = cell.robot("r2").observation.copy()
     q[4] = -0.35  # cond about 530
     return q
 
 
-def test_the_papers_mapping_alone_is_driven_past_the_limit(cell):
+def _episode(cell, **kw) -> tuple[float, float, ReactiveExecutor]:
+    """(peak condition number, the tool's travel along u, the executor) of a forced
+    avoidance episode of CYCLES cycles: an obstacle comes at the tool from behind, closing
+    faster than the arm moves, so the avoidance flees along u, towards the singularity."""
     r = cell.robot("r2")
     m = SingularityMeasure.of(r)
-    q = _q_start(cell)
-    dt = 1.0 / 125.0
-    peak = 0.0
-    u = _push_direction(r, q)
-    for _ in range(CYCLES):
-        J = r.kinematics.jacobian(q)
-        qd = dls_joint_velocity(J, np.concatenate([0.2 * u, np.zeros(3)]), 0.05,
-                                r.params.velocity_limits)  # fmt: skip
-        q = q + dt * qd
-        peak = max(peak, float(m.condition_numbers(q)[0]))
-    assert peak > 1e4  # the old steering crosses GiveUp.singular_condition
-
-
-def test_the_avoidance_keeps_under_the_limit_along_a_forced_episode(cell):
-    r = cell.robot("r2")
-    m = SingularityMeasure.of(r)
-    ex, sim, rt = _executor(cell, _q_start(cell))
+    ex, sim, rt = _executor(cell, _q_start(cell), **kw)
     ctl = rt.controller
+    u = _push_direction(r, ctl.q)
     tcp0 = r.kinematics.fk(ctl.q)[:3, 3]
     peak = 0.0
-    u = _push_direction(r, ctl.q)
-    # the arm already moves along u at 0.2 m/s when the episode begins (as a planned motion
-    # does when the monitor flags a near-collision)
-    for _ in range(30):
-        J = r.kinematics.jacobian(ctl.q)
-        ctl.command_velocity(np.linalg.solve(J, np.concatenate([0.2 * u, np.zeros(3)])))
-        ctl.step()
     for _ in range(CYCLES):
-        ex._avoid(rt, _push(u))
+        rt.prev_d = 0.11  # the gap closed 1 cm in one cycle: the obstacle comes at the arm
+        ex._avoid(rt, _coming(u))
         ctl.step()
         peak = max(peak, float(m.condition_numbers(ctl.q)[0]))
     sim.close()
+    return peak, float((r.kinematics.fk(ctl.q)[:3, 3] - tcp0) @ u), ex
+
+
+def test_the_papers_mapping_alone_is_driven_past_the_limit(cell, monkeypatch):
+    import takeapart.execution.reactions as reactions
+
+    # the mapping as it was: a constant damping, no barrier, no escape
+    monkeypatch.setattr(reactions, "sv_damping", lambda J: 0.05)
+    monkeypatch.setattr(reactions, "keep_conditioned", lambda m, q, qd, c: (qd, 0.0))
+    peak, travel, ex = _episode(cell, give_up=GiveUp(singular_condition=1e300))
+    assert travel > 0.3  # it fled
+    assert peak > 1e6  # far past GiveUp.singular_condition (1e4)
+
+
+def test_the_avoidance_keeps_under_the_limit_along_a_forced_episode(cell):
+    peak, travel, ex = _episode(cell)
+    rt = ex.robots["r2"]
     assert rt.motion.status == "running", rt.motion.reason
     assert not any(e == "singular_escape" for _, _, e, _ in ex.log)  # never needed
-    assert peak <= ex.give_up.singular_condition
-    # it did steer: the tool moved away from the obstacle behind it
-    assert np.linalg.norm(r.kinematics.fk(ctl.q)[:3, 3] - tcp0) > 0.05
+    assert peak <= 0.5 * ex.give_up.singular_condition * 1.05  # the barrier's level
+    assert travel > 0.3  # and it still fled as far as the paper's mapping
 
 
 def test_an_arm_past_the_limit_escapes_in_joint_space_then_replans(cell):
