@@ -16,8 +16,9 @@ others (`experiments.faults`): injected through the simulated runtime, never thr
   from 0.45 m to 0.16 m from where the tool was (plus half the held part's diagonal and
   5 cm), stays 2 to 6 s and leaves upwards: the avoidance flees along u, towards the
   singularity. Where it can, the world also puts the other (idle) robot in the way (its
-  tool, pointing down, 0.35-0.55 m along u beyond the carrying tool, at least 15 cm from
-  the carrying arm along its path): the other robot blocks the way out.
+  tool, pointing down, 0.25 m beside a point 50-80 % along the carrier's planned route, else
+  0.35-0.55 m along u beyond the carrying tool; 15 cm from the carrying arm as it stands,
+  3 cm from its route): the other robot blocks the way on.
 """
 
 from __future__ import annotations
@@ -28,9 +29,10 @@ SINGULAR_DEG = (1.0, 4.0)
 SINGULAR_KINDS = ("wrist", "elbow")
 PUSH_S = (2.0, 6.0)
 PUSH_FROM_M, PUSH_TO_M = 0.45, 0.16
-PUSH_CLEAR_M = 0.10  # the box's way keeps this from every link (the tool's excepted)
+PUSH_CLEAR_M = 0.20  # the box's way keeps this from every arm (the pushed wrist excepted)
 PUSH_APPROACH_S = 2.5  # the box's approach (0.12 m/s on average: the map sees it coming)
 BLOCK_AT_M = (0.35, 0.45, 0.55)
+BLOCK_SIDE_M = 0.25  # beside the carrier's route
 
 
 def draw(plan, rng: np.random.Generator, n_parts: int) -> None:
@@ -65,8 +67,11 @@ def _others_path(loop, robot: str) -> np.ndarray:
     return np.asarray(Q)
 
 
-def _clear_of(loop, robot: str, q: np.ndarray, other: str, margin: float) -> bool:
-    """Whether `robot` at q keeps `margin` from the cell and from `other` along its path."""
+def _clear_of(
+    loop, robot: str, q: np.ndarray, other: str, margin: float, path: bool = True
+) -> bool:
+    """Whether `robot` at q keeps `margin` from `other` where it stands and (`path`) along
+    its planned path, and min(margin, 5 cm) from the cell."""
     from takeapart.planning.sphere_scene import SphereScene
 
     sc = SphereScene(loop.cell, robot)
@@ -75,10 +80,10 @@ def _clear_of(loop, robot: str, q: np.ndarray, other: str, margin: float) -> boo
     held = loop.ex.held(other)
     if held is not None:  # what the other arm carries
         sc.set_replica_attachment(other, *held)
-    for qo in _others_path(loop, other):
+    for qo in _others_path(loop, other)[: None if path else 1]:
         sc.set_joint_state(other, qo)
         d = sc.distances_batch(q)
-        if min(float(d.d_env[0]), float(d.d_robot[0])) < margin:
+        if float(d.d_env[0]) < min(margin, 0.05) or float(d.d_robot[0]) < margin:
             return False
     return True
 
@@ -117,10 +122,29 @@ def push_direction(robot, q: np.ndarray) -> np.ndarray | None:
     return u / n if n > 1e-9 else None
 
 
+def _arm_points(sim, name: str, upto: int) -> np.ndarray:
+    """Points along an arm's chain of link origins (10 a segment), links 0..upto."""
+    from takeapart.robots.ur_params import LINK_NAMES
+
+    o = np.array([sim.link_pose(name, n)[:3, 3] for n in LINK_NAMES[: upto + 1]])
+    s = np.linspace(0.0, 1.0, 10)[:, None]
+    return np.vstack([a + s * (b - a) for a, b in zip(o[:-1], o[1:], strict=True)])
+
+
+def _min_gap(loop, robot: str, start: np.ndarray, stop: np.ndarray) -> float:
+    """The box's way against every arm's chain (the pushed arm's up to its wrist 1: the box
+    comes at its wrist and tool, not at its upper arm or forearm), minus the box's half
+    diagonal."""
+    sim = loop.runtime.sim
+    pts = [_arm_points(sim, r.name, 4 if r.name == robot else 6) for r in loop.cell.robots]
+    P = np.vstack(pts)
+    way = start + np.linspace(0.0, 1.0, 12)[:, None] * (stop - start)
+    return float(np.min(np.linalg.norm(way[:, None] - P[None], axis=2))) - 0.087
+
+
 def push_towards_singularity(loop, plan, robot: str) -> str | None:
     """deadlock: a box comes at `robot`'s tool from the side opposite u, and the other robot
     is put in the way along u where it can; the detail, or None (tried again next cycle)."""
-    from takeapart.robots.ur_params import LINK_NAMES
     from takeapart.world.cell import Box
     from takeapart.world.obstacles import ScriptedObstacle
     from takeapart.world.transforms import pose
@@ -138,13 +162,7 @@ def push_towards_singularity(loop, plan, robot: str) -> str | None:
     stop = p - (PUSH_TO_M + reach) * u
     if start[2] < 0.1 or stop[2] < 0.1:
         return None  # it would come through the table or the pack
-    links = np.array([
-        sim.link_pose(c.name, n)[:3, 3]
-        for c in loop.cell.robots for n in LINK_NAMES
-        if not (c.name == robot and n in LINK_NAMES[-2:])
-    ])  # fmt: skip
-    way = start + np.linspace(0.0, 1.0, 8)[:, None] * (stop - start)
-    if np.min(np.linalg.norm(way[:, None] - links[None], axis=2)) < PUSH_CLEAR_M + 0.05:
+    if _min_gap(loop, robot, start, stop) < PUSH_CLEAR_M:
         return None
     t = loop.runtime.t
     a = PUSH_APPROACH_S
@@ -169,17 +187,36 @@ def push_towards_singularity(loop, plan, robot: str) -> str | None:
 
 
 def _block(loop, other: str, robot: str, p: np.ndarray, u: np.ndarray, reach: float) -> bool:
-    """Put `other` (idle) with its tool down along u beyond `robot`'s tool, 15 cm clear of
-    `robot` along its path; whether it could be."""
+    """Put `other` (idle) in `robot`'s way: its tool, pointing down, 0.25 m beside a point 50
+    to 80 % along `robot`'s planned route (level or 15 cm up; or else along u beyond the
+    tool), at least 15 cm from `robot` as it stands and 3 cm from its route; whether it
+    could be."""
     from takeapart.world.transforms import pose
 
     sim = loop.runtime.sim
     ro = loop.cell.robot(other)
-    for dist in BLOCK_AT_M:
-        for up in (0.0, 0.1):
-            T = pose(tuple(p + (dist + reach) * u + [0.0, 0.0, up]), (np.pi, 0.0, 0.0))
-            qo = ro.ik.solve_nearest(T, sim.joint_positions(other))
-            if qo is not None and _clear_of(loop, other, qo, robot, 0.15):
-                loop.runtime.displace(other, qo)
-                return True
+    rr = loop.cell.robot(robot)
+    route = _others_path(loop, robot)[1:]
+    targets = []
+    if len(route) > 1:
+        P = np.array([rr.kinematics.fk(q)[:3, 3] for q in route])
+        for f in (0.5, 0.6, 0.7, 0.8):
+            i = int(f * (len(P) - 1))
+            d = P[min(i + 1, len(P) - 1)] - P[max(i - 1, 0)]
+            side = np.cross(d, [0.0, 0.0, 1.0])
+            if np.linalg.norm(side) < 1e-6:
+                continue
+            side /= np.linalg.norm(side)
+            targets += [P[i] + k * BLOCK_SIDE_M * side + [0.0, 0.0, up]
+                        for k in (1.0, -1.0) for up in (0.0, 0.15)]  # fmt: skip
+    targets += [p + (d + reach) * u + [0.0, 0.0, up] for d in BLOCK_AT_M for up in (0.0, 0.1)]
+    for target in targets:
+        qo = ro.ik.solve_nearest(pose(tuple(target), (np.pi, 0.0, 0.0)), sim.joint_positions(other))
+        if qo is None:
+            continue
+        if _clear_of(loop, other, qo, robot, 0.15, path=False) and _clear_of(
+            loop, other, qo, robot, 0.03
+        ):
+            loop.runtime.displace(other, qo)
+            return True
     return False
