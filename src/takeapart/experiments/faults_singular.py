@@ -18,7 +18,9 @@ others (`experiments.faults`): injected through the simulated runtime, never thr
   singularity. Where it can, the world also puts the other (idle) robot in the way (its
   tool, pointing down, 0.25 m beside a point 50-80 % along the carrier's planned route, else
   0.35-0.55 m along u beyond the carrying tool; 15 cm from the carrying arm as it stands,
-  3 cm from its route): the other robot blocks the way on.
+  3 cm from its route): the other robot blocks the way on, until 2 s after the box has
+  gone, when the world moves it back where it stood (once that is clear, and only while the
+  loop has given it no task meanwhile).
 """
 
 from __future__ import annotations
@@ -178,12 +180,35 @@ def push_towards_singularity(loop, plan, robot: str) -> str | None:
                                 or loop.ex.robots[c.name].motion.status != "running")
     ]  # fmt: skip
     for other in others:
+        q_was = sim.joint_positions(other)
         if _block(loop, other, robot, p, u, reach):
-            detail += f"; {other} put in the way"
+            back_at = t + PUSH_APPROACH_S + plan.duration_s + 2.0
+            loop.ex.step_hooks.append(_put_back(loop, other, robot, q_was, back_at))
+            detail += f"; {other} put in the way until {back_at:.1f} s"
             break
     else:
         detail += "; no other robot could be put in the way"
     return detail
+
+
+def _put_back(loop, other: str, robot: str, q_was: np.ndarray, at: float):
+    """A step hook: from `at` on, the world moves `other` back where it was, once that is
+    5 cm clear of `robot`, and only while `other` is still idle (a task the loop has given
+    it since is its own)."""
+    done = {"v": False}
+
+    def hook(ex) -> None:
+        if done["v"] or ex.t < at:
+            return
+        rt = ex.robots[other]
+        if (rt.motion is not None and rt.motion.status == "running") or rt.controller.moving:
+            done["v"] = True
+            return
+        if _clear_of(loop, other, q_was, robot, 0.05, path=False):
+            loop.runtime.displace(other, q_was)
+            done["v"] = True
+
+    return hook
 
 
 def _block(loop, other: str, robot: str, p: np.ndarray, u: np.ndarray, reach: float) -> bool:
