@@ -92,3 +92,23 @@ def test_a_detour_keeps_the_limit_where_the_unconstrained_one_crosses(cell):
             assert m.condition_numbers(res.trajectory.q).max() <= lim
     assert peaks[None] > 1e6  # the unconstrained detour passes by a singularity
     assert peaks[1e4] <= 1e4
+
+
+def test_a_goal_on_another_branch_is_reached_on_the_starts_branch(cell):
+    r = cell.robot("r2")
+    m = SingularityMeasure.of(r)
+    sc = build_scenes(cell, "r2", None)
+    v = FastValidity(sc.fast)
+    q_s = r.observation.copy()
+    T = r.kinematics.fk(q_s)
+    T[:3, 3] += [-0.2, 0.1, -0.3]
+    flipped = [q for q in r.ik.solve_sorted(T, q_s)
+               if branch_signs(m, q)[0] != branch_signs(m, q_s)[0] and v.is_valid(q)]  # fmt: skip
+    assert flipped  # the same pose with the wrist flipped
+    res = plan_motion(cell, sc, "r2", q_s, stage="pick", q_goal=flipped[0], planner="default",
+                      seed=1, max_condition=1e4, exact_check=False)  # fmt: skip
+    assert res.success, res.reason
+    assert res.stats["condition_limit"]["goal_to_start_branch"]
+    assert branch_signs(m, res.path[-1]) == branch_signs(m, q_s)
+    np.testing.assert_allclose(r.kinematics.fk(res.path[-1]), T, atol=1e-6)  # the same pose
+    assert m.condition_numbers(densify(res.path, v.R, 0.005)).max() <= 1e4

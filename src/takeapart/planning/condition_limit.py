@@ -110,3 +110,18 @@ class ConditionLimit:
         ok = np.ones(len(QA), dtype=bool)
         np.logical_and.at(ok, e, ok_s)
         return ok
+
+
+def same_branch_goal(robot, validity, q_start: np.ndarray, q_goal: np.ndarray) -> np.ndarray | None:
+    """A goal configuration with q_goal's TCP pose on q_start's branch (`branch_signs`), valid
+    in `validity` (before the limit is set), the one nearest q_goal; None where there is none.
+    Why: a goal on another branch (the default planner's sampled IK goal, as MoveIt's) can
+    only be reached through a singularity, so the limit could not be kept; the same pose on
+    the start's branch can be reached within it."""
+    m = SingularityMeasure.of(robot)
+    want = branch_signs(m, q_start)
+    T = robot.kinematics.fk(q_goal)
+    for q in robot.ik.solve_sorted(T, q_goal):
+        if branch_signs(m, q) == want and validity.is_valid(q):
+            return q
+    return None

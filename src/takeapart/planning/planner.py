@@ -35,7 +35,7 @@ import numpy as np
 from takeapart.learning.region import RegionQ
 from takeapart.learning.store import ModelStore
 from takeapart.learning.tpgmm import TPGMM
-from takeapart.planning.condition_limit import ConditionLimit
+from takeapart.planning.condition_limit import ConditionLimit, branch_signs, same_branch_goal
 from takeapart.planning.guidance import choose_model, query_frames, region_for
 from takeapart.planning.metrics import PathMetrics, fraction_in_region, path_metrics
 from takeapart.planning.ompl_planner import RRTConnectQuery
@@ -57,6 +57,7 @@ from takeapart.planning.samplers import (
 )
 from takeapart.planning.timing import TimedTrajectory, TimingError, time_parameterise
 from takeapart.planning.validity import DEFAULT_D_MIN, FastValidity
+from takeapart.robots.singularity import SingularityMeasure
 from takeapart.world.cell import Cell
 
 PLANNERS = ("gmm", "default")
@@ -238,12 +239,21 @@ def plan_motion(
     except ProblemError as exc:
         return failed(f"{exc.reason}: {exc.message}")
     limit_stats = None
+    moved_goal = False
     if max_condition is not None:
+        meas = SingularityMeasure.of(r)
+        start_branch = branch_signs(meas, problem.q_start)
+        if problem.q_goals is None and branch_signs(meas, problem.q_goal) != start_branch:
+            # the goal's pose on the start's branch: reachable within the limit
+            q_b = same_branch_goal(r, validity, problem.q_start, problem.q_goal)
+            if q_b is not None:
+                problem = dataclasses.replace(problem, q_goal=q_b)
+                moved_goal = True
         lim = ConditionLimit.for_query(r, max_condition, problem.q_start, problem.goal_states)
         validity.condition = lim
         validity.clear_cache()  # edges checked while the problem was set up
         limit_stats = {"max_condition": lim.max_condition, "applies": lim.applies,
-                       "note": lim.note}  # fmt: skip
+                       "note": lim.note, "goal_to_start_branch": moved_goal}  # fmt: skip
 
     # -- guidance and sampler ---------------------------------------------------------------
     model_source = None
