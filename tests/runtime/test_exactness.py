@@ -99,7 +99,10 @@ def test_fast_camera_map_and_judge_match_the_baseline_on_a_moving_obstacle_run(c
     for name in ex.robots:  # then everything comes to rest
         ex.abort(name, "the test's still phase")
     ex.run(until=lambda: not any(a.controller.moving for a in ex.robots.values()), max_time=5.0)
-    ex.step()
+    # one camera period at rest: the last frame may have been rendered while an arm was
+    # still braking, so the first frame after rest renders once more
+    for _ in range(int(np.ceil(ex.runtime.rate_hz / ex.camera.rate_hz)) + 1):
+        ex.step()
     renders = checked.fast.renders
     for _ in range(125):  # a second with nothing moving: frames reused, integration skipped
         ex.step()
