@@ -39,6 +39,7 @@ from collections.abc import Callable
 import numpy as np
 
 from takeapart.execution.controller import JointController, Mode
+from takeapart.execution.deadlock import DeadlockWatch
 from takeapart.execution.held_refit import refit_held_pose
 from takeapart.execution.monitor import (
     CollisionMonitor,
@@ -100,6 +101,7 @@ class ReactiveExecutor(Reactions):
         self.yield_patience_s = 1.0  # a robot yielded to that stands this long is passed by
         self.hold_s = 1.0  # a held straight motion goes on after this long without closing in
         self.give_up_brake = 2.0  # a stop from avoidance brakes at twice the planned limit
+        self.deadlock = DeadlockWatch()  # two robots that block each other (`deadlock`)
         cams = list(runtime.cameras.values())
         if camera is not None:
             cams = [c for c in cams if c.name == camera]
@@ -156,6 +158,7 @@ class ReactiveExecutor(Reactions):
         rt.monitor.set_allowed_region(lo, hi)
         if rt.motion is not None and rt.motion.status == "running":
             raise RuntimeError(f"robot {robot} is still executing {rt.motion.label}")
+        self._adopt_joint_state(rt)
         rec = MotionRecord(robot, label, np.asarray(q_goal, float).copy(), self.t, stage=stage)
         rt.motion, rt.plan_failures = rec, 0
         self.records.append(rec)
@@ -178,6 +181,7 @@ class ReactiveExecutor(Reactions):
         rt = self.robots[robot]
         if rt.motion is not None and rt.motion.status == "running":
             raise RuntimeError(f"robot {robot} is still executing {rt.motion.label}")
+        self._adopt_joint_state(rt)
         rec = MotionRecord(robot, label, traj.q[-1].copy(), self.t, straight=traj, escape=escape)
         rt.motion, rt.plan_failures = rec, 0
         self.records.append(rec)
@@ -318,6 +322,20 @@ class ReactiveExecutor(Reactions):
     def _joint_states(self) -> dict[str, np.ndarray]:
         return {name: rt.controller.q for name, rt in self.robots.items()}
 
+    def _adopt_joint_state(self, rt: ArmState) -> None:
+        """An arm that stands (its controller not moving: idle, or planning, waiting) but is
+        not where its controller holds it was moved by something else (a hand-guided move):
+        the controller takes the joint states the robot reports (`moved` event); a
+        trajectory planned from where it stood is then replanned from here (`_decide`)."""
+        if rt.controller.moving:
+            return
+        q = np.asarray(self.runtime.robots[rt.name].read().q, float)
+        gap = float(np.max(np.abs(q - rt.controller.q)))
+        if gap > 1e-4:
+            rt.controller.q = q.copy()
+            rt.controller.qd = np.zeros(6)
+            self._note(rt.name, "moved", f"joint states {gap:.3f} rad from the command: taken")
+
     def _sync_replicas(self) -> None:
         js = self._joint_states()
         for rt in self.robots.values():
@@ -329,7 +347,8 @@ class ReactiveExecutor(Reactions):
     def _plan(self, rt: ArmState, replan: bool) -> None:
         rec = rt.motion
         assert rec is not None
-        req = PlanRequest(rt.name, rt.controller.q.copy(), rec.q_goal, replan, rec.stage)
+        req = PlanRequest(rt.name, rt.controller.q.copy(), rec.q_goal, replan, rec.stage,
+                          self.give_up.max_condition)  # fmt: skip
         self._sync_replicas()
         self._remember_others(rt)
         w0 = time.perf_counter()
@@ -419,11 +438,14 @@ class ReactiveExecutor(Reactions):
         self._camera_due()
         w0 = time.perf_counter()
         plan0 = times.planning
+        for rt in self.robots.values():
+            self._adopt_joint_state(rt)  # an arm that stands: where it really is
         self._sync_replicas()
         if self._held:
             self._check_grippers()
         for rt in self.robots.values():
             self._decide(rt)
+        self.deadlock.observe(self)
         dt = self.dt
         t = self.t
         for name, rt in self.robots.items():
