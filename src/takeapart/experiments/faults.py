@@ -22,10 +22,11 @@ Built here:
   (case study II's failure: an object parked on the route);
 - `occlusion`: when the k-th task's arm is back at its observation pose, a dark 25 cm box
   hides a part still in the pack from the wrist cameras (0.35 m above it) for 2 to 10 s;
-- `outage`: the fixed cameras return nothing for 1 to 10 s, starting 5 to 60 s into the run.
-
-The others the reliability issue names (`singular-start`, `deadlock`) are known names that are
-refused with that reason: they are not built yet.
+- `outage`: the fixed cameras return nothing for 1 to 10 s, starting 5 to 60 s into the run;
+- `singular-start` and `deadlock`: `experiments.faults_singular` (an arm moved by the
+  world to within 1-4 degrees of a wrist or elbow singularity as its task starts; a box
+  that pushes a carrying arm's tool towards a singularity while the world puts the other
+  arm in the way).
 """
 
 from __future__ import annotations
@@ -34,8 +35,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-BUILT = ("none", "drop", "slip", "outage", "blocker", "occlusion")
-NOT_BUILT = ("singular-start", "deadlock")
+BUILT = ("none", "drop", "slip", "outage", "blocker", "occlusion", "singular-start", "deadlock")
+NOT_BUILT: tuple[str, ...] = ()
 BLOCKER_S = (2.0, 20.0)
 BLOCKER_CLEAR_M = 0.45  # the parked box's column keeps this from every robot link
 BLOCKER_AHEAD_M = 0.8  # and lies at least this far ahead along the TCP's route
@@ -60,6 +61,8 @@ class FaultPlan:
     ahead: float | None = None  # blocker: how far along the route; occlusion: which part
     shift: list | None = None  # slip: (m, m) in the tool's plane
     yaw: float | None = None  # slip: rad
+    kind: str | None = None  # singular-start: wrist or elbow
+    degrees: float | None = None  # singular-start: how far from the singularity
     injected: bool = False
     detail: str = ""
     events: list = field(default_factory=list)
@@ -85,6 +88,12 @@ def parse_faults(text: str) -> list[str]:
 
 def plan_fault(name: str, seed: int, n_parts: int) -> FaultPlan:
     rng = np.random.default_rng([seed, 18])
+    if name in ("singular-start", "deadlock"):
+        from takeapart.experiments.faults_singular import draw
+
+        plan = FaultPlan(name)
+        draw(plan, rng, n_parts)
+        return plan
     if name in ("drop", "slip", "blocker", "occlusion"):
         k = int(rng.integers(0, max(1, min(3, n_parts))))
         plan = FaultPlan(name, carry=k, delay_s=float(rng.uniform(*DROP_DELAY_S)))
@@ -129,12 +138,17 @@ def install(loop, plan: FaultPlan) -> None:
     if plan.name == "occlusion":
         loop.ex.step_hooks.append(_occlusion_hook(loop, plan))
         return
-    if plan.name not in ("drop", "slip", "blocker"):
+    if plan.name not in ("drop", "slip", "blocker", "singular-start", "deadlock"):
         return
     state = {"carries": 0, "seen": set(), "at": None, "robot": None}
+    if plan.name in ("singular-start", "deadlock"):
+        loop.ex.step_hooks.append(_recovery_events(loop, plan))
 
     def hook(ex) -> None:
         if plan.injected:
+            return
+        if plan.name == "singular-start":
+            _singular_start(loop, plan, state, ex)
             return
         for name, _ in _new_motions(ex, state["seen"], "running", "to drop-off"):
             if state["carries"] == plan.carry:
@@ -143,6 +157,21 @@ def install(loop, plan: FaultPlan) -> None:
         if state["at"] is not None and ex.t >= state["at"]:
             robot = state["robot"]
             g = runtime.grippers[robot]
+            if plan.name == "deadlock":
+                from takeapart.experiments.faults_singular import push_towards_singularity
+
+                what = push_towards_singularity(loop, plan, robot)
+                if what is None:
+                    m = ex.robots[robot].motion
+                    if m is not None and m.status == "running":
+                        return  # not clear yet: again next cycle
+                    state["at"] = None  # the carry ended: the next one
+                    plan.carry = state["carries"]
+                    return
+                state["at"] = None
+                plan.injected = True
+                plan.detail = f"{what} at {ex.t:.1f} s"
+                return
             if plan.name == "drop":
                 if not _falls_clear(loop, robot):
                     return  # it would land on another part: a moment later (not built: below)
@@ -163,6 +192,57 @@ def install(loop, plan: FaultPlan) -> None:
             plan.detail = f"{robot} {what} at {ex.t:.1f} s"
 
     loop.ex.step_hooks.append(hook)
+
+
+RECOVERY_EVENTS = ("moved", "singular_escape", "deadlock", "deadlock_resolved", "failed")
+
+
+def _recovery_events(loop, plan: FaultPlan):
+    """A step hook that copies the executor's recovery events (and failures) into the
+    plan's `events` once the fault has happened (the trial's results keep them), and the
+    first moment of each pair in contact (the judge's, for the reproduction)."""
+    seen = {"n": 0, "contacts": 0, "pairs": set()}
+
+    def hook(ex) -> None:
+        log = ex.log
+        if plan.injected:
+            for t, robot, event, detail in log[seen["n"] :]:
+                if event in RECOVERY_EVENTS:
+                    plan.events.append([round(t, 3), robot, event, detail])
+        seen["n"] = len(log)
+        contacts = loop.runtime.real_contacts
+        for t, a, b, _ in contacts[seen["contacts"] :]:
+            if (a, b) not in seen["pairs"] and len(seen["pairs"]) < 5:
+                seen["pairs"].add((a, b))
+                plan.events.append([round(t, 3), "", "contact", f"{a} - {b}"])
+        seen["contacts"] = len(contacts)
+
+    return hook
+
+
+def _singular_start(loop, plan: FaultPlan, state: dict, ex) -> None:
+    """singular-start: at the k-th task's first motion (to its pre-grasp), while the arm
+    still stands (planning), the world moves it near a singularity; it starts from there."""
+    from takeapart.experiments.faults_singular import put_near_singular
+
+    for name, _ in _new_motions(ex, state["seen"], "running", "to pre-grasp"):
+        if state["carries"] == plan.carry:
+            state["robot"] = name
+        state["carries"] += 1
+    robot = state["robot"]
+    if robot is None:
+        return
+    rt = ex.robots[robot]
+    m = rt.motion
+    if m is None or m.status != "running" or rt.controller.moving:
+        # it set off before it could be moved (planning took no time): the next task
+        state["robot"], plan.carry = None, state["carries"]
+        return
+    what = put_near_singular(loop, plan, robot)
+    if what is not None:
+        state["robot"] = None
+        plan.injected = True
+        plan.detail = f"{what} at {ex.t:.1f} s, as its task starts"
 
 
 def _falls_clear(loop, robot: str) -> bool:
