@@ -53,7 +53,9 @@ def default_checks(service):
 
 def test_the_checks_use_the_loops_approach_geometry():
     assert cell_checks.APPROACH_M == loop.APPROACH_M
-    assert cell_checks.FINGER_STANDOFF_M == loop.FINGER_STANDOFF_M
+    from takeapart import loop_motion
+
+    assert cell_checks.FINGER_STANDOFF_M == loop_motion.FINGER_STANDOFF_M
     assert cell_checks.GRASP_CLEARANCE_M == loop.GRASP_CLEARANCE_M
 
 

@@ -88,7 +88,10 @@ def test_fast_camera_map_and_judge_match_the_baseline_on_a_moving_obstacle_run(c
         a = [(c.a, c.b, c.distance) for c in every.collisions(0.02)]
         b = [(c.a, c.b, c.distance) for c in pruned.collisions(0.02)]
         assert a == b, ex.t
-        contacts_full += len(a)
+        # and with a wider margin, where near pairs are judged in every run of this scene
+        wide = [(c.a, c.b, c.distance) for c in every.collisions(0.1)]
+        assert wide == [(c.a, c.b, c.distance) for c in pruned.collisions(0.1)], ex.t
+        contacts_full += len(wide)
         sep_full = min(sep_full, rt.sim.min_distance_between_robots("r1", "r2", 1.0))
 
     ex.step_hooks.append(check)
@@ -118,7 +121,7 @@ def test_fast_camera_map_and_judge_match_the_baseline_on_a_moving_obstacle_run(c
     assert pruned.queries < every.queries / 3
     # the runtime's pruned separation equals the every-pair running minimum
     assert rt.min_separation == sep_full
-    assert contacts_full > 0  # a 2 cm margin: the near pairs were judged, not just skipped
+    assert contacts_full > 0  # a 10 cm margin: the near pairs were judged, not just skipped
 
 
 def test_pruned_judge_finds_every_contact_on_a_run_forced_into_contact(cell):

@@ -165,11 +165,33 @@ def allocate(tasks: Sequence[Task], robots: Sequence[RobotCapability]) -> Alloca
     robot's mandatory travel counts against it. With disjoint tool sets this is exactly the
     paper's partition.
     """
+    cursor = [r.ee_position.copy() for r in robots]
+    load = [0.0] * len(robots)
+
+    def cost(t: Task, j: int) -> float:
+        return load[j] + float(np.linalg.norm(t.position - cursor[j]))
+
+    def commit(t: Task, j: int) -> None:
+        load[j] += float(np.linalg.norm(t.position - cursor[j]))
+        cursor[j] = t.position.copy()
+
+    return assign_greedily(tasks, robots, cost, commit)
+
+
+def assign_greedily(
+    tasks: Sequence[Task],
+    robots: Sequence[RobotCapability],
+    cost: Callable[[Task, int], float],
+    commit: Callable[[Task, int], None],
+) -> Allocation:
+    """The greedy rule both allocations share: priority level by priority level, repeatedly
+    the pair (task, robot j able to do it) of least `cost(task, j)` (ties: the robot with
+    fewer tasks, then the earlier robot, then the earlier task) is assigned, and
+    `commit(task, j)` updates what the cost depends on. A task no robot can do is
+    unassigned, with its reason."""
     check_robots(robots)
     assigned: dict[str, list[Task]] = {r.name: [] for r in robots}
     unassigned: list[Unassigned] = []
-    cursor = [r.ee_position.copy() for r in robots]
-    load = [0.0] * len(robots)
     for _, level in priority_levels(tasks):
         remaining: list[tuple[Task, list[int]]] = []
         for t in level:
@@ -180,18 +202,13 @@ def allocate(tasks: Sequence[Task], robots: Sequence[RobotCapability]) -> Alloca
                 why = unassignable_reason(t, robots)
                 unassigned.append(Unassigned(t.id, t.label, t.priority, t.tool, why))
         while remaining:
-            best: tuple[float, int, int, int] | None = None
-            for k, (t, capable) in enumerate(remaining):
-                for j in capable:
-                    d = float(np.linalg.norm(t.position - cursor[j]))
-                    key = (load[j] + d, len(assigned[robots[j].name]), j, k)
-                    if best is None or key < best:
-                        best = key
-            assert best is not None
-            _, _, j, k = best
+            _, _, j, k = min(
+                (cost(t, j), len(assigned[robots[j].name]), j, k)
+                for k, (t, capable) in enumerate(remaining)
+                for j in capable
+            )
             t, _ = remaining.pop(k)
-            load[j] += float(np.linalg.norm(t.position - cursor[j]))
-            cursor[j] = t.position.copy()
+            commit(t, j)
             assigned[robots[j].name].append(t)
     return Allocation(
         assigned={name: tuple(ts) for name, ts in assigned.items()},

@@ -28,15 +28,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from takeapart.tasks.allocation import (
-    Allocation,
-    RobotCapability,
-    Unassigned,
-    check_robots,
-    unassignable_reason,
-)
+from takeapart.tasks.allocation import Allocation, RobotCapability, assign_greedily
 from takeapart.tasks.objects import Task
-from takeapart.tasks.sorting import priority_levels
 
 TCP_SPEED_MPS = 0.5
 HANDLING_S = 8.0
@@ -55,30 +48,9 @@ def task_time(task: Task, robot: RobotCapability) -> float:
 def allocate_by_time(tasks: Sequence[Task], robots: Sequence[RobotCapability]) -> Allocation:
     """Assign every task to one robot that can do it (tool and reach, as `allocate`), by the
     earliest estimated finish (module docstring)."""
-    check_robots(robots)
-    assigned: dict[str, list[Task]] = {r.name: [] for r in robots}
-    unassigned: list[Unassigned] = []
     free_at = [float(r.busy_s) for r in robots]
-    for _, level in priority_levels(tasks):
-        remaining: list[tuple[Task, list[int]]] = []
-        for t in level:
-            capable = [j for j, r in enumerate(robots) if r.can_do(t)]
-            if capable:
-                remaining.append((t, capable))
-            else:
-                why = unassignable_reason(t, robots)
-                unassigned.append(Unassigned(t.id, t.label, t.priority, t.tool, why))
-        while remaining:
-            best = min(
-                (free_at[j] + task_time(t, robots[j]), len(assigned[robots[j].name]), j, k)
-                for k, (t, capable) in enumerate(remaining)
-                for j in capable
-            )
-            _, _, j, k = best
-            t, _ = remaining.pop(k)
-            free_at[j] += task_time(t, robots[j])
-            assigned[robots[j].name].append(t)
-    return Allocation(
-        assigned={name: tuple(ts) for name, ts in assigned.items()},
-        unassigned=tuple(unassigned),
-    )
+
+    def commit(t: Task, j: int) -> None:
+        free_at[j] += task_time(t, robots[j])
+
+    return assign_greedily(tasks, robots, lambda t, j: free_at[j] + task_time(t, robots[j]), commit)
