@@ -41,7 +41,7 @@ from takeapart.grasping import GRASP_CLEARANCE_M
 from takeapart.loop_confirm import LoopConfirmation
 from takeapart.loop_model import match_components, never_detected, outside_the_arms, set_down
 from takeapart.loop_motion import APPROACH_M, LoopMotions
-from takeapart.loop_schedule import SCHEDULES, LoopSchedule, schedule_policy
+from takeapart.loop_schedule import LoopSchedule, schedule_policy
 from takeapart.loop_slots import DropoffSlots, plan_areas
 from takeapart.loop_views import MAX_EXTRA_SCANS, LoopViews
 from takeapart.perception.detection import Detection
@@ -153,10 +153,8 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
         self.service = service if service is not None else DetectionService()
         tools = {r.tool.name for r in cell.robots}
         self.table = table if table is not None else LookupTable.default(known_tools=tools)
-        if schedule not in SCHEDULES:
-            raise ValueError(f"schedule: expected one of {', '.join(SCHEDULES)}, got '{schedule}'")
+        self.policy = schedule_policy(schedule, self.table)  # an unknown schedule raises
         self.schedule = schedule
-        self.policy = schedule_policy(schedule, self.table)
         self._taken: set[str] = set()  # tasks whose part the tool is meant to meet now
         self.book = TaskBook.empty(self.table)
         self.progress = progress or (lambda msg: None)

@@ -145,8 +145,7 @@ class LoopSchedule:
                 if (v := self._work_volume(robot, what, poses, part)) is not None]  # fmt: skip
 
         def taken() -> list[Reservation]:
-            return [o for r, rs in self.reservations.items() if r != robot for o in rs
-                    if any(o.meets(m) for m in mine)]  # fmt: skip
+            return self._meeting(robot, mine)
 
         self.reservations.pop(robot, None)
         if taken():
@@ -171,13 +170,17 @@ class LoopSchedule:
         part = None if held is None else (held[2], held[1])
         what = f"place {task_id}"
         vol = self._work_volume(robot, what, poses, part)
-        others = [o for r, rs in self.reservations.items() if r != robot for o in rs]
-        if vol is not None and any(o.meets(vol) for o in others):
+        if vol is not None and self._meeting(robot, [vol]):
             self._release_regions(robot)
             self._event(robot, "region_step_back", f"{what}: to its observation pose to wait")
             self._move(robot, self.cell.robot(robot).observation, f"{task_id}: step back",
                        "place", rec)  # fmt: skip
         self._reserve(robot, [(what, poses)], part)
+
+    def _meeting(self, robot: str, volumes: list[Reservation]) -> list[Reservation]:
+        """The other robots' reservations that meet any of `volumes`."""
+        return [o for r, rs in self.reservations.items() if r != robot for o in rs
+                if any(o.meets(v) for v in volumes)]  # fmt: skip
 
     def _release_regions(self, robot: str, what: str | None = None) -> None:
         """Release `robot`'s reservations (those whose `what` starts with `what`)."""
@@ -321,10 +324,7 @@ class LoopSchedule:
         part = (np.linalg.inv(T_grasp) @ np.asarray(obj.T_world_obj, float), size)
         mine = [v for what, poses in regions
                 if (v := self._work_volume(robot, what, poses, part)) is not None]  # fmt: skip
-        return any(
-            o.meets(v) for r, rs in self.reservations.items() if r != robot for o in rs
-            for v in mine
-        )
+        return bool(self._meeting(robot, mine))
 
     def _one_task(self, task_id: str, robot: str, where: np.ndarray):
         """A task, then the re-scan that judges it and the looks it calls for."""
