@@ -71,9 +71,24 @@ def test_resume_keeps_finished_trials(tmp_path: Path) -> None:
     assert json.loads(r.out)["cells"][:2] == json.loads(first.out)["cells"]
 
 
+def test_the_schedule_reaches_every_trial(tmp_path: Path) -> None:
+    runs = {}
+    for schedule in ("paper", "concurrent"):
+        out = tmp_path / schedule
+        args = [] if schedule == "paper" else ["--schedule", schedule]
+        r = stress(tmp_path, "--trials", "2", "--out", str(out), "--json", *args)
+        assert r.rc == 0, r.err
+        assert json.loads(r.out)["schedule"] == schedule
+        runs[schedule] = [json.loads(p.read_text()) for p in sorted((out / "trials").iterdir())]
+    # the paper's schedule by default; the trials' kwargs name another one only when given
+    assert [t["schedule"] for t in runs["paper"]] == ["paper", "paper"]
+    assert [t["schedule"] for t in runs["concurrent"]] == ["concurrent", "concurrent"]
+
+
 @pytest.mark.parametrize(
     ("args", "needle"),
     [
+        (["--schedule", "greedy"], "--schedule: expected"),
         (["--cells", "square"], "--cells: expected default or random, got 'square'"),
         (["--trials", "0"], "--trials: expected a positive number"),
         (["--planner", "fast"], "--planner: expected 'gmm' or 'default'"),

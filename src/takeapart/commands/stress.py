@@ -1,8 +1,10 @@
 """`takeapart stress --cells default|random --trials N [--faults LIST] [--seed S] [--jobs J]
-[--backend local|ray] [--resume] [--out DIR] [--json]`: N whole jobs (N per fault with
---faults: `takeapart.experiments.faults`; the report then has a `faults` block), each a
-`takeapart run` in a process of its own (`takeapart.experiments.stress`), on the built-in
-cell with trial seeds derived from --seed, or on N random cells (trial i's cell from its seed).
+[--schedule paper|concurrent|table] [--backend local|ray] [--resume] [--out DIR] [--json]`:
+N whole jobs (N per fault with --faults: `takeapart.experiments.faults`; the report then has
+a `faults` block), each a `takeapart run` in a process of its own
+(`takeapart.experiments.stress`), on the built-in cell with trial seeds derived from --seed,
+or on N random cells (trial i's cell from its seed), under the paper's schedule unless
+--schedule says otherwise.
 
 Per cell it reports what was done, what failed and why, contacts and makespan; the totals are
 `trials`, `seed`, `ok_rate`, `contacts` and `reasons` (keys in DESIGN.md). Every cell that
@@ -28,9 +30,11 @@ from takeapart.commands.options import (
     GoalIk,
     Reproducible,
     Resume,
+    Schedule,
     allow_fallback,
     check_goal_ik,
     check_number,
+    check_schedule,
     check_sweep_options,
     seed_option,
 )
@@ -74,12 +78,16 @@ def register(app: typer.Typer) -> None:
             typer.Option("--max-condition", help="condition-number limit (of J J^T) every "
                          "planned state keeps"),
         ] = 1e4,
+        schedule: Schedule = "paper",
         json_out: Annotated[bool, typer.Option("--json")] = False,
     ) -> None:
-        """Many whole jobs on the built-in cell or on random cells: done, failed, contacts."""
+        """Many whole jobs on the built-in cell or on random cells: done, failed, contacts.
+        Under the paper's schedule unless --schedule says otherwise: the faults' moments (a
+        random moment of a random task) and the figures recorded so far are the paper's."""
         from takeapart.experiments import stress as st
 
         check_goal_ik(goal_ik)
+        check_schedule(schedule)
         if cells not in st.CELLS:
             raise UserError(f"--cells: expected {' or '.join(st.CELLS)}, got '{cells}'")
         if planner not in ("gmm", "default"):
@@ -121,13 +129,14 @@ def register(app: typer.Typer) -> None:
         function = trial_function or st.TRIAL_FUNCTION
         specs = st.trial_specs(
             cells, trials, seed, folder, planner, goal_ik, not reproducible, env, function,
-            faults=fault_names, max_condition=max_condition,
+            faults=fault_names, max_condition=max_condition, schedule=schedule,
         )
         manifest = {
             "sweep": "stress", "cells": cells, "trials": trials, "seed": seed,
             "planner": planner, "reproducible": reproducible, "goal_ik": goal_ik,
             "allow_fallback_model": fallback_model, "models": env.get("TAKEAPART_MODELS"),
             "trial_function": function, "faults": fault_names, "max_condition": max_condition,
+            "schedule": schedule,
         }  # fmt: skip
         finished = prepare_sweep(out, manifest, [s.key for s in specs], resume)
         from rich.console import Console
@@ -156,7 +165,7 @@ def register(app: typer.Typer) -> None:
             err.print(f"stress: stopped after {count['done']} of {len(specs)} trials{kept}",
                       soft_wrap=True)  # fmt: skip
             raise
-        res.update({"planner": planner, "jobs": jobs, "backend": backend})
+        res.update({"planner": planner, "jobs": jobs, "backend": backend, "schedule": schedule})
         atomic_write_json(folder / "stress.json", res)
         if json_out:
             sys.stdout.write(to_json(res) + "\n")

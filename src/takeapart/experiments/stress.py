@@ -97,7 +97,7 @@ def cell_record(res: dict, seed: int, cell: Path) -> dict:
 def run_stress_trial(
     cells: str, seed: int, index: int, workdir: str, planner: str = "gmm",
     goal_ik: str = "auto", count_planning_time: bool = True, fault: str | None = None,
-    max_condition: float = 1e4,
+    max_condition: float = 1e4, schedule: str = "paper",
 ) -> dict:  # fmt: skip
     """One stress trial: its cell, the whole job on it (`run_case3`) with its fault armed
     (`experiments.faults`), its report line; the run's results.json is written beside the
@@ -117,7 +117,8 @@ def run_stress_trial(
     plan = plan_fault(fault, seed, len(cell.components)) if fault else None
     setup = (lambda loop: install(loop, plan)) if plan is not None else None
     res, _, _ = run_case3(cell, planner, seed, count_planning_time, goal_ik=goal_ik, setup=setup,
-                          give_up=GiveUp(max_condition=max_condition))  # fmt: skip
+                          give_up=GiveUp(max_condition=max_condition),
+                          schedule=schedule)  # fmt: skip
     res["models"] = models
     line = cell_record(res, seed, path)
     if plan is not None:
@@ -133,7 +134,7 @@ def run_stress_trial(
 def trial_specs(
     cells: str, trials: int, seed: int, out: Path, planner: str, goal_ik: str,
     count_planning_time: bool, env: dict[str, str], function: str = TRIAL_FUNCTION,
-    faults: list[str] | None = None, max_condition: float = 1e4,
+    faults: list[str] | None = None, max_condition: float = 1e4, schedule: str = "paper",
 ) -> list[TrialSpec]:  # fmt: skip
     """The trials: `trials` of them, or with `faults` `trials` per fault, trial i of every
     fault on the same seed (and cell), so that the faults compare on the same jobs."""
@@ -149,6 +150,8 @@ def trial_specs(
                 kwargs["fault"] = fault
             if max_condition != 1e4:
                 kwargs["max_condition"] = max_condition
+            if schedule != "paper":  # the kwargs of earlier sweeps stay as they were (--resume)
+                kwargs["schedule"] = schedule
             specs.append(TrialSpec(key, function, kwargs, {"seed": s, "index": i}, dict(env)))
     return specs
 
