@@ -36,7 +36,9 @@ def _pregrasp(cell, robot, cid):
 
 
 def test_two_robots_on_crossing_paths_never_touch(cell):
+    # the reactive layer alone: both arms start at once on crossing paths
     ex, sim = _executor(cell)
+    ex.coordinate_starts = False
     # r1 reaches across to the service plug on r2's side, r2 to the module on r1's side
     recs = {
         "r1": ex.move("r1", _pregrasp(cell, "r1", "service_plug_1"), "service_plug_1"),

@@ -91,6 +91,24 @@ class JointController:
         """Protective stop (contact): brake at `halt_factor` times the acceleration limit."""
         return self.stop(self.halt_factor)
 
+    def ahead(self, dt_s: float, horizon_s: float = 0.5) -> np.ndarray:
+        """Where the arm will be, sampled every `dt_s` from now (row 0 = q), as far as its
+        current command says: the rest of the trajectory it tracks (at the pace of its
+        trajectory's own time, as at full speed), the stop it brakes along, or `horizon_s` of
+        the joint velocity it tracks; q alone when it stands."""
+        if self.mode == Mode.TRACKING and self._traj is not None:
+            n = int(np.ceil((self._traj.duration - self._tau) / dt_s - 1e-9))
+            rows = [self._traj.sample(self._tau + k * dt_s)[0] for k in range(1, n)]
+            return np.vstack([self.q, *rows, self._traj.q[-1]])
+        if self.mode == Mode.STOPPING:
+            t_stop = float(np.max(np.abs(self.qd) / np.maximum(np.abs(self._decel), 1e-12)))
+            t = np.append(np.arange(0.0, t_stop, dt_s), t_stop)
+            return self.q + np.outer(t - 0.5 * t**2 / max(t_stop, 1e-12), self.qd)
+        if self.mode == Mode.VELOCITY:
+            t = np.arange(0.0, horizon_s + 1e-9, dt_s)
+            return self.q + np.outer(t, self.qd)
+        return self.q[None].copy()
+
     @property
     def moving(self) -> bool:
         return self.mode != Mode.IDLE

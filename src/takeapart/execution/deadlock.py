@@ -3,10 +3,12 @@ the failure, "deadlock-like behaviour ... while the other robot waits", and reso
 
 **Detection.** Every cycle each running motion's progress is its joint-space distance to its
 goal (max-norm); a motion progresses when that distance falls `progress_rad` below the best
-it had. Two robots are in a deadlock when both have a running motion, neither has progressed
-for `stall_s`, and they are within `near_m` of each other (the fast scene's robot distance):
-each waits, yields, replans or avoids because of the other (a goal the other stands on, a way
-the other blocks), and none of the executor's per-robot rules ends that.
+it had, or while it follows its planned trajectory (state `executing`, the arm moving: a joint
+may first turn away from its goal, and such an arm waits for nobody). Two robots are in a
+deadlock when both have a running motion, neither has progressed for `stall_s`, and they are
+within `near_m` of each other (the fast scene's robot distance): each waits, yields, replans
+or avoids because of the other (a goal the other stands on, a way the other blocks), and none
+of the executor's per-robot rules ends that.
 
 **Resolution (the rule).** The robot listed later in the cell gives way (the same order as
 the executor's right of way between moving robots):
@@ -74,6 +76,9 @@ class DeadlockWatch:
             d = float(np.max(np.abs(q - rec.q_goal)))
             if d < p.best - self.progress_rad:
                 p.best, p.since = d, ex.t
+            elif rt.state == "executing" and rt.controller.moving:
+                # on its planned way (a joint may first turn away from its goal): not waiting
+                p.since = ex.t
         self._detect(ex)
 
     def _stalled(self, ex, name: str) -> bool:

@@ -101,6 +101,13 @@ class ReactiveExecutor(Reactions):
         self.yield_patience_s = 1.0  # a robot yielded to that stands this long is passed by
         self.hold_s = 1.0  # a held straight motion goes on after this long without closing in
         self.give_up_brake = 2.0  # a stop from avoidance brakes at twice the planned limit
+        # start coordination (`execution.coordination`): an arm starts a trajectory only
+        # when it keeps clear of the other arms' ways (pairs up to `start_slack_s` apart)
+        self.coordinate_starts = True
+        self.start_sample_s = 0.04
+        self.start_slack_s = 1.0
+        self.start_recheck_s = 0.1
+        self.start_wait_s = 4.0
         self.deadlock = DeadlockWatch()  # two robots that block each other (`deadlock`)
         cams = list(runtime.cameras.values())
         if camera is not None:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from takeapart.execution.avoidance import dls_joint_velocity, scale_to_limits, steer
+from takeapart.execution.coordination import first_conflict, trajectory_samples
 from takeapart.execution.monitor import CLEAR, CONTACT, NEAR, Decision, MonitorEvent
 from takeapart.execution.records import ArmState
 from takeapart.execution.singularity import escape_path, keep_conditioned, sv_damping
@@ -43,6 +44,8 @@ class Reactions:
             # the arm may have drifted while braking: start from where it is
             if np.max(np.abs(traj.q[0] - ctl.q)) > 1e-3:
                 self._plan(rt, replan=True)
+                return
+            if not rec.escape and self._way_taken(rt, traj):
                 return
             ctl.follow(traj)
             rt.pending_traj, rt.state = None, "executing"
@@ -166,6 +169,49 @@ class Reactions:
                 return
             self._publish(rt, decision)
             self._avoid(rt, decision)
+
+    def _way_taken(self, rt: ArmState, traj: JointTrajectory) -> bool:
+        """Start coordination (`execution.coordination`): whether this arm must not start
+        `traj` yet because it would come near another arm's way. It then waits, checking again
+        every `start_recheck_s`; a planned motion is planned again once the arm in the way
+        stands (the plan knew it where it stood before) or after `start_wait_s`; a given
+        straight motion starts after `start_wait_s` all the same (the monitor holds it)."""
+        if not self.coordinate_starts:
+            return False
+        dt = self.start_sample_s
+        others = {}
+        for name, o in self.robots.items():
+            if name == rt.name:
+                continue
+            Q = o.controller.ahead(dt)
+            then = rt.plan_others.get(name)
+            if len(Q) == 1 and then is not None and np.max(np.abs(then - Q[0])) <= 1e-3:
+                continue  # it stands where the plan saw it
+            others[name] = Q
+        c = None
+        if others:
+            own = trajectory_samples(traj.t, traj.q, dt)
+            c = first_conflict(rt.fast, own, others, dt, self.start_slack_s, rt.monitor.epsilon)
+        if c is None:
+            rt.way_wait_since = None
+            return False
+        if rt.way_wait_since is None:
+            rt.way_wait_since = self.t
+            self._note(rt.name, "way_wait", f"waits for {c.robot}: {c.d_m:.2f} m from its "
+                                            f"way {c.t_s:.1f} s into the motion")  # fmt: skip
+        waited = self.t - rt.way_wait_since
+        straight = rt.motion is not None and rt.motion.straight is not None
+        if straight and waited >= self.start_wait_s:
+            rt.way_wait_since = None
+            return False
+        if not straight and (not c.moving or waited >= self.start_wait_s):
+            rt.way_wait_since = None
+            self._note(rt.name, "way_replan", f"{c.robot} {'moves' if c.moving else 'stands'}"
+                                              f" in the way after {waited:.1f} s")  # fmt: skip
+            self._plan(rt, replan=True)
+            return True
+        rt.busy_until = self.t + self.start_recheck_s
+        return True
 
     def _separation_speed(self, rt: ArmState) -> None:
         """Speed and separation monitoring: while another robot moves, and it (or what it

@@ -101,6 +101,7 @@ class ArmState:
     plan_others: dict = field(default_factory=dict)
     yield_to: str = ""  # the robot this one yields to, while yielding
     last_moving_t: float = 0.0  # when its controller last moved
+    way_wait_since: float | None = None  # waiting to start for another arm's way, since
 
 
 @dataclass

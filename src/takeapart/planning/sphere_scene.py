@@ -148,6 +148,22 @@ class _Arm:
         return out
 
 
+def arm_arm_min(x: dict, y: dict, out: np.ndarray) -> None:
+    """out[k] = min(out[k], the distance between arm geometries x[k] and y[k] (`_Arm.geometry`:
+    capsules and held spheres); y may have batch 1)."""
+    kernels.capsules_min(x["a"], x["b"], x["r"], y["a"], y["b"], y["r"], out)
+    if y["h"].shape[1] > 0:
+        kernels.spheres_capsules_min(
+            y["h"], y["hr"], x["a"], x["b"], x["r"], np.arange(len(x["r"])), out
+        )
+    if x["h"].shape[1] > 0:
+        kernels.spheres_capsules_min(
+            x["h"], x["hr"], y["a"], y["b"], y["r"], np.arange(len(y["r"])), out
+        )
+        if y["h"].shape[1] > 0:
+            kernels.spheres_spheres_min(x["h"], x["hr"], y["h"], y["hr"], out)
+
+
 @dataclass(frozen=True)
 class BatchDistances:
     d_env: np.ndarray  # (N,) min of d_static and d_map
@@ -255,20 +271,8 @@ class SphereScene:
                 x["h"], x["hr"], x["a"], x["b"], x["r"], self._held_vs_caps, d_self
             )
         for arm in self.replicas.values():
-            y = arm.state
-            if y is None:
-                continue
-            kernels.capsules_min(x["a"], x["b"], x["r"], y["a"], y["b"], y["r"], d_robot)
-            if y["h"].shape[1] > 0:
-                kernels.spheres_capsules_min(
-                    y["h"], y["hr"], x["a"], x["b"], x["r"], np.arange(len(x["r"])), d_robot
-                )
-            if has_held:
-                kernels.spheres_capsules_min(
-                    x["h"], x["hr"], y["a"], y["b"], y["r"], np.arange(len(y["r"])), d_robot
-                )
-                if y["h"].shape[1] > 0:
-                    kernels.spheres_spheres_min(x["h"], x["hr"], y["h"], y["hr"], d_robot)
+            if arm.state is not None:
+                arm_arm_min(x, arm.state, d_robot)
         if self.map_margin:
             d_map = d_map - self.map_margin
         d_env = np.minimum(d_static, d_map)
