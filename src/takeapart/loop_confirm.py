@@ -16,7 +16,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from takeapart.perception.placement_check import TopFaceEvidence, top_face_evidence
+from takeapart.perception.placement_check import (
+    TopFaceEvidence,
+    face_in_view,
+    top_face_evidence,
+)
 from takeapart.perception.viewpoints import axis_hit
 from takeapart.tasks.objects import TaskState
 from takeapart.world.cell import Box
@@ -56,6 +60,7 @@ class LoopConfirmation:
                     waiting.pop(i)
                 elif ev is not None and ev.occluded == 0:
                     waiting.pop(i)  # nothing stands in the way: looking again shows no more
+                    absent.append(i)  # not confirmed (named below with its evidence)
         for i in absent + sorted(waiting):
             e = evidence.get(i)
             seen = "no frame" if e is None else f"{e.present} present, {e.absent} absent pixels"
@@ -88,16 +93,16 @@ class LoopConfirmation:
         return verdicts
 
     def _fixed_cameras_see(self, box: Box) -> bool:
-        """Whether a fixed camera returns depth over the box's top face now (an arm above it
-        hides it for the moment, but the camera sees that place)."""
+        """Whether a fixed camera sees the place of the box's top face, within its field of
+        view and depth range (`placement_check.face_in_view`; an arm above it hides it for
+        the moment, but the camera sees that place). Not from the depth: an arm in front of a
+        place beyond the range returns depth, and the place then went unconfirmed once the
+        arm had moved away (seen with three robots, the concurrent schedule's waits)."""
         for cam in self.runtime.cameras.values():
             f = cam.capture()
             if f is None:
                 return True  # an outage: the camera is there; the confirmation waits for it
-            e = top_face_evidence(
-                f.depth, f.intrinsics, f.T_world_camera, box.T_world_box, box.size
-            )
-            if e.no_return < e.present + e.absent + e.occluded:
+            if face_in_view(f.intrinsics, f.T_world_camera, box.T_world_box, box.size):
                 return True
         return False
 

@@ -90,3 +90,18 @@ def test_the_fixed_camera_confirms_a_part_on_its_dropoff_and_not_beside_it(label
             top_face_evidence(f.depth, f.intrinsics, f.T_world_camera, T, comp.size).verdict()
             == "present"
         )
+
+
+def test_face_in_view_is_geometry_not_what_stands_in_front():
+    from takeapart.perception.placement_check import face_in_view
+
+    assert face_in_view(K, T_CAM, T_BOX, SIZE)  # 0.96 m below the camera, in the middle
+    # the same face 3.5 m below the camera: beyond its 3 m range, never seen, whatever an
+    # arm in front of it would return
+    assert not face_in_view(K, pose((0.0, 0.0, 3.5), (np.pi, 0.0, 0.0)), T_BOX, SIZE)
+    # out of the field of view: 2 m to the side at 0.96 m depth (the image spans +-0.48 m)
+    assert not face_in_view(K, T_CAM, pose((2.0, 0.0, 0.02)), SIZE)
+    # half in view at the image's edge: the points that project inside count
+    edge = pose((0.48, 0.0, 0.02))
+    assert face_in_view(K, T_CAM, edge, SIZE)
+    assert not face_in_view(K, T_CAM, edge, SIZE, min_pixels=10_000)
