@@ -49,32 +49,44 @@ def test_case_study_three_completes_all_six_objects(tmp_path):
 
 
 def test_goal_policies_pick_a_valid_branch_of_the_pose():
-    """nearest: the branch nearest the start (the GMM-informed planner's goal); sampled: a
-    valid branch at random (MoveIt's pose goal, the default planner's), reproducible from
-    the seed; both reach the same TCP pose."""
+    """nearest: the branch nearest the start (the GMM-informed planner's goal); moveit (the
+    default planner's): every valid branch, in an order drawn from the seed; sampled: one
+    valid branch at random; all reproducible from the seed, all at the same TCP pose."""
+    from takeapart.planning import goals
     from takeapart.planning.queries import pick_goal
 
     cell = Cell.load()
     r2 = cell.robot("r2")
     T = pick_goal(cell.component("leaf_cell_1"))
     picks = {}
-    for planner in ("gmm", "default"):
+    for planner, goal_ik in (("gmm", "auto"), ("default", "auto"), ("default", "sampled")):
         for seed in (0, 1, 2, 3):
-            loop = DisassemblyLoop(cell, planner=planner, seed=seed, record=False)
+            loop = DisassemblyLoop(cell, planner=planner, seed=seed, record=False,
+                                   goal_ik=goal_ik)  # fmt: skip
             try:
-                assert loop.goal_ik == {"gmm": "nearest", "default": "sampled"}[planner]
+                want = {"gmm": "nearest", "default": "moveit"}[planner]
+                assert loop.goal_ik == (want if goal_ik == "auto" else goal_ik)
                 q = loop._goal_q("r2", T, r2.observation)
-                again = DisassemblyLoop(cell, planner=planner, seed=seed, record=False)
+                again = DisassemblyLoop(cell, planner=planner, seed=seed, record=False,
+                                        goal_ik=goal_ik)  # fmt: skip
                 assert (again._goal_q("r2", T, r2.observation) == q).all()
                 again.close()
-                assert float(loop.ex.robots["r2"].fast.distances_batch(q).d_total[0]) > 0.02
+                Q = np.atleast_2d(q)
+                assert (loop.ex.robots["r2"].fast.distances_batch(Q).d_total > 0.02).all()
+                check = goals.SceneCheck(loop.ex.robots["r2"].fast)
+                b = goals.branches(r2, check, T, r2.observation)
             finally:
                 loop.close()
-            np.testing.assert_allclose(r2.kinematics.fk(q), T, atol=1e-6)
-            picks[(planner, seed)] = q
+            for qi in Q:
+                np.testing.assert_allclose(r2.kinematics.fk(qi), T, atol=1e-6)
+            picks[(planner, goal_ik, seed)] = q
     nearest = r2.ik.solve_nearest(T, r2.observation)
-    assert all((picks[("gmm", s)] == nearest).all() for s in range(4))
+    assert all((picks[("gmm", "auto", s)] == nearest).all() for s in range(4))
+    # moveit: every valid branch, each once, in orders that differ between seeds
+    sets = [picks[("default", "auto", s)] for s in range(4)]
+    assert all(sorted(map(tuple, Q)) == sorted(map(tuple, b.q[b.valid])) for Q in sets)
+    assert len(sets[0]) >= 2 and len({tuple(Q[0]) for Q in sets}) > 1
     # over four seeds the sampled goals are not all the nearest branch
-    assert any((picks[("default", s)] != nearest).any() for s in range(4))
+    assert any((picks[("default", "sampled", s)] != nearest).any() for s in range(4))
     with pytest.raises(ValueError, match="goal_ik"):
         DisassemblyLoop(cell, goal_ik="far", record=False)

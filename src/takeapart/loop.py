@@ -64,21 +64,28 @@ LIFT_M = 0.15
 
 LOST_SEARCH_M = 0.6  # a part lost on the way is looked for this far from where it was lost
 
-GOAL_IK = ("auto", "nearest", "sampled")
+GOAL_IK = ("auto", "moveit", "nearest", "sampled")
 GOAL_RETRIES = 3
 
 
 def default_goal_ik(planner: str) -> str:
-    """How a pose goal (pre-grasp, above the drop-off) becomes a joint goal, per planner:
+    """How a pose goal (pre-grasp, above the drop-off) becomes joint goals, per planner:
 
-    - "sampled" for the default planner, MoveIt's behaviour for a pose goal: IK seeded from
-      a random state gives the goal state, and OMPL's RRTConnect connects to the first goal
-      state it is given, so the goal is any valid branch of the arm (shoulder left/right,
-      elbow up/down, wrist flipped), here a uniform choice among the valid branches, each at
-      the 2 pi shift nearest the start;
-    - "nearest" for the GMM-informed planner: the branch the demonstrations took, the valid
-      solution nearest the start (the expert-like goal the TP-GMM's reproduction ends at)."""
-    return "sampled" if planner == "default" else "nearest"
+    - "moveit" for the default planner, MoveIt's behaviour for a pose goal: every valid IK
+      branch (in the executor scene with the loop's margin, in an order drawn from the loop's
+      goal rng, at most `goals.MOVEIT_MAX_GOAL_SAMPLES`) is a goal state, a root of
+      RRTConnect's goal tree; the first connection wins and simplification follows
+      (`planning.goals.moveit_goal_states`, `planning.ompl_planner`). Replans of the motion
+      re-offer the set (`execution.replanner`). Under the condition-number limit only the
+      goal states on the start's branch can be reached, and only those are planned to
+      (`planning.condition_limit.start_branch_goal_states`);
+    - "nearest" for the GMM-informed planner: the valid solution nearest the start (the
+      demonstrations' generator solves IK nearest the previous sample, so this is the branch
+      they end on; it is not learned by the TP-GMM);
+    - "sampled" (a named option only): one uniformly drawn valid branch per attempt, the
+      baseline's rule before issue 17 (a new draw when no plan reaches it, at most
+      `GOAL_RETRIES` times)."""
+    return "moveit" if planner == "default" else "nearest"
 
 
 @dataclass
@@ -237,8 +244,9 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
             for r in self.cell.robots
         ]
 
-    def _move(self, robot: str, q_goal: np.ndarray, label: str, stage: str, rec: ObjectRecord):
-        m = self.ex.move(robot, q_goal, label, stage=stage)
+    def _move(self, robot: str, q_goal: np.ndarray, label: str, stage: str, rec: ObjectRecord,
+              goal_states: np.ndarray | None = None):  # fmt: skip
+        m = self.ex.move(robot, q_goal, label, stage=stage, goal_states=goal_states)
         self._wait(robot, 180.0)
         rec.motions.append(m)
         rec.replans += m.replans
@@ -250,23 +258,31 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
     def _goal_q(self, robot: str, T_world_tcp: np.ndarray, q_ref: np.ndarray):
         """The joint goal for a pose goal, by the loop's goal policy (`default_goal_ik`):
         the rules live in `planning.goals`; validity is checked in this robot's executor scene
-        with the loop's 0.02 m margin."""
+        with the loop's 0.02 m margin. "moveit": the goal states (n, 6), drawn from the loop's
+        goal rng; the other policies: one configuration (6,); None: no IK solution."""
         check = goals.SceneCheck(self.ex.robots[robot].fast)
-        return goals.goal_configuration(
-            self.goal_ik, self.cell.robot(robot), check, T_world_tcp, q_ref, self.goal_rng
-        )
+        r = self.cell.robot(robot)
+        if self.goal_ik == "moveit":
+            b = goals.branches(r, check, T_world_tcp, q_ref)
+            if len(b) == 0:
+                return None
+            idx = goals.moveit_goal_states(b, self.goal_rng)
+            # none valid: the nearest candidate, which the planner then checks and says why
+            return b.q[idx] if len(idx) else b.q[:1]
+        return goals.goal_configuration(self.goal_ik, r, check, T_world_tcp, q_ref, self.goal_rng)
 
     def _move_to_pose(self, robot, T, q_ref, label, stage, rec, unreachable: str) -> None:
-        """A motion to a pose goal. With sampled goals a goal that no plan reaches is
-        replaced by another branch (MoveIt samples a new goal state for a new request), at
-        most `GOAL_RETRIES` times."""
+        """A motion to a pose goal. "moveit": one motion offered every goal state (its replans
+        re-offer them). "sampled": a goal that no plan reaches is replaced by another branch
+        (a new request with a new goal state), at most `GOAL_RETRIES` times."""
         tries = GOAL_RETRIES if self.goal_ik == "sampled" else 1
         for k in range(tries):
             q = self._goal_q(robot, T, q_ref)
             if q is None:
                 raise RuntimeError(unreachable)
+            states = q if q.ndim == 2 else None
             try:
-                self._move(robot, q, label, stage, rec)
+                self._move(robot, q if states is None else q[0], label, stage, rec, states)
                 return
             except RuntimeError as exc:
                 if k == tries - 1 or "no path" not in str(exc):

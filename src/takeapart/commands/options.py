@@ -23,8 +23,10 @@ GoalIk = Annotated[
     str,
     typer.Option(
         "--goal-ik",
-        help="how a pose goal becomes a joint goal: auto (sampled for the default planner as "
-        "MoveIt does, nearest for gmm), nearest or sampled for both",
+        help="how a pose goal becomes joint goals: auto (moveit for the default planner, "
+        "nearest for gmm), moveit (every valid IK branch a goal state of one RRTConnect "
+        "query, as MoveIt), nearest (the valid branch nearest the start) or sampled (one "
+        "random valid branch per attempt) for both planners; cases 1, 2 and 3",
     ),
 ]
 

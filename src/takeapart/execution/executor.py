@@ -149,10 +149,13 @@ class ReactiveExecutor(Reactions):
         label: str = "",
         stage: str = "pick",
         allowed_region: tuple[np.ndarray, np.ndarray] | None = None,
+        goal_states: np.ndarray | None = None,
     ) -> MotionRecord:
         """Plan and execute a motion of `robot` to `q_goal` (asynchronously: call `step`).
         `allowed_region` (lo, hi): a world box whose map voxels this robot ignores for this
-        motion (the target's approach volume: the part it is about to take is in the map)."""
+        motion (the target's approach volume: the part it is about to take is in the map).
+        `goal_states` (n, 6): any of them is the goal (a pose goal's MoveIt-like goal states,
+        offered to every plan and replan of the motion)."""
         rt = self.robots[robot]
         lo, hi = allowed_region if allowed_region is not None else (None, None)
         rt.monitor.set_allowed_region(lo, hi)
@@ -160,6 +163,7 @@ class ReactiveExecutor(Reactions):
             raise RuntimeError(f"robot {robot} is still executing {rt.motion.label}")
         self._adopt_joint_state(rt)
         rec = MotionRecord(robot, label, np.asarray(q_goal, float).copy(), self.t, stage=stage)
+        rec.goal_states = None if goal_states is None else np.array(goal_states, float)
         rt.motion, rt.plan_failures = rec, 0
         self.records.append(rec)
         self._plan(rt, replan=False)
@@ -348,7 +352,7 @@ class ReactiveExecutor(Reactions):
         rec = rt.motion
         assert rec is not None
         req = PlanRequest(rt.name, rt.controller.q.copy(), rec.q_goal, replan, rec.stage,
-                          self.give_up.max_condition)  # fmt: skip
+                          self.give_up.max_condition, rec.goal_states)  # fmt: skip
         self._sync_replicas()
         self._remember_others(rt)
         w0 = time.perf_counter()
@@ -376,6 +380,8 @@ class ReactiveExecutor(Reactions):
             rt.busy_until += self.give_up.retry_wait_s
             return
         rt.plan_failures = 0
+        if rec.goal_states is not None:
+            rec.q_goal = traj.q[-1].copy()  # the goal state this plan ends at
         rec.planned_paths.append(traj.q.copy())
         self._note(rt.name, "replan" if replan else "plan", f"{traj.duration:.2f} s")
         rt.pending_traj, rt.state = traj, "planning"

@@ -24,6 +24,9 @@ class PlanRequest:
     stage: str = "pick"  # which TP-GMM guides it: pick or place
     # the condition-number limit of the plan's states (`planning.condition_limit`), or None
     max_condition: float | None = None
+    # a motion to a pose goal under the MoveIt-like goal policy: every goal state (n, 6) the
+    # planner may end at (goal-tree roots, the first connection wins; `q_goal` is the first)
+    goal_states: np.ndarray | None = None
 
 
 # A planner: (request, fast scene, exact scene) -> (trajectory or None, reason)
@@ -78,6 +81,9 @@ class MotionRecord:
     # the monitor stops only while the gap closes
     escape: bool = False
     escapes: int = 0  # joint-space escapes from a singularity (`singular_escape`)
+    # the goal states of a pose goal (MoveIt-like, `PlanRequest.goal_states`); `q_goal` is
+    # then the one the latest accepted plan ends at
+    goal_states: np.ndarray | None = None
 
 
 @dataclass

@@ -4,6 +4,16 @@ robot's own scenes, its time-parameterised result as the controller's trajectory
 Each call draws its seed from one generator, so a run with the same seed asks OMPL the same
 questions in the same order; what differs between runs is only what the wall clock decides
 (planning time counted into simulated time).
+
+Goal states (`PlanRequest.goal_states`, the loop's MoveIt-like policy for a pose goal): every
+plan of the motion, the replans included, is offered the whole set as goal-tree roots, as
+MoveIt does: a replan (`plan_execution`'s replanning, or a new `move_group` request after a
+stop) plans the same `MotionPlanRequest` again, whose pose goal constraint its goal sampler
+turns into goal states afresh; it does not keep the state the previous path ended at. Here a
+replan re-offers the motion's set in a new random order (one `rng.permutation` of the
+planner's stream: MoveIt's fresh IK samples come in a new order), each state re-checked in the
+scene as it is now (`planning.problem`), so a replan may end at another goal state than the
+first plan; the executor then holds the one the accepted plan ends at as the motion's goal.
 """
 
 from __future__ import annotations
@@ -38,10 +48,13 @@ def make_planner(
     def plan(req: PlanRequest, fast: SphereScene, exact: PlanningScene):
         # keep new paths `map_margin` clear of what the map holds (things that move), as far
         # as the start and the goal allow: an arm already close to something may still leave
-        d_ends = fast.distances_batch(np.stack([req.q_start, req.q_goal])).d_map
-        fast.map_margin = float(np.clip(d_ends.min() - 0.02, 0.0, map_margin))
+        goals = _goal_states(req)
+        d_ends = fast.distances_batch(np.vstack([req.q_start[None], goals])).d_map
+        # the margin the start and the best goal allow (a goal closer is then left out)
+        d_allowed = min(d_ends[0], d_ends[1:].max())
+        fast.map_margin = float(np.clip(d_allowed - 0.02, 0.0, map_margin))
         try:
-            res = _plan(req, fast, exact)
+            res = _plan(req, fast, exact, goals)
         finally:
             fast.map_margin = 0.0
         if not res.success or res.trajectory is None:
@@ -49,14 +62,21 @@ def make_planner(
         tr = res.trajectory
         return JointTrajectory(tr.t - tr.t[0], tr.q, tr.qd), ""
 
-    def _plan(req: PlanRequest, fast: SphereScene, exact: PlanningScene):
+    def _goal_states(req: PlanRequest) -> np.ndarray:
+        """(n, 6): the request's goal states (a replan: in a new order), or its one goal."""
+        if req.goal_states is None:
+            return np.asarray(req.q_goal, float)[None]
+        Q = np.asarray(req.goal_states, float)
+        return Q[rng.permutation(len(Q))] if req.replan and len(Q) > 1 else Q
+
+    def _plan(req: PlanRequest, fast: SphereScene, exact: PlanningScene, goals: np.ndarray):
         return plan_motion(
             cell,
             QueryScenes(exact, fast),
             req.robot,
             req.q_start,
             stage=req.stage,
-            q_goal=req.q_goal,
+            q_goal=goals if req.goal_states is not None else req.q_goal,
             planner=planner,
             seed=int(rng.integers(2**31 - 1)),
             time_limit_s=time_limit_s,

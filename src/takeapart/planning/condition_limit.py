@@ -125,3 +125,31 @@ def same_branch_goal(robot, validity, q_start: np.ndarray, q_goal: np.ndarray) -
         if branch_signs(m, q) == want and validity.is_valid(q):
             return q
     return None
+
+
+def start_branch_goal_states(
+    robot, validity, q_start: np.ndarray, goals: np.ndarray
+) -> tuple[np.ndarray, int]:
+    """The goal states (k, 6) of one pose goal (MoveIt-like goal states) that a path within
+    the limit can reach, and how many were left out: those on q_start's branch; where none is,
+    the first goal's pose on the start's branch (`same_branch_goal`, as for a single goal);
+    where that does not exist either, all of them (the limit then does not apply,
+    `ConditionLimit.for_query`).
+
+    Why this and not MoveIt's set as is: under the limit a goal state on another branch is a
+    root from which no valid path reaches the start (every path to it crosses a singular
+    set), so RRTConnect would grow a goal tree there that can never connect. MoveIt's own
+    goal sampler would hand such states over (it checks each state, not its reachability) and
+    the baseline would spend planning time on them; leaving them out favours the baseline,
+    not the GMM-informed planner, whose single goal gets the same rule. Both planners so get
+    the same validity: paths that keep the limit, to goals that such a path can reach."""
+    goals = np.atleast_2d(np.asarray(goals, dtype=float))
+    m = SingularityMeasure.of(robot)
+    want = branch_signs(m, q_start)
+    keep = np.array([branch_signs(m, g) == want for g in goals])
+    if keep.any():
+        return goals[keep], int((~keep).sum())
+    q_b = same_branch_goal(robot, validity, q_start, goals[0])
+    if q_b is not None:
+        return q_b[None], len(goals)
+    return goals, 0

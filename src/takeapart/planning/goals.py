@@ -31,6 +31,11 @@ Policies:
   the start: MoveIt's random-seed IK also returns the other 2 pi shifts of a branch (joints
   with +-2 pi limits), which only lengthen joint paths, so leaving them out favours the
   baseline, not the GMM;
+  The closed loop's "moveit" policy (the default planner's goal there, `loop.default_goal_ik`)
+  draws these goal states in the executor scene with `LOOP_GOAL_MARGIN_M` and the loop's
+  goal rng, and hands them to every plan and replan of the motion
+  (`PlanRequest.goal_states`); under the condition-number limit only those on the start's
+  branch are planned to (`condition_limit.start_branch_goal_states`);
 - `nearest_goal`: the nearest candidate, unchecked;
 - the loop's "nearest" policy (the GMM-informed planner's goal in the closed loop): the valid
   candidate nearest the reference, as `nearest_valid`; the nearest candidate unchecked when

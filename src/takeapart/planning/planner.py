@@ -35,7 +35,12 @@ import numpy as np
 from takeapart.learning.region import RegionQ
 from takeapart.learning.store import ModelStore
 from takeapart.learning.tpgmm import TPGMM
-from takeapart.planning.condition_limit import ConditionLimit, branch_signs, same_branch_goal
+from takeapart.planning.condition_limit import (
+    ConditionLimit,
+    branch_signs,
+    same_branch_goal,
+    start_branch_goal_states,
+)
 from takeapart.planning.guidance import choose_model, query_frames, region_for
 from takeapart.planning.metrics import PathMetrics, fraction_in_region, path_metrics
 from takeapart.planning.ompl_planner import RRTConnectQuery
@@ -207,8 +212,11 @@ def plan_motion(
     for (robot, stage) with the synthetic stand-in as fallback). `goal_policy` turns a pose
     goal into joint goals (`problem.GOAL_POLICIES`: "nearest", "sampled", or "moveit":
     MoveIt's goal states, several goal-tree roots, the first connection wins; the result's
-    problem then holds the goal state the accepted path ends at). Never raises for a bad
-    query: the result says why (`reason`)."""
+    problem then holds the goal state the accepted path ends at). `q_goal` (n, 6): goal
+    states drawn by the caller (the closed loop's "moveit" policy), planned to the same way.
+    With `max_condition`, goal states on another branch than the start's are left out
+    (`condition_limit.start_branch_goal_states`). Never raises for a bad query: the result
+    says why (`reason`)."""
     if planner not in PLANNERS:
         raise ValueError(f"planner {planner!r}: expected one of {PLANNERS}")
     if planner == "gmm" and sampler not in SAMPLER_MODES:
@@ -243,7 +251,16 @@ def plan_motion(
     if max_condition is not None:
         meas = SingularityMeasure.of(r)
         start_branch = branch_signs(meas, problem.q_start)
-        if problem.q_goals is None and branch_signs(meas, problem.q_goal) != start_branch:
+        dropped = 0
+        if problem.q_goals is not None:
+            # several goal states: those a path within the limit can reach (`condition_limit`)
+            kept, dropped = start_branch_goal_states(r, validity, problem.q_start, problem.q_goals)
+            if dropped:
+                moved_goal = len(kept) == 1 and not any(
+                    np.array_equal(kept[0], g) for g in problem.q_goals
+                )
+                problem = dataclasses.replace(problem, q_goal=kept[0], q_goals=kept)
+        elif branch_signs(meas, problem.q_goal) != start_branch:
             # the goal's pose on the start's branch: reachable within the limit
             q_b = same_branch_goal(r, validity, problem.q_start, problem.q_goal)
             if q_b is not None:
@@ -253,7 +270,8 @@ def plan_motion(
         validity.condition = lim
         validity.clear_cache()  # edges checked while the problem was set up
         limit_stats = {"max_condition": lim.max_condition, "applies": lim.applies,
-                       "note": lim.note, "goal_to_start_branch": moved_goal}  # fmt: skip
+                       "note": lim.note, "goal_to_start_branch": moved_goal,
+                       "goal_states_other_branch": dropped}  # fmt: skip
 
     # -- guidance and sampler ---------------------------------------------------------------
     model_source = None

@@ -180,7 +180,9 @@ def make_problem(
 ) -> PlanningProblem:
     """Build and check a query (start valid, goal reachable and valid) or raise
     `ProblemError`. Exactly one of `T_world_goal` and `q_goal` is given. A pose goal becomes
-    joint goals by `goal_policy` (`GOAL_POLICIES`; "moveit" and "sampled" draw from `rng`)."""
+    joint goals by `goal_policy` (`GOAL_POLICIES`; "moveit" and "sampled" draw from `rng`).
+    `q_goal` (n, 6) is a set of goal states already drawn (the closed loop's MoveIt-like
+    policy): the valid ones become the problem's `q_goals` (policy "states")."""
     if goal_policy not in GOAL_POLICIES:
         raise ValueError(f"goal policy {goal_policy!r}: expected one of {GOAL_POLICIES}")
     if stage not in STAGES:
@@ -200,6 +202,10 @@ def make_problem(
             choice = select_goal(robot, validity, T_world_goal, q_start, exact, goal_policy, rng)
         qg = choice.q_goal
         T_goal = np.asarray(T_world_goal, dtype=float)
+    elif np.ndim(q_goal) == 2:
+        q_goals = _given_goal_states(robot, validity, np.asarray(q_goal, dtype=float), exact)
+        qg = q_goals[0]
+        T_goal = robot.kinematics.fk(qg)
     else:
         qg = np.asarray(q_goal, dtype=float)
         if qg.shape != (6,) or not robot.kinematics.within_limits(qg, tol=1e-9):
@@ -222,5 +228,26 @@ def make_problem(
         validity.d_min,
         choice,
         q_goals,
-        goal_policy if T_world_goal is not None else "given",
+        goal_policy if T_world_goal is not None else ("given" if q_goals is None else "states"),
     )
+
+
+def _given_goal_states(
+    robot: CellRobot, validity: FastValidity, Q: np.ndarray, exact: PlanningScene | None
+) -> np.ndarray:
+    """Several given goal configurations of one pose goal (the loop's MoveIt-like goal states,
+    (n, 6)): those within the limits and valid now, in the order given. MoveIt's goal sampler
+    checks each goal state in the scene as it is when the request is planned, so a state that
+    was valid when the motion began and is not any more (something moved next to it) is
+    dropped, not planned to; `goal_in_collision` when none is left."""
+    if Q.shape[1:] != (6,) or len(Q) == 0:
+        raise ProblemError("goal_unreachable", f"goal states must be (n >= 1, 6), got {Q.shape}")
+    ok = np.array([robot.kinematics.within_limits(q, tol=1e-9) for q in Q])
+    ok &= np.asarray(validity.d_total(Q), dtype=float) >= validity.d_min
+    if not ok.any():
+        raise ProblemError(
+            "goal_in_collision",
+            f"all {len(Q)} goal states violate d_min = {validity.d_min} m or the limits"
+            f"{_describe(exact, Q[0])}",
+        )
+    return Q[ok]
