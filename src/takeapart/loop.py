@@ -135,9 +135,11 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
         runtime: SimRuntime | None = None,
         give_up: GiveUp | None = None,
         schedule: str = "paper",
+        sampler: str = "efficient",
     ):
         self.cell = cell
         self.planner = planner
+        self.sampler = sampler  # the GMM-informed planner's (`make_planner`)
         if goal_ik not in GOAL_IK:
             raise ValueError(f"goal_ik: expected one of {', '.join(GOAL_IK)}, got '{goal_ik}'")
         self.goal_ik = default_goal_ik(planner) if goal_ik == "auto" else goal_ik
@@ -151,7 +153,7 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
         self.ex = ReactiveExecutor(
             cell,
             self.runtime,
-            make_planner(cell, planner, seed),
+            make_planner(cell, planner, seed, sampler=sampler),
             count_planning_time=count_planning_time,
             wmap=WorkspaceMap(cell, prune_filter=fast.filter, reuse_rays=fast.map),
             skip_same_frame=fast.map,
@@ -261,15 +263,9 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
         with the loop's 0.02 m margin. "moveit": the goal states (n, 6), drawn from the loop's
         goal rng; the other policies: one configuration (6,); None: no IK solution."""
         check = goals.SceneCheck(self.ex.robots[robot].fast)
-        r = self.cell.robot(robot)
-        if self.goal_ik == "moveit":
-            b = goals.branches(r, check, T_world_tcp, q_ref)
-            if len(b) == 0:
-                return None
-            idx = goals.moveit_goal_states(b, self.goal_rng)
-            # none valid: the nearest candidate, which the planner then checks and says why
-            return b.q[idx] if len(idx) else b.q[:1]
-        return goals.goal_configuration(self.goal_ik, r, check, T_world_tcp, q_ref, self.goal_rng)
+        return goals.goal_configuration(
+            self.goal_ik, self.cell.robot(robot), check, T_world_tcp, q_ref, self.goal_rng
+        )
 
     def _move_to_pose(self, robot, T, q_ref, label, stage, rec, unreachable: str) -> None:
         """A motion to a pose goal. "moveit": one motion offered every goal state (its replans

@@ -60,3 +60,34 @@ def stress_trial(
            "makespan_s": float(rng.uniform(100, 200))}
     atomic_write_json(Path(workdir) / stress.RESULTS_FILE, res)
     return {**stress.cell_record(res, seed, path), "index": index}
+
+
+def dispatch_trial(case: int, planner: str, seed: int, index: int, **kw) -> dict:
+    """`compare --trial-function fake_trial:dispatch_trial`: the real trial function
+    (`experiments.trial.run_trial`) with each case's own trial replaced by a stand-in that
+    reports the goal policy and sampler it was called with (what the command handed down)."""
+    from takeapart.experiments import case1, case2, case3, trial
+
+    seen: dict = {}
+
+    def case12(*args, goal_ik: str = "auto", sampler: str = "efficient", **_kw) -> dict:
+        seen.update(goal_ik=goal_ik, sampler=sampler)
+        return fake(case, planner, seed, index)
+
+    def run3(*args, goal_ik: str = "auto", sampler: str = "efficient", vary_parts=None, **_kw):
+        seen.update(goal_ik=goal_ik, sampler=sampler, vary_parts=None if vary_parts is None
+                    else vary_parts.to_dict())  # fmt: skip
+        return {}, None, {}
+
+    def metrics3(res: dict) -> dict:
+        return fake(case, planner, seed, index)
+
+    case1.run_trial, case2.run_trial = case12, case12
+    case3.run_case3, case3.trial_metrics = run3, metrics3
+    out = trial.run_trial(case, planner, seed, index, **kw)
+    return {**out, **{f"seen_{k}": str(v) for k, v in seen.items()}}
+
+
+def fake(case: int, planner: str, seed: int, index: int) -> dict:
+    os.environ.setdefault("FAKE_TRIAL_S", "0.05")
+    return trial(case, planner, seed, index)

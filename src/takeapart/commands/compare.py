@@ -24,9 +24,12 @@ from takeapart.commands.options import (
     GoalIk,
     Reproducible,
     Resume,
+    Sampler,
     Schedule,
+    VaryParts,
     allow_fallback,
     check_goal_ik,
+    check_sampler,
     check_schedule,
     check_sweep_options,
     seed_option,
@@ -49,6 +52,8 @@ def register(app: typer.Typer) -> None:
         reproducible: Reproducible = False,
         goal_ik: GoalIk = "auto",
         schedule: Schedule = "paper",
+        sampler: Sampler = "efficient",
+        vary_parts: VaryParts = True,
         backend: Backend = "local",
         address: Address = None,
         resume: Resume = False,
@@ -60,6 +65,7 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Default against GMM-informed RRTConnect over N trials of a case study."""
         check_goal_ik(goal_ik)
+        check_sampler(sampler)
         check_schedule(schedule)
         if schedule != "paper" and case != 3:
             raise UserError(f"--schedule: case {case} has no schedule (only case 3 has tasks)")
@@ -86,12 +92,15 @@ def register(app: typer.Typer) -> None:
         config_path = None if config is None else str(config.resolve())
         env = {FALLBACK_ENV: "1"} if fallback_model else {}
         function = trial_function or TRIAL_FUNCTION
+        from takeapart.world.variation import PartTolerance
+
+        tol = PartTolerance() if vary_parts else None
         specs = trial_specs(case, trials, seed, config_path, reproducible, goal_ik, env, function,
-                            schedule=schedule)  # fmt: skip
+                            schedule=schedule, sampler=sampler, vary_parts=tol)  # fmt: skip
         manifest = {
             "sweep": "compare", "case": case, "trials": trials, "seed": seed,
             "config": config_path, "reproducible": reproducible, "goal_ik": goal_ik,
-            "schedule": schedule,
+            "schedule": schedule, "sampler": sampler, "vary_parts": vary_parts,
             "allow_fallback_model": fallback_model, "trial_function": function,
         }  # fmt: skip
         finished = prepare_sweep(out, manifest, [s.key for s in specs], resume)
@@ -123,7 +132,8 @@ def register(app: typer.Typer) -> None:
                 res = compare(
                     case, trials, seed, jobs, config_path, reproducible, on_done=done,
                     goal_ik=goal_ik, schedule=schedule, specs=specs, out_dir=out, manifest=manifest,
-                    finished=finished, backend=backend, address=address,
+                    finished=finished, backend=backend, address=address, sampler=sampler,
+                    vary_parts=tol,
                 )  # fmt: skip
             except (KeyboardInterrupt, Terminated):
                 kept = f"; they are in {out / 'trials'}, continue with --resume" if out else ""

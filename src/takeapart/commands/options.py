@@ -30,6 +30,32 @@ GoalIk = Annotated[
     ),
 ]
 
+Sampler = Annotated[
+    str,
+    typer.Option(
+        "--sampler",
+        help="the GMM-informed planner's sampler: efficient (our joint-interpolation variant) "
+        "or region (the paper's Algorithm 1: states, edges and shortcuts kept in the region "
+        "Q); the default planner samples uniformly",
+    ),
+]
+LOOP_SAMPLERS = ("efficient", "region")
+
+
+def check_sampler(value: str) -> None:
+    if value not in LOOP_SAMPLERS:
+        raise UserError(f"--sampler: expected {' or '.join(LOOP_SAMPLERS)}, got '{value}'")
+
+
+VaryParts = Annotated[
+    bool,
+    typer.Option(
+        "--vary-parts/--no-vary-parts",
+        help="each part of the simulated world at a pose drawn from the seed within the "
+        "fixture tolerance (+-3 mm, +-2 deg of yaw; the loop learns it through its cameras)",
+    ),
+]
+
 
 Schedule = Annotated[
     str,

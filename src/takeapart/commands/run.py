@@ -19,10 +19,13 @@ from takeapart.commands.options import (
     AllowFallbackModel,
     GoalIk,
     Reproducible,
+    Sampler,
     Schedule,
+    VaryParts,
     allow_fallback,
     check_goal_ik,
     check_number,
+    check_sampler,
     check_schedule,
     seed_option,
 )
@@ -89,6 +92,8 @@ def register(app: typer.Typer) -> None:
         reproducible: Reproducible = False,
         goal_ik: GoalIk = "auto",
         schedule: Schedule = "concurrent",
+        sampler: Sampler = "efficient",
+        vary_parts: VaryParts = False,
         fallback_model: AllowFallbackModel = False,
         models_dir: ModelsDir = None,
         blocked_for: Annotated[
@@ -105,6 +110,7 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Closed-loop disassembly of the pack: perception, tasks, planning, reactive execution."""
         check_goal_ik(goal_ik)
+        check_sampler(sampler)
         check_schedule(schedule)
         check_number("--blocked-for", blocked_for, positive=True)
         check_number("--max-condition", max_condition, positive=True)
@@ -130,12 +136,13 @@ def register(app: typer.Typer) -> None:
             print(f"takeapart run: {msg}", file=sys.stderr, flush=True)
 
         from takeapart.execution.records import GiveUp
+        from takeapart.world.variation import PartTolerance
 
         res, recording, swept = run_case3(
             cell, planner, seed, count_planning_time=not reproducible,
             record=out is not None, progress=progress, goal_ik=goal_ik,
             give_up=GiveUp(blocked_for_s=blocked_for, max_condition=max_condition),
-            schedule=schedule,
+            schedule=schedule, sampler=sampler, vary_parts=PartTolerance() if vary_parts else None,
         )
         from takeapart.planning.guidance import fallbacks
 

@@ -38,10 +38,14 @@ def make_planner(
     time_limit_s: float = 2.0,
     exact_check: bool = False,
     map_margin: float = 0.10,
+    sampler: str = "efficient",
 ) -> PlannerFn:
     """A `PlannerFn` for `ReactiveExecutor`. `exact_check=False` skips the dense exact coal
     re-check of each path (the fast scene is conservative, and the monitor watches the
-    execution); turn it on to certify paths against the exact scene as well."""
+    execution); turn it on to certify paths against the exact scene as well. `sampler`: the
+    GMM-informed planner's (`planning.planner.SAMPLER_MODES`: "efficient", our
+    joint-interpolation variant, or "region", the paper's Algorithm 1); the default planner's
+    is uniform whatever it says."""
     rng = np.random.default_rng(seed)
     store = store if store is not None else packaged_store()
 
@@ -78,6 +82,7 @@ def make_planner(
             stage=req.stage,
             q_goal=goals if req.goal_states is not None else req.q_goal,
             planner=planner,
+            sampler=sampler,
             seed=int(rng.integers(2**31 - 1)),
             time_limit_s=time_limit_s,
             store=store,

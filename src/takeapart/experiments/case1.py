@@ -18,6 +18,7 @@ import numpy as np
 from takeapart.execution.executor import ReactiveExecutor
 from takeapart.execution.replanner import make_planner
 from takeapart.experiments.metrics import deviation_profile, tcp_path_length, tcp_positions
+from takeapart.planning import goals
 from takeapart.planning.queries import pick_goal
 from takeapart.sim.runtime import SimRuntime
 from takeapart.world.cell import Cell
@@ -27,49 +28,71 @@ TARGETS = {"r1": "service_plug_1", "r2": "leaf_cell_1"}
 MAX_TIME_S = 60.0
 
 
-def fresh_executor(cell: Cell, planner: str, seed: int, count_planning_time: bool = True):
+def fresh_executor(
+    cell: Cell, planner: str, seed: int, count_planning_time: bool = True,
+    sampler: str = "efficient",
+):  # fmt: skip
     """A simulated cell at the observation poses, with the pack's parts known, and its
     executor (the planning scenes, monitors and the first map)."""
     runtime = SimRuntime(cell)
     for r in cell.robots:
         runtime.sim.set_joint_positions(r.name, r.observation)
     ex = ReactiveExecutor(
-        cell, runtime, make_planner(cell, planner, seed), count_planning_time=count_planning_time
+        cell, runtime, make_planner(cell, planner, seed, sampler=sampler),
+        count_planning_time=count_planning_time,
     )
     ex.set_known_objects([c.as_box() for c in cell.components])
     ex.scan()
     return ex, runtime
 
 
-def crossing_goals(cell: Cell) -> dict[str, np.ndarray]:
-    goals = {}
+def crossing_goals(ex: ReactiveExecutor, cell: Cell, policy: str, seed: int) -> dict:
+    """Each robot's joint goal(s) for its crossing target's pose, by the goal policy
+    (`loop.default_goal_ik`'s names; the same rule and margin as the loop's, in the
+    executor's scene, the goal rng from the seed): (6,) or, for "moveit", (n, 6)."""
+    rng = np.random.default_rng([seed, 7])
+    out = {}
     for name, cid in TARGETS.items():
         r = cell.robot(name)
-        q = r.ik.solve_nearest(pick_goal(cell.component(cid)), r.observation)
+        check = goals.SceneCheck(ex.robots[name].fast)
+        q = goals.goal_configuration(
+            policy, r, check, pick_goal(cell.component(cid)), r.observation, rng
+        )
         if q is None:
             raise RuntimeError(f"case 1: no IK for {name}'s target above {cid}")
-        goals[name] = q
-    return goals
+        out[name] = q
+    return out
 
 
-def _execute(cell, planner, seed, moving, goals, count_planning_time):
-    ex, runtime = fresh_executor(cell, planner, seed, count_planning_time)
+def _execute(cell, planner, seed, moving, policy, count_planning_time, sampler):
+    ex, runtime = fresh_executor(cell, planner, seed, count_planning_time, sampler)
     try:
-        recs = {n: ex.move(n, goals[n], f"case1 {n}") for n in moving}
+        targets = crossing_goals(ex, cell, policy, seed)  # the same in every run of a seed
+        recs = {}
+        for n in moving:
+            q = targets[n]
+            states = q if q.ndim == 2 else None
+            recs[n] = ex.move(n, q if states is None else q[0], f"case1 {n}", goal_states=states)
         ex.run(max_time=MAX_TIME_S)
         return recs, ex
     finally:
         runtime.close()
 
 
-def run_trial(cell: Cell, planner: str, seed: int, count_planning_time: bool = True) -> dict:
-    goals = crossing_goals(cell)
+def run_trial(
+    cell: Cell, planner: str, seed: int, count_planning_time: bool = True,
+    goal_ik: str = "auto", sampler: str = "efficient",
+) -> dict:  # fmt: skip
+    """One trial; `goal_ik` as the loop's (`auto`: `loop.default_goal_ik(planner)`)."""
+    from takeapart.loop import default_goal_ik
+
+    policy = default_goal_ik(planner) if goal_ik == "auto" else goal_ik
     names = [n for n in TARGETS if n in {r.name for r in cell.robots}]
     refs = {}
     for n in names:
-        recs, _ = _execute(cell, planner, seed, [n], goals, count_planning_time)
+        recs, _ = _execute(cell, planner, seed, [n], policy, count_planning_time, sampler)
         refs[n] = recs[n]
-    recs, ex = _execute(cell, planner, seed, names, goals, count_planning_time)
+    recs, ex = _execute(cell, planner, seed, names, policy, count_planning_time, sampler)
     out: dict = {"failed": []}
     profiles = {}
     t_end = 0.0
@@ -94,6 +117,7 @@ def run_trial(cell: Cell, planner: str, seed: int, count_planning_time: bool = T
             out[f"{n}_peak_deviation_m"] = None
     out.update(
         {
+            "goal_policy": policy,
             "time_s": t_end,
             "replans": int(sum(m.replans for m in recs.values())),
             "near_collisions": int(sum(m.near_collisions for m in recs.values())),

@@ -79,10 +79,13 @@ def run_trial(
     repeat: int,
     seed: int,
     count_planning_time: bool = True,
+    goal_ik: str = "auto",
+    sampler: str = "efficient",
 ) -> dict:
     loop = DisassemblyLoop(
-        cell, planner, seed, count_planning_time=count_planning_time, record=False
-    )
+        cell, planner, seed, count_planning_time=count_planning_time, record=False,
+        goal_ik=goal_ik, sampler=sampler,
+    )  # fmt: skip
     try:
         ex = loop.ex
         ex.map_blind = frozenset({"r1"})
@@ -117,6 +120,7 @@ def run_trial(
         return {
             "experiment": experiment,
             "repeat": repeat,
+            "goal_policy": loop.goal_ik,
             "target": target,
             "time_s": None if rec.t_end is None else rec.t_end - rec.t_start,
             "path_length_m": rec.path_length_m,

@@ -13,12 +13,18 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
+import numpy as np
+
 from takeapart.execution.records import GiveUp
 from takeapart.experiments.schedule import schedule_metrics
 from takeapart.experiments.swept import SweptSet, overlap_m3, run_swept_sets
 from takeapart.loop import DisassemblyLoop
 from takeapart.runtime.fast import FastPaths
+from takeapart.sim.runtime import SimRuntime
 from takeapart.world.cell import Cell
+from takeapart.world.variation import PartTolerance, varied_world
+
+VARY_STREAM = 17  # the part poses' generator: default_rng([seed, VARY_STREAM])
 
 
 def run_case3(
@@ -33,15 +39,29 @@ def run_case3(
     setup: Callable[[DisassemblyLoop], None] | None = None,
     give_up: GiveUp | None = None,
     schedule: str = "paper",
+    sampler: str = "efficient",
+    vary_parts: PartTolerance | None = None,
 ) -> tuple[dict, dict | None, dict[str, SweptSet]]:
     """(results, recording or None, swept sets per robot). `setup` is called with the loop
     before it runs (fault injection arms itself on the loop's runtime there). `schedule`:
-    `loop_schedule.SCHEDULES`; case study III is the paper's."""
+    `loop_schedule.SCHEDULES`; case study III is the paper's. `sampler`: the GMM-informed
+    planner's. `vary_parts`: each part of the simulated world at a pose drawn within this
+    fixture tolerance from the seed (`world.variation`; the loop's cell model keeps the
+    nominal poses); the results then hold `part_variation`, what was drawn."""
     wall0 = time.perf_counter()
+    runtime = None
+    variation = None
+    if vary_parts is not None:
+        fast = fast if fast is not None else FastPaths()
+        world, parts = varied_world(cell, np.random.default_rng([seed, VARY_STREAM]), vary_parts)
+        q0 = {r.name: r.observation for r in cell.robots}
+        runtime = SimRuntime(cell, sim=world, fast=fast, q0=q0)
+        variation = {"tolerance": vary_parts.to_dict(), "parts": parts}
     loop = DisassemblyLoop(
         cell, planner, seed, count_planning_time=count_planning_time, progress=progress,
         record=record, goal_ik=goal_ik, fast=fast, give_up=give_up, schedule=schedule,
-    )
+        runtime=runtime, sampler=sampler,
+    )  # fmt: skip
     try:
         initial = {r.name: r.observation for r in cell.robots}
         if setup is not None:
@@ -57,6 +77,10 @@ def run_case3(
         for k, v in schedule_metrics(loop.ex.records, names, res["makespan_s"]).items():
             res.setdefault(k, v)  # the loop's own figures, where it gives them, win
         res["count_planning_time"] = count_planning_time
+        if variation is not None:
+            res["part_variation"] = variation
+        if sampler != "efficient":  # the reference run's results keep their keys
+            res["sampler"] = sampler if planner == "gmm" else "uniform"
         recording = loop.recording() if record else None
     finally:
         loop.close()
@@ -87,4 +111,7 @@ def trial_metrics(res: dict) -> dict:
     out["idle_s"] = dict(res.get("idle_s", {}))
     out["concurrent_motion_s"] = res.get("concurrent_motion_s")
     out["schedule"] = res.get("schedule")
+    out["goal_policy"] = res.get("goal_ik")
+    if "part_variation" in res:
+        out["part_variation"] = res["part_variation"]
     return out

@@ -13,6 +13,7 @@ paper's own figures beside ours.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -21,6 +22,7 @@ from takeapart.experiments.metrics import band
 from takeapart.experiments.stats import summary, welch
 from takeapart.experiments.sweep import TrialSpec, run_sweep
 from takeapart.experiments.tables import metric_unit
+from takeapart.world.variation import PartTolerance
 
 PLANNERS = ("default", "gmm")
 
@@ -102,6 +104,39 @@ def trial_key(planner: str, index: int) -> str:
     return f"{planner}_{index}"
 
 
+VARIED_CASES = (3,)  # the cases whose trials vary the parts' poses (the loop sees them)
+NOT_VARIED = (
+    "sensor noise: the simulated cameras render without noise (the depth noise model is the "
+    "detector's training data's only)"
+)
+
+
+def planner_setup(case: int, planner: str, goal_ik: str = "auto", sampler: str = "efficient",
+                  vary_parts: PartTolerance | None = None) -> dict:  # fmt: skip
+    """What a planner's trials are made of, for the reports: its sampler, its goal policy
+    and what a trial's seed varies."""
+    from takeapart.loop import default_goal_ik
+
+    policy = default_goal_ik(planner) if goal_ik == "auto" else goal_ik
+    varies = ["the planner's random streams (RRTConnect, its sampler, the path simplifier)"]
+    if policy == "moveit":
+        varies.append("the order of the goal states offered to RRTConnect (the goal rng)")
+    elif policy == "sampled":
+        varies.append("the sampled goal branch (the goal rng)")
+    if case in VARIED_CASES and vary_parts is not None:
+        varies.append(
+            f"each part's pose in the simulated world within +-{1000 * vary_parts.xy_m:g} mm "
+            f"and +-{vary_parts.yaw_deg:g} deg of yaw (the loop learns it through its cameras)"
+        )
+    if case == 2:
+        varies.append("not the disturbance: its script is drawn per experiment (trial % 5)")
+    return {
+        "sampler": "uniform" if planner == "default" else sampler,
+        "goal_policy": policy,
+        "seed_varies": varies,
+    }
+
+
 def trial_specs(
     case: int,
     trials: int,
@@ -112,16 +147,24 @@ def trial_specs(
     env: dict[str, str] | None = None,
     function: str = TRIAL_FUNCTION,
     schedule: str = "paper",
+    sampler: str = "efficient",
+    vary_parts: PartTolerance | None = None,
 ) -> list[TrialSpec]:
-    """Every (planner, trial) of a comparison as a sweep's trial, in the order they run."""
+    """Every (planner, trial) of a comparison as a sweep's trial, in the order they run.
+    `vary_parts` applies to the cases in `VARIED_CASES`."""
     specs = []
     for i in range(trials):
         for p in PLANNERS:
             s = trial_seed(seed, i)
             kwargs = {"case": case, "planner": p, "seed": s, "index": i, "config": config,
                       "count_planning_time": not reproducible, "goal_ik": goal_ik}  # fmt: skip
-            if schedule != "paper":  # the key stays as it was for the paper's schedule
+            # the keys stay as they were for the paper's schedule and the efficient sampler
+            if schedule != "paper":
                 kwargs["schedule"] = schedule
+            if sampler != "efficient":
+                kwargs["sampler"] = sampler
+            if vary_parts is not None and case in VARIED_CASES:
+                kwargs["vary_parts"] = dataclasses.asdict(vary_parts)
             meta = {"case": case, "planner": p, "seed": s, "trial": i}
             specs.append(TrialSpec(trial_key(p, i), function, kwargs, meta, dict(env or {})))
     return specs
@@ -259,12 +302,15 @@ def compare(
     finished: dict[str, dict] | None = None,
     backend: str = "local",
     address: str | None = None,
+    sampler: str = "efficient",
+    vary_parts: PartTolerance | None = None,
 ) -> dict:
     """Run (or, with `finished`, resume) a comparison and aggregate it. With `out_dir`
     every trial is written to `out_dir/trials/` as it finishes (`experiments.sweep`)."""
     t0 = time.perf_counter()
     if specs is None:
-        specs = trial_specs(case, trials, seed, config, reproducible, goal_ik, schedule=schedule)
+        specs = trial_specs(case, trials, seed, config, reproducible, goal_ik, schedule=schedule,
+                            sampler=sampler, vary_parts=vary_parts)  # fmt: skip
     results = run_sweep(
         specs, out_dir=out_dir, manifest=manifest, finished=finished, backend=backend,
         jobs=jobs, address=address, on_done=on_done,
@@ -281,4 +327,24 @@ def compare(
     out["count_planning_time"] = not reproducible
     out["goal_ik"] = goal_ik
     out["schedule"] = schedule
+    describe_setup(out, case, goal_ik, sampler, vary_parts)
     return out
+
+
+def describe_setup(out: dict, case: int, goal_ik: str, sampler: str,
+                   vary_parts: PartTolerance | None) -> None:  # fmt: skip
+    """What made the difference, into a comparison's report: each planner's sampler, goal
+    policy and seed use (`setup`), the variation between trials (`part_variation`: the
+    tolerance and every trial's draw) and what no seed varies (`not_varied`)."""
+    out["sampler"] = sampler
+    out["setup"] = {p: planner_setup(case, p, goal_ik, sampler, vary_parts) for p in PLANNERS}
+    varied = vary_parts is not None and case in VARIED_CASES
+    out["part_variation"] = None
+    if varied:
+        draws = {}
+        for p in PLANNERS:
+            for r in out["planners"][p]["trials"]:
+                if "part_variation" in r:
+                    draws.setdefault(str(r["trial"]), r["part_variation"]["parts"])
+        out["part_variation"] = {"tolerance": vary_parts.to_dict(), "trials": draws}
+    out["not_varied"] = [NOT_VARIED] + ([] if varied else ["the parts' poses"])

@@ -153,6 +153,15 @@ def write_compare_report(out_dir: str | os.PathLike[str], compare: dict) -> Path
             ),
         )
     )
+    setup = compare.get("setup") or {}
+    for p, v in setup.items():
+        items.append((
+            f"{PLANNER_LABELS.get(p, p)} planner",
+            _e(f"sampler {v['sampler']}, goal policy {v['goal_policy']}; the seed varies "
+               f"{'; '.join(v['seed_varies'])}"),
+        ))  # fmt: skip
+    if compare.get("not_varied"):
+        items.append(("not varied", _e("; ".join(compare["not_varied"]))))
     body.append(_dl(items))
 
     body.append("<h2>Comparison (the paper's layout)</h2>")

@@ -388,6 +388,21 @@ def run_summary(results: dict) -> str:
     )
 
 
+def setup_lines(compare: dict) -> list[str]:
+    """One line per planner: its sampler, goal policy and what a trial's seed varies
+    (`experiments.compare.describe_setup`), and one for what no seed varies; none for a
+    report written before they were recorded."""
+    setup = compare.get("setup") or {}
+    lines = [
+        f"{PLANNER_LABELS.get(p, p)}: sampler {v['sampler']}, goal policy {v['goal_policy']}; "
+        f"the seed varies {'; '.join(v['seed_varies'])}"
+        for p, v in setup.items()
+    ]
+    if compare.get("not_varied"):
+        lines.append(f"not varied: {'; '.join(compare['not_varied'])}")
+    return lines
+
+
 def compare_table(compare: dict):
     """The paper-style comparison table for the terminal (same strings as the HTML)."""
     from rich.markup import escape
@@ -396,7 +411,9 @@ def compare_table(compare: dict):
     planners = planners_of(compare)
     paper = has_paper(compare)
     title = f"case {compare.get('case', '?')}, {compare.get('trials', '?')} trials per planner"
-    t = Table(title=escape(title))
+    caption = "\n".join(setup_lines(compare)) or None
+    t = Table(title=escape(title), caption=None if caption is None else escape(caption),
+              caption_justify="left")  # fmt: skip
     t.add_column("metric")
     for p in planners:
         t.add_column(escape(PLANNER_LABELS.get(p, p)), justify="right")

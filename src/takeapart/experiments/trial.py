@@ -37,26 +37,33 @@ def run_trial(
     count_planning_time: bool = True,
     goal_ik: str = "auto",
     schedule: str = "paper",
+    sampler: str = "efficient",
+    vary_parts: dict | None = None,
 ) -> dict:
+    """`goal_ik` and `sampler` apply to every case; `vary_parts` ({"xy_m", "yaw_deg"}, the
+    fixture tolerance) to case study III, the one whose loop learns the parts through its
+    cameras."""
     from takeapart.world.cell import Cell
 
     cell = Cell.load(config)
     if case == 1:
         from takeapart.experiments.case1 import run_trial as case1
 
-        out = case1(cell, planner, seed, count_planning_time)
+        out = case1(cell, planner, seed, count_planning_time, goal_ik=goal_ik, sampler=sampler)
     elif case == 2:
         from takeapart.experiments.case2 import run_trial as case2
 
         out = case2(
             cell, planner, index % N_EXPERIMENTS, index // N_EXPERIMENTS, seed,
-            count_planning_time,
-        )
+            count_planning_time, goal_ik=goal_ik, sampler=sampler,
+        )  # fmt: skip
     elif case == 3:
         from takeapart.experiments.case3 import run_case3, trial_metrics
+        from takeapart.world.variation import PartTolerance
 
+        tol = None if vary_parts is None else PartTolerance(**vary_parts)
         res, _, _ = run_case3(cell, planner, seed, count_planning_time, goal_ik=goal_ik,
-                              schedule=schedule)  # fmt: skip
+                              schedule=schedule, sampler=sampler, vary_parts=tol)  # fmt: skip
         out = trial_metrics(res)
     else:
         raise ValueError(f"case must be 1, 2 or 3, got {case}")

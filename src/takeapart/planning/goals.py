@@ -182,7 +182,7 @@ def sampled_goal(
     return b.q[i]
 
 
-POLICIES = ("nearest", "sampled")
+POLICIES = ("moveit", "nearest", "sampled")
 
 
 def goal_configuration(
@@ -193,7 +193,16 @@ def goal_configuration(
     q_ref: np.ndarray,
     rng: np.random.Generator,
 ) -> np.ndarray | None:
-    """The loop's joint goal for a pose goal by `policy` ("nearest" | "sampled")."""
+    """The loop's joint goal for a pose goal by `policy`: "nearest" | "sampled" give one
+    configuration (6,); "moveit" the goal states (n, 6) in their drawn order (the nearest
+    candidate alone when none is valid: the planner then checks it and says why). None when
+    the pose has no IK solution."""
+    if policy == "moveit":
+        b = branches(robot, check, T_world_tcp, q_ref)
+        if len(b) == 0:
+            return None
+        idx = moveit_goal_states(b, rng)
+        return b.q[idx] if len(idx) else b.q[:1]
     if policy == "nearest":
         b = branches(robot, check, T_world_tcp, q_ref)
         i = nearest_valid(b)
