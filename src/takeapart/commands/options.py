@@ -23,8 +23,36 @@ GoalIk = Annotated[
     str,
     typer.Option(
         "--goal-ik",
-        help="how a pose goal becomes a joint goal: auto (sampled for the default planner as "
-        "MoveIt does, nearest for gmm), nearest or sampled for both",
+        help="how a pose goal becomes joint goals: auto (moveit for the default planner, "
+        "nearest for gmm), moveit (every valid IK branch a goal state of one RRTConnect "
+        "query, as MoveIt), nearest (the valid branch nearest the start) or sampled (one "
+        "random valid branch per attempt) for both planners; cases 1, 2 and 3",
+    ),
+]
+
+Sampler = Annotated[
+    str,
+    typer.Option(
+        "--sampler",
+        help="the GMM-informed planner's sampler: efficient (our joint-interpolation variant) "
+        "or region (the paper's Algorithm 1: states, edges and shortcuts kept in the region "
+        "Q); the default planner samples uniformly",
+    ),
+]
+LOOP_SAMPLERS = ("efficient", "region")
+
+
+def check_sampler(value: str) -> None:
+    if value not in LOOP_SAMPLERS:
+        raise UserError(f"--sampler: expected {' or '.join(LOOP_SAMPLERS)}, got '{value}'")
+
+
+VaryParts = Annotated[
+    bool,
+    typer.Option(
+        "--vary-parts/--no-vary-parts",
+        help="each part of the simulated world at a pose drawn from the seed within the "
+        "fixture tolerance (+-3 mm, +-2 deg of yaw; the loop learns it through its cameras)",
     ),
 ]
 

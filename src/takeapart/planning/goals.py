@@ -31,6 +31,11 @@ Policies:
   the start: MoveIt's random-seed IK also returns the other 2 pi shifts of a branch (joints
   with +-2 pi limits), which only lengthen joint paths, so leaving them out favours the
   baseline, not the GMM;
+  The closed loop's "moveit" policy (the default planner's goal there, `loop.default_goal_ik`)
+  draws these goal states in the executor scene with `LOOP_GOAL_MARGIN_M` and the loop's
+  goal rng, and hands them to every plan and replan of the motion
+  (`PlanRequest.goal_states`); under the condition-number limit only those on the start's
+  branch are planned to (`condition_limit.start_branch_goal_states`);
 - `nearest_goal`: the nearest candidate, unchecked;
 - the loop's "nearest" policy (the GMM-informed planner's goal in the closed loop): the valid
   candidate nearest the reference, as `nearest_valid`; the nearest candidate unchecked when
@@ -177,7 +182,7 @@ def sampled_goal(
     return b.q[i]
 
 
-POLICIES = ("nearest", "sampled")
+POLICIES = ("moveit", "nearest", "sampled")
 
 
 def goal_configuration(
@@ -188,7 +193,16 @@ def goal_configuration(
     q_ref: np.ndarray,
     rng: np.random.Generator,
 ) -> np.ndarray | None:
-    """The loop's joint goal for a pose goal by `policy` ("nearest" | "sampled")."""
+    """The loop's joint goal for a pose goal by `policy`: "nearest" | "sampled" give one
+    configuration (6,); "moveit" the goal states (n, 6) in their drawn order (the nearest
+    candidate alone when none is valid: the planner then checks it and says why). None when
+    the pose has no IK solution."""
+    if policy == "moveit":
+        b = branches(robot, check, T_world_tcp, q_ref)
+        if len(b) == 0:
+            return None
+        idx = moveit_goal_states(b, rng)
+        return b.q[idx] if len(idx) else b.q[:1]
     if policy == "nearest":
         b = branches(robot, check, T_world_tcp, q_ref)
         i = nearest_valid(b)
