@@ -169,3 +169,20 @@ def test_goal_as_a_configuration(cell):
     assert res.success, res.reason
     np.testing.assert_allclose(res.path[-1], q_g)
     assert res.problem.goal is None  # no IK choice was made
+
+
+@pytest.mark.parametrize("planner", ["default", "gmm"])
+def test_other_seeds_other_raw_plans(cell, planner):
+    """A trial's seed varies the planners' own random streams (issue 17): the raw RRTConnect
+    paths of one query differ between seeds, while each ends at the same goal."""
+    raw = []
+    for seed in (11, 12, 13):
+        res, _ = _plan(cell, "r1", "busbar_1", "place", planner, seed=seed, exact_check=False)
+        assert res.success, res.reason
+        np.testing.assert_allclose(res.raw_path[-1], res.problem.q_goal, atol=1e-9)
+        raw.append(res.raw_path)
+    differ = [
+        a.shape != b.shape or not np.array_equal(a, b)
+        for i, a in enumerate(raw) for b in raw[i + 1 :]
+    ]  # fmt: skip
+    assert all(differ), [r.shape for r in raw]
