@@ -52,6 +52,7 @@ def recording():
     ex = ReactiveExecutor(
         cell, sim, make_planner(cell, "default", seed=1), count_planning_time=False
     )
+    ex.coordinate_starts = False  # both start at once, so that the recording has near-collisions
     ex.set_known_objects([c.as_box() for c in cell.components])
     crate = Box("crate", pose((0.0, 0.7, 0.7)), np.array([0.1, 0.1, 0.1]), (0.9, 0.2, 0.1, 1))
     path = np.array([[0.0, 0.7, 0.7], [0.0, 0.5, 0.7]])

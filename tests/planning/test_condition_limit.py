@@ -112,3 +112,37 @@ def test_a_goal_on_another_branch_is_reached_on_the_starts_branch(cell):
     assert branch_signs(m, res.path[-1]) == branch_signs(m, q_s)
     np.testing.assert_allclose(r.kinematics.fk(res.path[-1]), T, atol=1e-6)  # the same pose
     assert m.condition_numbers(densify(res.path, v.R, 0.005)).max() <= 1e4
+
+
+def test_a_goal_reachable_only_on_another_branch_fails_with_why(cell):
+    """Where the goal pose's solution on the start's branch collides, the only goal left
+    lies across a singular set: under the limit the plan fails and names what blocks the
+    start's branch (the executor then waits or gives up); without the limit the path crosses
+    the singularity."""
+    r = cell.robot("r2")
+    m = SingularityMeasure.of(r)
+    sc = build_scenes(cell, "r2", None)
+    v = FastValidity(sc.fast)
+    q_s = r.observation.copy()
+    T = r.kinematics.fk(q_s)
+    T[:3, 3] += [-0.2, 0.1, -0.3]
+    sols = [q for q in r.ik.solve_sorted(T, q_s) if v.is_valid(q)]
+    want = branch_signs(m, q_s)
+    q_same = next(q for q in sols if branch_signs(m, q) == want)
+    q_flip = next(q for q in sols if branch_signs(m, q)[0] != want[0])
+    # a box at the start branch's wrist: that solution collides, the flipped one does not
+    wrist = r.kinematics.link_poses(q_same)[4, :3, 3] + [0.0, 0.0, 0.02]
+    box = Box("wall", pose(tuple(wrist)), np.array([0.06, 0.06, 0.06]))
+    sc.fast.add_box(box)
+    sc.exact.add_box(box)
+    v = FastValidity(sc.fast)
+    assert v.is_valid(q_s) and v.is_valid(q_flip) and not v.is_valid(q_same)
+    res = plan_motion(cell, sc, "r2", q_s, stage="pick", q_goal=q_flip, planner="default",
+                      seed=1, max_condition=1e4, exact_check=False)  # fmt: skip
+    assert not res.success
+    assert res.reason.startswith("goal_in_collision: every goal state lies on another")
+    assert "wall" in res.reason  # what blocks the start's branch
+    free = plan_motion(cell, sc, "r2", q_s, stage="pick", q_goal=q_flip, planner="default",
+                       seed=1, max_condition=None, exact_check=False)  # fmt: skip
+    assert free.success, free.reason
+    assert m.condition_numbers(densify(free.path, v.R, 0.005)).max() > 1e4  # it crosses

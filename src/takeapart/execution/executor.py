@@ -371,8 +371,12 @@ class ReactiveExecutor(Reactions):
         if traj is None:
             rt.plan_failures += 1
             self._note(rt.name, "plan_failed", reason)
-            # something nobody knows (the map) in the way may leave: wait for the user's time
-            unknown = "octomap" in reason and self.t - rec.t_start <= self.give_up.blocked_for_s
+            # something nobody knows (the map) or another arm on its way may leave: wait for
+            # the user's time (a moving obstacle parked near the goal: case study II)
+            moving = any(o.controller.moving for n, o in self.robots.items() if n != rt.name)
+            unknown = ("octomap" in reason or moving) and (
+                self.t - rec.t_start <= self.give_up.blocked_for_s
+            )
             if rt.plan_failures >= self.give_up.max_plan_failures and not unknown:
                 self._fail(rt, f"no path after {rt.plan_failures} attempts: {reason}")
                 return

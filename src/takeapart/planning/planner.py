@@ -48,6 +48,7 @@ from takeapart.planning.problem import (
     GOAL_POLICIES,
     PlanningProblem,
     ProblemError,
+    describe_nearest,
     make_problem,
 )
 from takeapart.planning.q_constraint import ConstrainedValidity, RegionConstraint
@@ -180,6 +181,23 @@ def _others(scenes: QueryScenes) -> dict[str, np.ndarray]:
     return {name: scenes.exact.replica_state(name) for name in scenes.exact.replicas}
 
 
+def _other_branch_reason(robot, validity, problem, exact, max_condition: float) -> str:
+    """Why a query under the condition limit has no goal it can reach: the goal pose on the
+    start's branch is out of reach, or it collides (named with its nearest pair: the map's,
+    where something that moves stands there)."""
+    m = SingularityMeasure.of(robot)
+    want = branch_signs(m, problem.q_start)
+    T = robot.kinematics.fk(problem.q_goal)
+    same = [q for q in robot.ik.solve_sorted(T, problem.q_goal) if branch_signs(m, q) == want]
+    head = (f"every goal state lies on another wrist, elbow or shoulder branch than the start "
+            f"(joining them crosses a singularity, above the condition-number limit "
+            f"{max_condition:g})")  # fmt: skip
+    if not same:
+        return f"goal_other_branch: {head}; the goal pose has no IK solution on the start's branch"
+    return (f"goal_in_collision: {head}; on the start's branch the goal pose violates d_min = "
+            f"{validity.d_min} m{describe_nearest(exact, same[0])}")  # fmt: skip
+
+
 def plan_motion(
     cell: Cell,
     scenes: QueryScenes,
@@ -267,6 +285,12 @@ def plan_motion(
                 problem = dataclasses.replace(problem, q_goal=q_b)
                 moved_goal = True
         lim = ConditionLimit.for_query(r, max_condition, problem.q_start, problem.goal_states)
+        if not lim.applies:
+            # every goal left lies on another branch: no path keeps the limit (it would cross
+            # a singular set, where the condition number is unbounded); the caller waits and
+            # plans again (a goal blocked by something that moves names the map) or gives up
+            return failed(_other_branch_reason(r, validity, problem, scenes.exact, max_condition),
+                          problem)  # fmt: skip
         validity.condition = lim
         validity.clear_cache()  # edges checked while the problem was set up
         limit_stats = {"max_condition": lim.max_condition, "applies": lim.applies,

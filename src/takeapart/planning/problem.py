@@ -76,7 +76,8 @@ class PlanningProblem:
         return self.q_goals if self.q_goals is not None else self.q_goal[None]
 
 
-def _describe(exact: PlanningScene | None, q: np.ndarray) -> str:
+def describe_nearest(exact: PlanningScene | None, q: np.ndarray) -> str:
+    """The exact scene's nearest pair at q, as a phrase for a reason (empty without one)."""
     if exact is None:
         return ""
     d = exact.distances(q)
@@ -98,7 +99,7 @@ def check_start(
         raise ProblemError(
             "start_invalid",
             f"start configuration violates d_min = {validity.d_min} m (fast scene d_total "
-            f"{d:.3f} m){_describe(exact, q)}",
+            f"{d:.3f} m){describe_nearest(exact, q)}",
         )
 
 
@@ -162,7 +163,7 @@ def _all_collide(b: goals.Branches, validity: FastValidity, exact) -> None:
     raise ProblemError(
         "goal_in_collision",
         f"all {len(b)} IK branches of the goal violate d_min = {validity.d_min} m "
-        f"(best fast-scene d_total {b.d_total[best]:.3f} m){_describe(exact, b.q[best])}",
+        f"(best fast-scene d_total {b.d_total[best]:.3f} m){describe_nearest(exact, b.q[best])}",
     )
 
 
@@ -215,7 +216,7 @@ def make_problem(
                 "goal_in_collision",
                 f"goal configuration violates d_min = {validity.d_min} m "
                 f"(fast scene d_total {float(validity.d_total(qg)[0]):.3f} m)"
-                f"{_describe(exact, qg)}",
+                f"{describe_nearest(exact, qg)}",
             )
         T_goal = robot.kinematics.fk(qg)
     return PlanningProblem(
@@ -248,6 +249,6 @@ def _given_goal_states(
         raise ProblemError(
             "goal_in_collision",
             f"all {len(Q)} goal states violate d_min = {validity.d_min} m or the limits"
-            f"{_describe(exact, Q[0])}",
+            f"{describe_nearest(exact, Q[0])}",
         )
     return Q[ok]
