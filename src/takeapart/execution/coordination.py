@@ -44,14 +44,28 @@ class Conflict:
     moving: bool  # whether the other arm is on its way (else it stands where it is)
 
 
+_PER_ROW = ("a", "b", "s", "h")  # the per-configuration arrays of `_Arm.geometry`
+
+
+def _rows(g: dict, idx: np.ndarray) -> dict:
+    """The geometry of the configurations `idx` of an `_Arm.geometry` result."""
+    return {k: np.ascontiguousarray(v[idx]) if k in _PER_ROW else v for k, v in g.items()}
+
+
+def _pair_distances(x: dict, y: dict, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """The distances between geometries x[i[k]] and y[j[k]]."""
+    out = np.full(len(i), np.inf)
+    arm_arm_min(_rows(x, i), _rows(y, j), out)
+    return out
+
+
 def paired_distances(fast: SphereScene, Q_own: np.ndarray, other: str, Q_other: np.ndarray):
     """Row k: the distance between this arm at Q_own[k] and arm `other` at Q_other[k] (with
     what each holds, as the fast scene has them)."""
     x = fast.own.geometry(np.ascontiguousarray(Q_own, dtype=float))
     y = fast.replicas[other].geometry(np.ascontiguousarray(Q_other, dtype=float))
-    out = np.full(len(Q_own), np.inf)
-    arm_arm_min(x, y, out)
-    return out
+    k = np.arange(len(Q_own))
+    return _pair_distances(x, y, k, k)
 
 
 def trajectory_samples(t: np.ndarray, q: np.ndarray, dt_s: float) -> np.ndarray:
@@ -73,12 +87,10 @@ def first_conflict(
     that stands), or None. See the module's docstring for the rule."""
     w = int(round(slack_s / dt_s))
     best: Conflict | None = None
+    x = fast.own.geometry(np.ascontiguousarray(own, dtype=float))
     for name, Q in others.items():
         n, m = len(own), len(Q)
-        moving = m > 1
         horizon = max(n, m) + w
-        A = np.vstack([own, np.repeat(own[-1:], horizon - n, axis=0)])
-        B = np.vstack([Q, np.repeat(Q[-1:], horizon - m, axis=0)])
         i_all, j_all = [], []
         for off in range(-w, w + 1):
             i = np.arange(max(0, -off), min(horizon, horizon - off))
@@ -86,21 +98,21 @@ def first_conflict(
             j_all.append(i + off)
         i = np.concatenate(i_all)
         j = np.concatenate(j_all)
-        own_moves = i < n - 1
-        other_moves = j < m - 1
-        keep = own_moves | other_moves  # two arms that both stand: the planner's business
-        i, j = i[keep], j[keep]
+        keep = (i < n - 1) | (j < m - 1)  # two arms that both stand: the planner's business
+        t_i = i[keep]  # this arm's time step of each pair
+        i, j = np.minimum(t_i, n - 1), np.minimum(j[keep], m - 1)  # held at their ends
         if not len(i):
             continue
-        d = paired_distances(fast, A[i], name, B[j])
+        y = fast.replicas[name].geometry(np.ascontiguousarray(Q, dtype=float))
+        d = _pair_distances(x, y, i, j)
         # only where this arm's motion brings it nearer the other's way than standing still
         # would: an arm that stands near another's way already gains nothing by waiting
-        d_still = paired_distances(fast, np.repeat(own[:1], len(j), axis=0), name, B[j])
+        d_still = _pair_distances(x, y, np.zeros(m, int), np.arange(m))[j]
         bad = np.flatnonzero((d < clear_m) & (d < d_still - STILL_TOL_M))
         if not len(bad):
             continue
-        k = bad[np.argmin(i[bad])]
-        c = Conflict(name, float(min(i[k], n - 1) * dt_s), float(d[k]), moving)
+        k = bad[np.argmin(t_i[bad])]
+        c = Conflict(name, float(i[k] * dt_s), float(d[k]), m > 1)
         if best is None or c.t_s < best.t_s:
             best = c
     return best

@@ -112,17 +112,23 @@ class ConditionLimit:
         return ok
 
 
+def start_branch_solutions(robot, q_start: np.ndarray, q_goal: np.ndarray) -> list[np.ndarray]:
+    """The IK solutions of q_goal's TCP pose on q_start's branch (`branch_signs`), nearest
+    q_goal first."""
+    m = SingularityMeasure.of(robot)
+    want = branch_signs(m, q_start)
+    T = robot.kinematics.fk(q_goal)
+    return [q for q in robot.ik.solve_sorted(T, q_goal) if branch_signs(m, q) == want]
+
+
 def same_branch_goal(robot, validity, q_start: np.ndarray, q_goal: np.ndarray) -> np.ndarray | None:
     """A goal configuration with q_goal's TCP pose on q_start's branch (`branch_signs`), valid
     in `validity` (before the limit is set), the one nearest q_goal; None where there is none.
     Why: a goal on another branch (the default planner's sampled IK goal, as MoveIt's) can
     only be reached through a singularity, so the limit could not be kept; the same pose on
     the start's branch can be reached within it."""
-    m = SingularityMeasure.of(robot)
-    want = branch_signs(m, q_start)
-    T = robot.kinematics.fk(q_goal)
-    for q in robot.ik.solve_sorted(T, q_goal):
-        if branch_signs(m, q) == want and validity.is_valid(q):
+    for q in start_branch_solutions(robot, q_start, q_goal):
+        if validity.is_valid(q):
             return q
     return None
 
@@ -133,8 +139,8 @@ def start_branch_goal_states(
     """The goal states (k, 6) of one pose goal (MoveIt-like goal states) that a path within
     the limit can reach, and how many were left out: those on q_start's branch; where none is,
     the first goal's pose on the start's branch (`same_branch_goal`, as for a single goal);
-    where that does not exist either, all of them (the limit then does not apply,
-    `ConditionLimit.for_query`).
+    where that does not exist either, all of them, none of which a path within the limit
+    reaches (`ConditionLimit.for_query` says so, and `plan_motion` fails with the reason).
 
     Why this and not MoveIt's set as is: under the limit a goal state on another branch is a
     root from which no valid path reaches the start (every path to it crosses a singular

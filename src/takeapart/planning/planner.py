@@ -40,6 +40,7 @@ from takeapart.planning.condition_limit import (
     branch_signs,
     same_branch_goal,
     start_branch_goal_states,
+    start_branch_solutions,
 )
 from takeapart.planning.guidance import choose_model, query_frames, region_for
 from takeapart.planning.metrics import PathMetrics, fraction_in_region, path_metrics
@@ -185,10 +186,7 @@ def _other_branch_reason(robot, validity, problem, exact, max_condition: float) 
     """Why a query under the condition limit has no goal it can reach: the goal pose on the
     start's branch is out of reach, or it collides (named with its nearest pair: the map's,
     where something that moves stands there)."""
-    m = SingularityMeasure.of(robot)
-    want = branch_signs(m, problem.q_start)
-    T = robot.kinematics.fk(problem.q_goal)
-    same = [q for q in robot.ik.solve_sorted(T, problem.q_goal) if branch_signs(m, q) == want]
+    same = start_branch_solutions(robot, problem.q_start, problem.q_goal)
     head = (f"every goal state lies on another wrist, elbow or shoulder branch than the start "
             f"(joining them crosses a singularity, above the condition-number limit "
             f"{max_condition:g})")  # fmt: skip
