@@ -47,6 +47,7 @@ task.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 
@@ -73,7 +74,16 @@ class Reservation:
     centers: np.ndarray  # (S, 3)
     radii: np.ndarray  # (S,)
 
+    @cached_property
+    def bound(self) -> tuple[np.ndarray, float]:
+        """A sphere around all of the volume's spheres (centre, radius)."""
+        c = 0.5 * (self.centers.min(axis=0) + self.centers.max(axis=0))
+        return c, float((np.linalg.norm(self.centers - c, axis=1) + self.radii).max())
+
     def meets(self, other: Reservation) -> bool:
+        (c1, r1), (c2, r2) = self.bound, other.bound
+        if float(np.linalg.norm(c1 - c2)) - r1 - r2 >= RESERVE_GAP_M + 1e-9:
+            return False  # every pair of spheres is at least this far apart
         d = np.linalg.norm(self.centers[:, None, :] - other.centers[None, :, :], axis=2)
         gap = d - self.radii[:, None] - other.radii[None, :]
         return bool(gap.min() < RESERVE_GAP_M)

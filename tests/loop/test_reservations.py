@@ -196,3 +196,17 @@ def test_a_robot_whose_slot_is_taken_steps_back_holding_no_region():
     assert order == [f"{a} took the plug's region at 2.0", f"{b} placed at 4.0"]
     assert [k for _, r, k, _ in loop.events if r == b] == [
         "region_step_back", "region_wait", "region_free"]
+
+
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 100_000), spread=st.floats(0.0, 2.0))
+def test_meets_with_the_bounding_sphere_shortcut_is_every_pair_tested(seed, spread):
+    """The shortcut (two volumes whose bounding spheres are RESERVE_GAP_M apart cannot
+    meet) answers as every pair of spheres does."""
+    rng = np.random.default_rng(seed)
+    a = Reservation("r1", "pick a", rng.uniform(-0.5, 0.5, (6, 3)), rng.uniform(0.02, 0.2, 6))
+    off = rng.normal(size=3) * spread
+    b = Reservation("r2", "pick b", rng.uniform(-0.5, 0.5, (4, 3)) + off, rng.uniform(0.02, 0.2, 4))
+    d = np.linalg.norm(a.centers[:, None] - b.centers[None], axis=2)
+    every_pair = bool((d - a.radii[:, None] - b.radii[None]).min() < RESERVE_GAP_M)
+    assert a.meets(b) == every_pair == b.meets(a)

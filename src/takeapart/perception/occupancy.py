@@ -81,6 +81,8 @@ import pyoctomap
 
 from takeapart.perception.camera import CameraIntrinsics, depth_to_points
 from takeapart.perception.exclusion import ExcludedBodies
+from takeapart.perception.exclusion_kernels import least_distance_near
+from takeapart.perception.no_return_rays import PixelRays
 from takeapart.perception.ray_kernels import clear_ray_ends, crossed_voxels
 from takeapart.perception.voxel_sets import decode_cells, member, sorted_isin, unique_cells
 
@@ -167,6 +169,7 @@ class OccupancyMap:
         # the last frame's rays (computed once; False is the baseline)
         self.reuse_rays = reuse_rays
         self._rays_cache: tuple | None = None
+        self._pixel_rays_cache: tuple | None = None
         self._free_cache: tuple | None = None
         self.rays_reused = 0  # frames whose no-return rays were the last frame's
 
@@ -264,6 +267,7 @@ class OccupancyMap:
         surfaces it cannot see (dark, specular, too near)."""
         T = np.asarray(T_world_optical, dtype=float)
         free_rays = None
+        free_clear = None
         if clear_no_return:
             z = np.asarray(depth_m, dtype=np.float64)
             K = intrinsics
@@ -277,8 +281,13 @@ class OccupancyMap:
                     none &= np.asarray(mask, dtype=bool)[::s, ::s]
                 key = (T.tobytes(), K, s)
                 c = self._rays_cache
-                if self.reuse_rays and c is not None and c[0] == key and np.array_equal(c[1], none):
-                    free_rays = c[2]  # the same pixels without a return: the same rays
+                if self.reuse_rays:
+                    if c is not None and c[0] == key and np.array_equal(c[1], none):
+                        free_clear = c[2]  # the same pixels without a return: the same rays
+                        self.rays_reused += 1
+                    else:
+                        free_clear = self._pixel_rays(T, K, s).select(none)
+                        self._rays_cache = (key, none, free_clear)
                 else:
                     vs, us = np.nonzero(none)
                     if vs.size:
@@ -298,7 +307,15 @@ class OccupancyMap:
             T=T,
             rows=True,
         )
-        return self.integrate(rows.T, T[:3, 3], exclude=exclude, free_rays=free_rays)
+        return self.integrate(
+            rows.T, T[:3, 3], exclude=exclude, free_rays=free_rays, _no_return=free_clear
+        )
+
+    def _pixel_rays(self, T: np.ndarray, K: CameraIntrinsics, s: int) -> PixelRays:
+        key = (T.tobytes(), K, s, self.max_range)
+        if self._pixel_rays_cache is None or self._pixel_rays_cache[0] != key:
+            self._pixel_rays_cache = (key, PixelRays.build(self, T, K, s))
+        return self._pixel_rays_cache[1]
 
     def integrate(
         self,
@@ -306,6 +323,7 @@ class OccupancyMap:
         sensor_origin_world: Sequence[float] | np.ndarray,
         exclude: ExcludedBodies | None = None,
         free_rays: np.ndarray | None = None,
+        _no_return: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> IntegrationStats:
         """Insert one point cloud (N,3, world frame) seen from ``sensor_origin_world``:
         range limit, voxel downsample, self filter, bounds, ray casting (module docstring).
@@ -348,7 +366,10 @@ class OccupancyMap:
                 P = P[:, ~far]
         n_in_range = P.shape[1]
         fc = self._free_cache
-        if (
+        if _no_return is not None:  # from integrate_depth's per-pixel table: one per end voxel
+            clear_targets.append(_no_return[0])
+            clear_lengths.append(_no_return[1])
+        elif (
             free_rays is not None
             and self.reuse_rays
             and fc is not None
@@ -391,28 +412,33 @@ class OccupancyMap:
         model = np.zeros(vox.shape[0], dtype=bool)
         if exclude is not None and vox.shape[0]:
             pad, hd = exclude.padding, self._half_diag
-            if self.prune_filter:  # exact only where it can decide (see body_distances_near)
-                dist = exclude.body_distances_near(centres, pad + hd)
+            if self.prune_filter:  # compiled, exact only where it can decide (the cutoff)
+                dist = None
+                dv = least_distance_near(exclude, centres, pad + hd) - pad
             else:
                 dist = exclude.body_distances(centres)  # (voxels, bodies)
-            dv = dist.min(axis=1) - pad
+                dv = dist.min(axis=1) - pad
             whole = dv <= -hd
             shell = ~whole & (dv <= hd)
             model = whole.copy()
             n_filtered += int(member(lin, vox_lin[whole], dims, dense).sum())
             if shell.any():
-                # raw points of the shell voxels, each tested only against the bodies that
-                # come within padding + hd of its voxel's centre (1-Lipschitz distances)
                 shell_idx = np.flatnonzero(shell)
                 shell_lin = vox_lin[shell_idx]
                 raw = np.flatnonzero(member(lin, shell_lin, dims, dense))
-                which = np.searchsorted(shell_lin, lin[raw])  # shell voxel of each raw point
-                near = dist[shell_idx] <= pad + hd  # (shell voxels, bodies)
                 pr = P[:, raw].T
-                drop = np.zeros(raw.size, dtype=bool)
-                for j in np.flatnonzero(near.any(axis=0)):
-                    sel = np.flatnonzero(near[which, j])
-                    drop[sel] |= exclude.body_distance(pr[sel], j) <= pad
+                if dist is None:
+                    # every raw point of the shell against the bodies within the padding
+                    drop = least_distance_near(exclude, pr, pad) <= pad
+                else:
+                    # each raw point tested only against the bodies that come within
+                    # padding + hd of its voxel's centre (1-Lipschitz distances)
+                    which = np.searchsorted(shell_lin, lin[raw])  # shell voxel of each point
+                    near = dist[shell_idx] <= pad + hd  # (shell voxels, bodies)
+                    drop = np.zeros(raw.size, dtype=bool)
+                    for j in np.flatnonzero(near.any(axis=0)):
+                        sel = np.flatnonzero(near[which, j])
+                        drop[sel] |= exclude.body_distance(pr[sel], j) <= pad
                 n_filtered += int(drop.sum())
                 surviving = np.unique(lin[raw[~drop]])
                 model[shell_idx[~np.isin(shell_lin, surviving)]] = True
@@ -450,7 +476,7 @@ class OccupancyMap:
             cc = self._centres(self._unpack(cand))
             cut = exclude.padding - self._half_diag
             if self.prune_filter:
-                sd = exclude.body_distances_near(cc, max(cut, 0.0)).min(axis=1)
+                sd = least_distance_near(exclude, cc, max(cut, 0.0))
             else:
                 sd = exclude.surface_distance(cc)
             inside = sd < cut

@@ -10,14 +10,17 @@ from dataclasses import dataclass
 @dataclass(frozen=True)
 class FastPaths:
     # the fixed camera renders again only when something it can see has moved since its
-    # last frame (otherwise the image is the same: the same frame is returned)
+    # last frame (otherwise the image is the same: the same frame is returned), and then
+    # draws again only the moving bodies over the still ones (world/layered_render.py)
     camera: bool = True
     # the workspace map skips a frame identical to the last one integrated with the same
-    # self-filter bodies (the map's last-observation-wins update is idempotent), and reuses
-    # the no-return rays of a frame whose no-return pixels are the last one's
+    # self-filter bodies (the map's last-observation-wins update is idempotent), and takes
+    # the no-return rays from a per-pixel table of the fixed camera's rays
+    # (perception/no_return_rays.py) instead of working them out every frame
     map: bool = True
     # the self filter computes exact point-to-body distances only for the bodies that a
-    # bounding-sphere test puts within reach of a voxel (the others cannot filter it)
+    # bounding-sphere test puts within reach of a voxel (the others cannot filter it), in
+    # compiled code (perception/exclusion_kernels.py)
     filter: bool = True
     # the contact judge asks PyBullet only about the pairs whose link boxes are within the
     # margin, and about the arms' separation only when it can fall below the least so far

@@ -20,6 +20,7 @@ from takeapart.runtime.fast import FastPaths
 from takeapart.runtime.interfaces import Frame, JointCommand, JointState
 from takeapart.sim.judge import ContactJudge
 from takeapart.world.cell import Cell, FixedCamera
+from takeapart.world.layered_render import LayeredRenderer
 from takeapart.world.obstacles import ScriptedObstacle
 from takeapart.world.sim import SimulatedCell
 
@@ -180,12 +181,21 @@ class SimGripper:
 class SimCamera:
     """A fixed depth camera of the simulated cell. With `reuse` (the camera fast path) a
     capture when nothing in the world has moved since the last render returns that frame
-    again: the renderer is a function of the world's state, so it would draw the same."""
+    again: the renderer is a function of the world's state, so it would draw the same. With
+    `layers` (the camera fast path too) a render draws again only what moves over the still
+    part of the image, which is drawn again only when it changes (`LayeredRenderer`)."""
 
-    def __init__(self, sim: SimulatedCell, cam: FixedCamera, reuse: bool = True):
+    def __init__(
+        self,
+        sim: SimulatedCell,
+        cam: FixedCamera,
+        reuse: bool = True,
+        layers: LayeredRenderer | None = None,
+    ):
         self._sim, self.cam = sim, cam
         self.name, self.rate_hz = cam.name, float(cam.rate_hz)
         self.reuse = reuse
+        self.layers = layers
         self._last: Frame | None = None
         self._version = -1
         self.renders = 0
@@ -197,7 +207,10 @@ class SimCamera:
         if self.reuse and self._last is not None and self._version == self._sim.version:
             return self._last
         self._version = self._sim.version
-        self._last = self._sim.render_fixed_camera(self.cam.name, shadow=False)
+        if self.layers is not None:
+            self._last = self.layers.render(self.name, self.cam.T_world_camera, self.cam.intrinsics)
+        else:
+            self._last = self._sim.render_fixed_camera(self.cam.name, shadow=False)
         self.renders += 1
         return self._last
 
@@ -239,7 +252,11 @@ class SimRuntime:
         self.fast = fast
         self.robots = {r.name: SimRobot(self, r.name) for r in cell.robots}
         self.grippers = {r.name: SimGripper(self._sim, r.name) for r in cell.robots}
-        self.cameras = {c.name: SimCamera(self._sim, c, reuse=fast.camera) for c in cell.cameras}
+        self._layers = LayeredRenderer(self._sim) if fast.camera and cell.cameras else None
+        self.cameras = {
+            c.name: SimCamera(self._sim, c, reuse=fast.camera, layers=self._layers)
+            for c in cell.cameras
+        }
         self.hand_cameras = {
             r.name: SimHandCamera(self._sim, r.name, r.camera.name)
             for r in cell.robots
@@ -305,4 +322,6 @@ class SimRuntime:
         return self._t
 
     def close(self) -> None:
+        if self._layers is not None:
+            self._layers.close()
         self._sim.close()

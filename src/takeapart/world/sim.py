@@ -63,6 +63,11 @@ class SimulatedCell:
         self._body_kind: dict[str, str] = {}
         self._unknown_attached: set[str] = set()
         self._obstacle_sizes: dict[str, np.ndarray] = {}
+        # what each box body was made from, and the last (position, quaternion) handed to
+        # PyBullet for it: a mirror of the world (the layered camera) gives the same inputs
+        self._boxes: dict[str, Box] = {}
+        self._pb_pose: dict[str, tuple[list[float], list[float]]] = {}
+        self.urdf_paths: dict[str, Path] = {}
         # bumped whenever anything a camera could see moves, appears or disappears
         self.version = 0
         self._poses_set: dict[str, np.ndarray] = {}  # the last pose given to each body
@@ -83,20 +88,10 @@ class SimulatedCell:
 
     # -- building ---------------------------------------------------------------------------
     def _add_box(self, box: Box, kind: str, mass: float = 0.0) -> int:
-        half = (np.asarray(box.size) / 2).tolist()
-        col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=self.client)
-        vis = pb.createVisualShape(
-            pb.GEOM_BOX, halfExtents=half, rgbaColor=list(box.color), physicsClientId=self.client
-        )
+        uid = create_box_body(self.client, box, mass)
         T = box.T_world_box
-        uid = pb.createMultiBody(
-            baseMass=mass,
-            baseCollisionShapeIndex=col,
-            baseVisualShapeIndex=vis,
-            basePosition=T[:3, 3].tolist(),
-            baseOrientation=quaternion_xyzw(T[:3, :3]).tolist(),
-            physicsClientId=self.client,
-        )
+        self._pb_pose[box.name] = (T[:3, 3].tolist(), quaternion_xyzw(T[:3, :3]).tolist())
+        self._boxes[box.name] = box
         self.version += 1
         self._bodies[box.name] = uid
         self._names[uid] = box.name
@@ -108,14 +103,8 @@ class SimulatedCell:
         urdf = write_urdf(robot.params, robot.tool, T_flange_camera=T_fc, name=robot.name)
         path = Path(self._tmp.name) / f"{robot.name}.urdf"
         path.write_text(urdf)
-        T = robot.T_world_base
-        uid = pb.loadURDF(
-            str(path),
-            basePosition=T[:3, 3].tolist(),
-            baseOrientation=quaternion_xyzw(T[:3, :3]).tolist(),
-            useFixedBase=True,
-            physicsClientId=self.client,
-        )
+        self.urdf_paths[robot.name] = path
+        uid = load_robot_body(self.client, path, robot.T_world_base)
         self._robot_uid[robot.name] = uid
         self._bodies[robot.name] = uid
         self._names[uid] = robot.name
@@ -186,11 +175,10 @@ class SimulatedCell:
             self.version += 1
             self.moved[name] = self.moved.get(name, 0) + 1
             self._poses_set[name] = np.array(T, dtype=float)
+        pos, orn = np.asarray(T[:3, 3]).tolist(), quaternion_xyzw(T[:3, :3]).tolist()
+        self._pb_pose[name] = (pos, orn)
         pb.resetBasePositionAndOrientation(
-            self._bodies[name],
-            np.asarray(T[:3, 3]).tolist(),
-            quaternion_xyzw(T[:3, :3]).tolist(),
-            physicsClientId=self.client,
+            self._bodies[name], pos, orn, physicsClientId=self.client
         )
 
     def add_obstacle(self, box: Box) -> None:
@@ -203,6 +191,8 @@ class SimulatedCell:
     def remove_body(self, name: str) -> None:
         self.version += 1
         self._poses_set.pop(name, None)
+        self._pb_pose.pop(name, None)
+        self._boxes.pop(name, None)
         uid = self._bodies.pop(name)
         self._names.pop(uid, None)
         self._body_kind.pop(name, None)
@@ -303,36 +293,55 @@ class SimulatedCell:
         shadow: bool = True,
     ) -> Frame:
         T = np.asarray(T_world_camera, dtype=float)
-        eye = T[:3, 3]
-        target = eye + T[:3, 2]
-        up = -T[:3, 1]
-        view = pb.computeViewMatrix(eye.tolist(), target.tolist(), up.tolist())
-        w, h = intrinsics.width, intrinsics.height
-        proj = intrinsics.projection_matrix_gl_list()
-        _, _, rgba, zbuf, seg = pb.getCameraImage(
-            w,
-            h,
-            view,
-            proj,
-            renderer=pb.ER_TINY_RENDERER,
-            flags=pb.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX,
-            lightDirection=list(light_direction),
-            shadow=int(shadow),
-            physicsClientId=self.client,
-        )
+        rgba, zbuf, seg = render_buffers(self.client, T, intrinsics, light_direction, shadow)
+        return self.frame_from_buffers(name, T, intrinsics, rgba, zbuf, seg)
+
+    def frame_from_buffers(
+        self,
+        name: str,
+        T: np.ndarray,
+        intrinsics: CameraIntrinsics,
+        rgba: np.ndarray,
+        zbuf: np.ndarray,
+        seg: np.ndarray,
+    ) -> Frame:
+        """A `Frame` from the renderer's raw buffers (segmentation as this world's body ids
+        with the link index in the high bits, as PyBullet gives it)."""
+        seg = np.asarray(seg, dtype=np.int64).reshape(intrinsics.height, intrinsics.width)
+        uid = np.where(seg >= 0, seg & ((1 << 24) - 1), -1)
+        lut = self.label_lut()
+        seg_idx = np.where(uid >= 0, lut[np.clip(uid, 0, len(lut) - 1)], -1).astype(np.int32)
+        return self.frame_from_labels(name, T, intrinsics, rgba, zbuf, seg_idx)
+
+    def labels(self) -> tuple[str, ...]:
+        """The body names a frame's segmentation indexes (by body id)."""
+        return tuple(self._names[u] for u in sorted(self._names))
+
+    def label_lut(self) -> np.ndarray:
+        """Body id -> index into `labels()` (-1 for ids no body has)."""
+        lut = np.full(max(self._names) + 2, -1, dtype=np.int32)
+        for i, u in enumerate(sorted(self._names)):
+            lut[u] = i
+        return lut
+
+    def frame_from_labels(
+        self,
+        name: str,
+        T: np.ndarray,
+        intrinsics: CameraIntrinsics,
+        rgba: np.ndarray,
+        zbuf: np.ndarray,
+        seg_idx: np.ndarray,
+    ) -> Frame:
+        """A `Frame` from an RGBA image, the GL depth buffer and the segmentation as indices
+        into `labels()` (-1: background)."""
+        h, w = intrinsics.height, intrinsics.width
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[..., :3].copy()
         zbuf = np.asarray(zbuf, dtype=np.float64).reshape(h, w)
         depth = intrinsics.depth_from_gl_buffer(zbuf)
-        seg = np.asarray(seg, dtype=np.int64).reshape(h, w)
-        uid = np.where(seg >= 0, seg & ((1 << 24) - 1), -1)
-        depth[(uid < 0) | (depth >= intrinsics.far)] = 0.0
-        labels = tuple(self._names[u] for u in sorted(self._names))
-        index_of = {u: i for i, u in enumerate(sorted(self._names))}
-        lut = np.full(max(self._names) + 2, -1, dtype=np.int32)
-        for u, i in index_of.items():
-            lut[u] = i
-        seg_idx = np.where(uid >= 0, lut[np.clip(uid, 0, len(lut) - 1)], -1).astype(np.int32)
-        return Frame(name, rgb, depth, seg_idx, labels, T.copy(), intrinsics)
+        seg_idx = np.asarray(seg_idx, dtype=np.int32).reshape(h, w)
+        depth[(seg_idx < 0) | (depth >= intrinsics.far)] = 0.0
+        return Frame(name, rgb, depth, seg_idx, self.labels(), T.copy(), intrinsics)
 
     def robot_camera_pose(self, robot: str) -> np.ndarray:
         cam = self.cell.robot(robot).camera
@@ -423,3 +432,65 @@ class SimulatedCell:
             self._robot_uid[a], self._robot_uid[b], max_distance, physicsClientId=self.client
         )
         return min((float(p[8]) for p in pts), default=max_distance)
+
+
+# -- bodies and renders on any client (the world's own, or a mirror of it) -----------------
+def create_box_body(client: int, box: Box, mass: float = 0.0) -> int:
+    half = (np.asarray(box.size) / 2).tolist()
+    col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=client)
+    vis = pb.createVisualShape(
+        pb.GEOM_BOX, halfExtents=half, rgbaColor=list(box.color), physicsClientId=client
+    )
+    T = box.T_world_box
+    return pb.createMultiBody(
+        baseMass=mass,
+        baseCollisionShapeIndex=col,
+        baseVisualShapeIndex=vis,
+        basePosition=T[:3, 3].tolist(),
+        baseOrientation=quaternion_xyzw(T[:3, :3]).tolist(),
+        physicsClientId=client,
+    )
+
+
+def load_robot_body(client: int, urdf: Path, T_world_base: np.ndarray) -> int:
+    T = T_world_base
+    return pb.loadURDF(
+        str(urdf),
+        basePosition=T[:3, 3].tolist(),
+        baseOrientation=quaternion_xyzw(T[:3, :3]).tolist(),
+        useFixedBase=True,
+        physicsClientId=client,
+    )
+
+
+def render_buffers(
+    client: int,
+    T_world_camera: np.ndarray,
+    intrinsics: CameraIntrinsics,
+    light_direction: tuple[float, float, float] = (0.4, -0.6, 1.0),
+    shadow: bool = True,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """PyBullet's TinyRenderer image of a client from a camera: (rgba, GL depth buffer,
+    segmentation of body id and link index), each (h, w)."""
+    T = np.asarray(T_world_camera, dtype=float)
+    eye = T[:3, 3]
+    target = eye + T[:3, 2]
+    up = -T[:3, 1]
+    view = pb.computeViewMatrix(eye.tolist(), target.tolist(), up.tolist())
+    w, h = intrinsics.width, intrinsics.height
+    _, _, rgba, zbuf, seg = pb.getCameraImage(
+        w,
+        h,
+        view,
+        intrinsics.projection_matrix_gl_list(),
+        renderer=pb.ER_TINY_RENDERER,
+        flags=pb.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX,
+        lightDirection=list(light_direction),
+        shadow=int(shadow),
+        physicsClientId=client,
+    )
+    return (
+        np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4),
+        np.asarray(zbuf, dtype=np.float32).reshape(h, w),
+        np.asarray(seg, dtype=np.int64).reshape(h, w),
+    )
