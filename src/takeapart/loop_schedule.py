@@ -80,13 +80,22 @@ class Reservation:
         c = 0.5 * (self.centers.min(axis=0) + self.centers.max(axis=0))
         return c, float((np.linalg.norm(self.centers - c, axis=1) + self.radii).max())
 
+    @cached_property
+    def _answers(self) -> dict[int, tuple[Reservation, bool]]:
+        return {}  # id(other) -> (other, whether they meet): volumes do not change
+
     def meets(self, other: Reservation) -> bool:
+        known = self._answers.get(id(other))
+        if known is not None and known[0] is other:
+            return known[1]
         (c1, r1), (c2, r2) = self.bound, other.bound
         if float(np.linalg.norm(c1 - c2)) - r1 - r2 >= RESERVE_GAP_M + 1e-9:
-            return False  # every pair of spheres is at least this far apart
-        d = np.linalg.norm(self.centers[:, None, :] - other.centers[None, :, :], axis=2)
-        gap = d - self.radii[:, None] - other.radii[None, :]
-        return bool(gap.min() < RESERVE_GAP_M)
+            met = False  # every pair of spheres is at least this far apart
+        else:
+            d = np.linalg.norm(self.centers[:, None, :] - other.centers[None, :, :], axis=2)
+            met = bool((d - self.radii[:, None] - other.radii[None, :]).min() < RESERVE_GAP_M)
+        self._answers[id(other)] = (other, met)
+        return met
 
 
 def box_spheres(T_world_box: np.ndarray, size) -> tuple[np.ndarray, np.ndarray]:

@@ -84,6 +84,7 @@ from takeapart.perception.exclusion import ExcludedBodies
 from takeapart.perception.exclusion_kernels import least_distance_near
 from takeapart.perception.no_return_rays import PixelRays
 from takeapart.perception.ray_kernels import clear_ray_ends, crossed_voxels
+from takeapart.perception.still_filter import StillVerdicts
 from takeapart.perception.voxel_sets import decode_cells, member, sorted_isin, unique_cells
 
 __all__ = ["ExcludedBodies", "IntegrationStats", "OccupancyMap"]
@@ -170,6 +171,7 @@ class OccupancyMap:
         self.reuse_rays = reuse_rays
         self._rays_cache: tuple | None = None
         self._pixel_rays_cache: tuple | None = None
+        self._still = StillVerdicts()  # the still bodies' verdicts per pixel (fast path)
         self._free_cache: tuple | None = None
         self.rays_reused = 0  # frames whose no-return rays were the last frame's
 
@@ -256,6 +258,7 @@ class OccupancyMap:
         edge_threshold: float | None = None,
         mask: np.ndarray | None = None,
         clear_no_return: bool = True,
+        still: ExcludedBodies | None = None,
     ) -> IntegrationStats:
         """Back-project a depth image (see ``camera.depth_to_points``) and ``integrate`` it;
         the sensor origin is the camera's optical centre.
@@ -264,7 +267,11 @@ class OccupancyMap:
         depth is 0, +inf or beyond ``intrinsics.far`` (no return: nothing within range) clear
         free space along their rays up to the far plane (MoveIt's far-clip cells). NaN depth
         is unknown and clears nothing. Turn it off for a sensor that also reports 0 for
-        surfaces it cannot see (dark, specular, too near)."""
+        surfaces it cannot see (dark, specular, too near).
+
+        ``still`` are excluded bodies that stand still from frame to frame (the static cell,
+        the known parts): filtered like ``exclude``, and with ``prune_filter`` their verdict
+        is kept per pixel (`still_filter`)."""
         T = np.asarray(T_world_optical, dtype=float)
         free_rays = None
         free_clear = None
@@ -298,18 +305,26 @@ class OccupancyMap:
                         d[:, 2] = K.far
                         free_rays = d @ T[:3, :3].T + T[:3, 3]
                     self._rays_cache = (key, none, free_rays)
-        rows = depth_to_points(
-            depth_m,
-            intrinsics,
-            stride=stride,
-            mask=mask,
-            edge_threshold=edge_threshold,
-            T=T,
-            rows=True,
-        )
+        pre_drop = None
+        if still is not None and not self.prune_filter:
+            exclude = still if exclude is None else exclude.merged(still)  # the baseline
+            still = None
+        if still is not None:
+            rows, uv = depth_to_points(
+                depth_m, intrinsics, stride=stride, mask=mask, edge_threshold=edge_threshold,
+                T=T, rows=True, return_pixels=True,
+            )  # fmt: skip
+            pixels = uv[:, 1] * np.asarray(depth_m).shape[1] + uv[:, 0]
+            pre_drop = self._still.verdicts(depth_m, T, pixels, rows, still)
+        else:
+            rows = depth_to_points(
+                depth_m, intrinsics, stride=stride, mask=mask, edge_threshold=edge_threshold,
+                T=T, rows=True,
+            )  # fmt: skip
         return self.integrate(
-            rows.T, T[:3, 3], exclude=exclude, free_rays=free_rays, _no_return=free_clear
-        )
+            rows.T, T[:3, 3], exclude=exclude, free_rays=free_rays, _no_return=free_clear,
+            _still=(still, pre_drop) if still is not None else None,
+        )  # fmt: skip
 
     def _pixel_rays(self, T: np.ndarray, K: CameraIntrinsics, s: int) -> PixelRays:
         key = (T.tobytes(), K, s, self.max_range)
@@ -324,6 +339,7 @@ class OccupancyMap:
         exclude: ExcludedBodies | None = None,
         free_rays: np.ndarray | None = None,
         _no_return: tuple[np.ndarray, np.ndarray] | None = None,
+        _still: tuple[ExcludedBodies, np.ndarray] | None = None,
     ) -> IntegrationStats:
         """Insert one point cloud (N,3, world frame) seen from ``sensor_origin_world``:
         range limit, voxel downsample, self filter, bounds, ray casting (module docstring).
@@ -337,11 +353,17 @@ class OccupancyMap:
         P = np.asarray(points_world, dtype=np.float64).reshape(-1, 3).T
         if not P.flags.c_contiguous:
             P = np.ascontiguousarray(P)
+        # the still bodies' verdicts per point (from integrate_depth), kept beside P
+        pre = None if _still is None else np.asarray(_still[1], dtype=bool)
         if not np.isfinite(P).all():
-            P = P[:, np.isfinite(P).all(axis=0)]
+            fin = np.isfinite(P).all(axis=0)
+            P = P[:, fin]
+            pre = None if pre is None else pre[fin]
         n_points = P.shape[1]
         if exclude is not None and exclude.empty:
             exclude = None
+        if pre is not None and exclude is None:
+            exclude = ExcludedBodies(padding=_still[0].padding)  # only the still ones
 
         clear_targets: list[np.ndarray] = []
         clear_lengths: list[np.ndarray] = []
@@ -364,6 +386,7 @@ class OccupancyMap:
                 clear_targets.append(self._centres(end_idx))
                 clear_lengths.append(np.full(end_idx.shape[0], self.max_range))
                 P = P[:, ~far]
+                pre = None if pre is None else pre[~far]
         n_in_range = P.shape[1]
         fc = self._free_cache
         if _no_return is not None:  # from integrate_depth's per-pixel table: one per end voxel
@@ -403,6 +426,7 @@ class OccupancyMap:
         if idx.size and np.abs(idx).max() >= _KEY_OFFSET - 1:  # beyond OctoMap's key range
             ok = np.all(np.abs(idx) < _KEY_OFFSET - 1, axis=0)
             P, idx = P[:, ok], idx[:, ok]
+            pre = None if pre is None else pre[ok]
         vox_lin, lin, base, dims, dense = unique_cells(idx)
         vox = decode_cells(vox_lin, base, dims)
         centres = self._centres(vox)
@@ -410,7 +434,10 @@ class OccupancyMap:
         # 3. self filter
         n_filtered = 0
         model = np.zeros(vox.shape[0], dtype=bool)
-        if exclude is not None and vox.shape[0]:
+        if pre is not None and vox.shape[0]:
+            n_filtered, model = self._filter_with_still(P, lin, vox_lin, dims, dense, centres,
+                                                        exclude, pre)  # fmt: skip
+        elif exclude is not None and vox.shape[0]:
             pad, hd = exclude.padding, self._half_diag
             if self.prune_filter:  # compiled, exact only where it can decide (the cutoff)
                 dist = None
@@ -472,6 +499,8 @@ class OccupancyMap:
         # 6. stale voxels inside the excluded bodies, and the occupied set
         prev = self._occ
         cand = prev[~sorted_isin(prev, hit_packed)]
+        if _still is not None:  # the stale voxels inside any body, still ones too
+            exclude = _still[0] if exclude is None else exclude.merged(_still[0])
         if exclude is not None and cand.size:
             cc = self._centres(self._unpack(cand))
             cut = exclude.padding - self._half_diag
@@ -505,6 +534,27 @@ class OccupancyMap:
             n_removed=n_removed,
             time_s=time.perf_counter() - t0,
         )
+
+    def _filter_with_still(self, P, lin, vox_lin, dims, dense, centres, moving, pre):
+        """The self filter given the still bodies' verdict per point (`pre`): each point is
+        also tested against the moving bodies (whole voxels deep inside one dropped, the
+        shell's points one by one, as in `integrate`). Returns (points dropped, the voxels
+        left with no point)."""
+        drop = pre.copy()
+        if not moving.empty:
+            pad, hd = moving.padding, self._half_diag
+            dv = least_distance_near(moving, centres, pad + hd) - pad
+            whole = dv <= -hd
+            drop |= member(lin, vox_lin[whole], dims, dense)
+            shell = ~whole & (dv <= hd)
+            if shell.any():
+                raw = np.flatnonzero(member(lin, vox_lin[shell], dims, dense) & ~drop)
+                if raw.size:
+                    pts = np.ascontiguousarray(P[:, raw].T)
+                    drop[raw] = least_distance_near(moving, pts, pad) <= pad
+        surviving = np.unique(lin[~drop])
+        model = ~np.isin(vox_lin, surviving)
+        return int(drop.sum()), model
 
     def _query_occupied(self, packed: np.ndarray) -> np.ndarray:
         out = np.zeros(packed.shape[0], dtype=bool)

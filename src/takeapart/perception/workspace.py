@@ -169,13 +169,23 @@ class WorkspaceMap:
         # them: rays ending on a filtered surface never clear the voxel of that surface)
         self.map.clear()
 
+    def still_bodies(self) -> ExcludedBodies:
+        """The static cell and the known objects, padded: the excluded bodies that stand
+        still between frames."""
+        return ExcludedBodies(
+            box_T_world_box=np.concatenate([self._static_T, self._known_T]),
+            box_half_extents=np.concatenate([self._static_h, self._known_h]),
+            padding=0.0,
+        )
+
     def exclusions(
         self,
         joint_states: Mapping[str, np.ndarray],
         held: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
+        still: bool = True,
     ) -> ExcludedBodies:
         """The robots' capsules at `joint_states` and the boxes they hold (robot -> (size,
-        T_tcp_part)), padded, plus the static cell."""
+        T_tcp_part)), padded, plus (with `still`) the static cell and the known objects."""
         a, b, r = [], [], []
         boxes_T, boxes_h = [], []
         for robot in self.cell.robots:
@@ -197,10 +207,12 @@ class WorkspaceMap:
             capsule_b=np.concatenate(b) if b else np.zeros((0, 3)),
             capsule_radius=(np.concatenate(r) + self.robot_padding) if r else np.zeros(0),
             box_T_world_box=np.concatenate(
-                [np.array(boxes_T).reshape(-1, 4, 4), self._static_T, self._known_T]
+                [np.array(boxes_T).reshape(-1, 4, 4)]
+                + ([self._static_T, self._known_T] if still else [])
             ),
             box_half_extents=np.concatenate(
-                [np.array(boxes_h).reshape(-1, 3), self._static_h, self._known_h]
+                [np.array(boxes_h).reshape(-1, 3)]
+                + ([self._static_h, self._known_h] if still else [])
             ),
             padding=0.0,
         )
@@ -216,12 +228,14 @@ class WorkspaceMap:
     ) -> IntegrationStats:
         """One depth frame into the map (self-filtered, rays cleared), then the field."""
         self.version += 1
+        # the still bodies apart: the map keeps their verdicts per pixel (its fast path)
         stats = self.map.integrate_depth(
             depth_m,
             intrinsics,
             T_world_camera,
-            exclude=self.exclusions(joint_states, held),
+            exclude=self.exclusions(joint_states, held, still=False),
             edge_threshold=0.05,
+            still=self.still_bodies(),
         )
         if update_field:
             self.field.update_from_map(self.map)

@@ -57,6 +57,11 @@ def _rotation_z_to(d: np.ndarray) -> np.ndarray:
     )
 
 
+# a pair is left out only where its bounding spheres are this much farther apart than the
+# best distance so far (coal's answer may sit below the exact distance by its tolerance)
+PRUNE_SLACK_M = 1e-4
+
+
 def capsule_transform(a: np.ndarray, b: np.ndarray) -> coal.Transform3s:
     """coal's capsule is along z, centred: the transform that puts it on segment a-b."""
     return coal.Transform3s(_rotation_z_to(b - a), 0.5 * (a + b))
@@ -95,6 +100,8 @@ class _Body:
     b_local: np.ndarray | None = None
     T_link_part: np.ndarray | None = None  # held part's pose in the tool frame
     tf: coal.Transform3s | None = None
+    bound: float = np.inf  # radius of a sphere about tf's origin that holds the body
+    centre: np.ndarray | None = None  # tf's origin (world)
 
 
 class _ArmBodies:
@@ -111,6 +118,7 @@ class _ArmBodies:
                 int(g.link_index[k]),
                 g.a_local[k],
                 g.b_local[k],
+                bound=float(g.radii[k] + 0.5 * np.linalg.norm(g.b_local[k] - g.a_local[k])),
             )
             for k in range(len(g.capsules))
         ]
@@ -126,6 +134,7 @@ class _ArmBodies:
             coal.Box(*size.tolist()),
             -1,
             T_link_part=T_flange_tcp @ np.asarray(T_tcp_part, dtype=float),
+            bound=float(0.5 * np.linalg.norm(size)),
         )
         self.held_id = part_id
         if self.q is not None:
@@ -141,9 +150,11 @@ class _ArmBodies:
         a, b, _ = self.robot.geometry.capsules_world(poses)
         for k, body in enumerate(self.bodies):
             body.tf = capsule_transform(a[k], b[k])
+            body.centre = 0.5 * (a[k] + b[k])
         if self.held is not None:
             T = poses[len(self.links) - 1] @ self.held.T_link_part
             self.held.tf = coal.Transform3s(T[:3, :3], T[:3, 3])
+            self.held.centre = T[:3, 3].copy()
 
     def all_bodies(self) -> list[_Body]:
         return self.bodies + ([self.held] if self.held is not None else [])
@@ -161,9 +172,11 @@ class PlanningScene:
             rep.place(cell.robot(name).home)
         self.own.place(self.own.robot.home)
         self.static: dict[str, tuple[coal.CollisionGeometry, coal.Transform3s, Box]] = {}
+        self._static_bound: dict[str, tuple[np.ndarray, float]] = {}
         for box in cell.static:
             self.add_box(box)
         self.octree: coal.OcTree | None = None
+        self._octree_box: tuple[np.ndarray, np.ndarray] | None = None
         self.octree_resolution = 0.03
         self._centers = np.zeros((0, 3))
         self._allow: tuple[np.ndarray, np.ndarray] | None = None
@@ -187,9 +200,12 @@ class PlanningScene:
             coal.Transform3s(T[:3, :3], T[:3, 3]),
             box,
         )
+        size = np.asarray(box.size, float)
+        self._static_bound[box.name] = (T[:3, 3].copy(), float(0.5 * np.linalg.norm(size)))
 
     def remove_box(self, name: str) -> None:
         self.static.pop(name, None)
+        self._static_bound.pop(name, None)
 
     def set_joint_state(self, robot: str, q: np.ndarray) -> None:
         """Drive the replica of `robot` (or the own arm's stored state) with its joint state."""
@@ -236,6 +252,10 @@ class PlanningScene:
             lo, hi = self._allow
             pts = pts[~np.all((pts >= lo) & (pts <= hi), axis=1)]
         self.octree = coal.makeOctree(pts, self.octree_resolution) if len(pts) else None
+        # coal's voxels sit on its own grid: each holds its point but may reach a whole
+        # voxel beyond it
+        h = self.octree_resolution
+        self._octree_box = (pts.min(axis=0) - h, pts.max(axis=0) + h) if len(pts) else None
 
     # -- queries ----------------------------------------------------------------------------
     def _dist(self, g1, t1, g2, t2) -> tuple[float, np.ndarray, np.ndarray]:
@@ -243,48 +263,104 @@ class PlanningScene:
         d = coal.distance(g1, t1, g2, t2, self._req, self._res)
         return float(d), self._res.getNearestPoint1().copy(), self._res.getNearestPoint2().copy()
 
+    def _bounds(self, bodies: list[_Body]) -> tuple[np.ndarray, np.ndarray]:
+        c = np.array([b.centre if b.centre is not None else (np.nan,) * 3 for b in bodies])
+        return c.reshape(-1, 3), np.array([b.bound for b in bodies], dtype=float)
+
+    def _env_bounds(self, own: list[_Body]) -> tuple[list[str], list, list, np.ndarray]:
+        """Static names, the sphere lower bounds (own body x static, lists), each own body's
+        lower bound to the occupied voxels' box, and the centre distances (array)."""
+        names = list(self.static)
+        oc, orad = self._bounds(own)
+        sc = np.array([self._static_bound[n][0] for n in names]).reshape(-1, 3)
+        sr = np.array([self._static_bound[n][1] for n in names], dtype=float)
+        centre = np.sqrt(((oc[:, None, :] - sc[None, :, :]) ** 2).sum(axis=2))
+        lower = (centre - orad[:, None] - sr[None, :]).tolist()
+        if self._octree_box is None:
+            octree = [-np.inf] * len(own)
+        else:
+            lo, hi = self._octree_box
+            out = np.maximum(np.maximum(lo - oc, oc - hi), 0.0)
+            octree = (np.sqrt((out * out).sum(axis=1)) - orad).tolist()
+        return names, lower, octree, centre
+
     def distances(self, q: np.ndarray | None = None, max_env: float = np.inf) -> SceneDistances:
-        """Signed distances at own configuration q (default: the stored one)."""
+        """Signed distances at own configuration q (default: the stored one).
+
+        coal is asked only about the pairs that can win: a pair whose bounding spheres are
+        farther apart (by `PRUNE_SLACK_M`) than the best distance so far, or than the
+        nearest pair of body centres (each centre lies inside its capsule or box, so some
+        pair is at least that near), cannot give the least distance. The answers are those
+        of asking every pair (tests/planning/test_scene_pruning.py)."""
         if q is not None:
             self.own.place(q)
         own = self.own.all_bodies()
         links = self.own.robot.geometry.links
         inf = float("inf")
+        slack = PRUNE_SLACK_M
         best_env: NearestPair | None = None
         d_env = inf
-        for body in own:
+        names, lower, octree_lower, centre = self._env_bounds(own)
+        use = [
+            [
+                (link := links[b.link] if b.link >= 0 else None) not in self.env_ignore_links
+                and not (link in MOUNT_LINKS and self.name in self.static[n][2].mount_for)
+                for n in names
+            ]
+            for b in own
+        ]
+        cap = float(np.nanmin(centre[np.array(use, dtype=bool).reshape(centre.shape)],
+                              initial=inf))  # fmt: skip
+        for i, body in enumerate(own):
             link = links[body.link] if body.link >= 0 else None
             if link in self.env_ignore_links:
                 continue
-            for name, (geom, tf, box) in self.static.items():
-                if link in MOUNT_LINKS and self.name in box.mount_for:
+            for j, name in enumerate(names):
+                if not use[i][j] or lower[i][j] > min(d_env, cap) + slack:
                     continue
+                geom, tf, _ = self.static[name]
                 d, pa, pb = self._dist(body.geom, body.tf, geom, tf)
                 if d < d_env:
                     d_env, best_env = d, NearestPair("env", body.name, name, d, pa, pb)
-            if self.octree is not None:
+            if self.octree is not None and not octree_lower[i] > min(d_env, cap) + slack:
                 d, pa, pb = self._dist(body.geom, body.tf, self.octree, coal.Transform3s())
                 if d < d_env:
                     d_env, best_env = d, NearestPair("env", body.name, "octomap", d, pa, pb)
         d_self, best_self = inf, None
         bodies = self.own.bodies
-        for i, j in self._self_pairs:
-            d, pa, pb = self._dist(bodies[i].geom, bodies[i].tf, bodies[j].geom, bodies[j].tf)
-            if d < d_self:
-                d_self, best_self = (
-                    d,
-                    NearestPair("self", bodies[i].name, bodies[j].name, d, pa, pb),
-                )
+        pairs = list(self._self_pairs)
         held = self.own.held
         if held is not None:
-            for k in self._held_self_links:
-                d, pa, pb = self._dist(held.geom, held.tf, bodies[k].geom, bodies[k].tf)
-                if d < d_self:
-                    d_self, best_self = d, NearestPair("self", held.name, bodies[k].name, d, pa, pb)
+            pairs += [(len(bodies), k) for k in self._held_self_links]
+        every = bodies + ([held] if held is not None else [])
+        n_arm, cap_arm, lower_self = len(self._self_pairs), inf, []
+        if pairs:
+            c, r = self._bounds(every)
+            ii, jj = np.array(pairs).T
+            gap = np.sqrt(((c[ii] - c[jj]) ** 2).sum(axis=1))
+            cap_arm = float(np.nanmin(gap[:n_arm], initial=inf))
+            lower_self = (gap - r[ii] - r[jj]).tolist()
+        for k, (i, j) in enumerate(pairs):
+            if k < n_arm and lower_self[k] > min(d_self, cap_arm) + slack:
+                continue
+            if k >= n_arm and lower_self[k] > d_self + slack:
+                continue
+            a, b = every[i], every[j]
+            d, pa, pb = self._dist(a.geom, a.tf, b.geom, b.tf)
+            if d < d_self:
+                d_self, best_self = d, NearestPair("self", a.name, b.name, d, pa, pb)
         d_robot, best_robot = inf, None
         for rep in self.replicas.values():
-            for body in own:
-                for other in rep.all_bodies():
+            others = rep.all_bodies()
+            oc, orad = self._bounds(own)
+            rc, rr = self._bounds(others)
+            centre = np.sqrt(((oc[:, None, :] - rc[None, :, :]) ** 2).sum(axis=2))
+            cap = float(np.nanmin(centre, initial=inf))
+            lower = (centre - orad[:, None] - rr[None, :]).tolist()
+            for i, body in enumerate(own):
+                for j, other in enumerate(others):
+                    if lower[i][j] > min(d_robot, cap) + slack:
+                        continue
                     d, pa, pb = self._dist(body.geom, body.tf, other.geom, other.tf)
                     if d < d_robot:
                         d_robot = d
@@ -299,30 +375,50 @@ class PlanningScene:
         """For every own body (links and held part), its nearest environment body and its
         nearest body of another robot, when closer than `epsilon`: the near-collision pairs
         whose vectors the avoidance sums (self pairs are left out: the arm's own links are
-        always close at the joints; `include_static=False` leaves out the static cell)."""
+        always close at the joints; `include_static=False` leaves out the static cell).
+        Pairs whose bounding spheres are farther apart than epsilon, or than the best pair
+        so far, are not asked (as in `distances`)."""
         if q is not None:
             self.own.place(q)
         links = self.own.robot.geometry.links
+        own = self.own.all_bodies()
+        slack = PRUNE_SLACK_M
+        names, lower, octree_lower, _ = self._env_bounds(own)
+        reps = [(rep.all_bodies(),) for rep in self.replicas.values()]
+        oc, orad = self._bounds(own)
+        rep_lower = []
+        for (others,) in reps:
+            rc, rr = self._bounds(others)
+            gap = np.sqrt(((oc[:, None, :] - rc[None, :, :]) ** 2).sum(axis=2))
+            rep_lower.append((gap - orad[:, None] - rr[None, :]).tolist())
         out: list[NearestPair] = []
-        for body in self.own.all_bodies():
+        for i, body in enumerate(own):
             link = links[body.link] if body.link >= 0 else None
             best: NearestPair | None = None
             if link not in self.env_ignore_links:
-                for name, (geom, tf, box) in self.static.items() if include_static else ():
+                for j, name in enumerate(names if include_static else ()):
+                    geom, tf, box = self.static[name]
                     if link in MOUNT_LINKS and self.name in box.mount_for:
+                        continue
+                    near = epsilon if best is None else min(epsilon, best.distance)
+                    if lower[i][j] > near + slack:
                         continue
                     d, pa, pb = self._dist(body.geom, body.tf, geom, tf)
                     if d < epsilon and (best is None or d < best.distance):
                         best = NearestPair("env", body.name, name, d, pa, pb)
-                if self.octree is not None:
+                near = epsilon if best is None else min(epsilon, best.distance)
+                if self.octree is not None and not octree_lower[i] > near + slack:
                     d, pa, pb = self._dist(body.geom, body.tf, self.octree, coal.Transform3s())
                     if d < epsilon and (best is None or d < best.distance):
                         best = NearestPair("env", body.name, "octomap", d, pa, pb)
             if best is not None:
                 out.append(best)
             best = None
-            for rep in self.replicas.values():
-                for other in rep.all_bodies():
+            for (others,), low in zip(reps, rep_lower, strict=True):
+                for j, other in enumerate(others):
+                    near = epsilon if best is None else min(epsilon, best.distance)
+                    if low[i][j] > near + slack:
+                        continue
                     d, pa, pb = self._dist(body.geom, body.tf, other.geom, other.tf)
                     if d < epsilon and (best is None or d < best.distance):
                         best = NearestPair("robot", body.name, other.name, d, pa, pb)

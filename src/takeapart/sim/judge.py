@@ -12,7 +12,9 @@ encloses the link's collision shapes and their collision margin), and the distan
 two such boxes is a lower bound on the distance between what they hold. A pair whose bound
 exceeds the margin (plus `safety`) cannot touch, and PyBullet's answer for it would be empty;
 every other pair is asked exactly as `SimulatedCell.contacts` asks it, in the same order, so
-the contacts found are the same list. `prune=False` is the every-pair judge (the baseline).
+the contacts found are the same list; a pair neither of whose bodies moved since it was last
+asked (parts lying on the table, an arm that waits) gets the answer PyBullet gave then, which
+is a function of the two bodies' poses. `prune=False` is the every-pair judge (the baseline).
 
 The arms' minimum separation likewise: a cycle whose bound is at least the smallest
 separation seen so far cannot lower it, and PyBullet is asked only otherwise.
@@ -72,6 +74,7 @@ class ContactJudge:
         self._lo = np.zeros((n, 3))
         self._hi = np.zeros((n, 3))
         self._seen: dict[int, int] = {}  # uid -> the body's move count its boxes are from
+        self._answers: dict[tuple, tuple] = {}  # pair -> (move counts, PyBullet's answer)
         static = np.array([sim._body_kind[sim._names[u]] == "static" for u in uids])
         pair = np.triu(np.ones((len(uids), len(uids)), dtype=bool), 1)
         self._pair_mask = pair & ~(static[:, None] & static[None, :])
@@ -118,10 +121,18 @@ class ContactJudge:
         limit = margin + self.safety
         out: list[Contact] = []
         uids = self._uids
+        seen = self._seen
         for i, j in zip(*np.nonzero(self._pair_mask & (body <= limit)), strict=True):
-            self.queries += 1
-            for p in pb.getClosestPoints(uids[i], uids[j], margin, physicsClientId=c):
-                out.append(sim._contact(p))
+            ua, ub = uids[i], uids[j]
+            # neither body moved since this pair was asked: PyBullet would answer the same
+            key, moves = (ua, ub, margin), (seen[ua], seen[ub])
+            hit = self._answers.get(key)
+            if hit is None or hit[0] != moves:
+                self.queries += 1
+                found = [sim._contact(p) for p in
+                         pb.getClosestPoints(ua, ub, margin, physicsClientId=c)]  # fmt: skip
+                hit = self._answers[key] = (moves, found)
+            out += hit[1]
         for robot, uid in sim._robot_uid.items():
             ra, rb = self._self_rows[robot]
             near = np.flatnonzero(gap[ra, rb] <= limit)
@@ -129,9 +140,14 @@ class ContactJudge:
             pairs = self._self_pairs[robot]
             for k in near:
                 la, lb = pairs[k]
-                self.queries += 1
-                for p in pb.getClosestPoints(uid, uid, margin, idx[la], idx[lb], physicsClientId=c):
-                    out.append(sim._contact(p))
+                key, moves = (uid, la, lb, margin), (seen[uid],)
+                hit = self._answers.get(key)
+                if hit is None or hit[0] != moves:
+                    self.queries += 1
+                    found = [sim._contact(p) for p in pb.getClosestPoints(
+                        uid, uid, margin, idx[la], idx[lb], physicsClientId=c)]  # fmt: skip
+                    hit = self._answers[key] = (moves, found)
+                out += hit[1]
         return out
 
     def _every_pair(self, margin: float) -> list[Contact]:

@@ -138,6 +138,8 @@ class SimulatedCell:
         if robot not in self._q or not np.array_equal(q, self._q[robot]):
             self.version += 1
             self.moved[robot] = self.moved.get(robot, 0) + 1
+        elif robot in self._robot_uid:
+            return  # where it stands already (PyBullet holds exactly these values)
         uid = self._robot_uid[robot]
         for j, v in zip(self._joint_index[robot], q, strict=True):
             pb.resetJointState(uid, j, float(v), physicsClientId=self.client)
