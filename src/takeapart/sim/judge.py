@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from takeapart.robots.urdf import chain_links, disabled_collision_pairs
+from takeapart.sim.judge_kernels import block_gaps, body_gaps, row_gaps
 from takeapart.world.sim import Contact, SimulatedCell, pb
 
 
@@ -101,13 +102,6 @@ class ContactJudge:
                 self._hi[r + k] = hi
             self._seen[u] = m
 
-    @staticmethod
-    def _gaps(lo_a, hi_a, lo_b, hi_b) -> np.ndarray:
-        """Distances (A,B) between the boxes of A and those of B (0 where they overlap)."""
-        g = np.maximum(lo_b[None] - hi_a[:, None], lo_a[:, None] - hi_b[None])
-        np.maximum(g, 0.0, out=g)
-        return np.sqrt(np.einsum("ijk,ijk->ij", g, g))
-
     # -- the judge ----------------------------------------------------------------------------
     def contacts(self, margin: float = 0.0) -> list[Contact]:
         """The same list as `SimulatedCell.contacts(margin)`."""
@@ -115,9 +109,7 @@ class ContactJudge:
             return self._every_pair(margin)
         sim, c = self.sim, self.sim.client
         self._refresh()
-        gap = self._gaps(self._lo, self._hi, self._lo, self._hi)
-        st = self._starts
-        body = np.minimum.reduceat(np.minimum.reduceat(gap, st, axis=0), st, axis=1)
+        body = body_gaps(self._lo, self._hi, self._starts, self._lo.shape[0])
         limit = margin + self.safety
         out: list[Contact] = []
         uids = self._uids
@@ -135,7 +127,7 @@ class ContactJudge:
             out += hit[1]
         for robot, uid in sim._robot_uid.items():
             ra, rb = self._self_rows[robot]
-            near = np.flatnonzero(gap[ra, rb] <= limit)
+            near = np.flatnonzero(row_gaps(self._lo, self._hi, ra, rb) <= limit)
             idx = sim._link_index[robot]
             pairs = self._self_pairs[robot]
             for k in near:
@@ -177,9 +169,10 @@ class ContactJudge:
         sim, c = self.sim, self.sim.client
         self._refresh()
         ua, ub = sim._robot_uid[a], sim._robot_uid[b]
-        ra = slice(self._row[ua], self._row[ua] + len(self._links[ua]))
-        rb = slice(self._row[ub], self._row[ub] + len(self._links[ub]))
-        gap = self._gaps(self._lo[ra], self._hi[ra], self._lo[rb], self._hi[rb])
+        a0, b0 = self._row[ua], self._row[ub]
+        gap = block_gaps(
+            self._lo, self._hi, a0, a0 + len(self._links[ua]), b0, b0 + len(self._links[ub])
+        )
         near = np.argwhere(gap - self.safety < below)
         if near.size == 0:
             return None
