@@ -16,6 +16,9 @@ the same inputs as the world's body (the joint values, the position and quaterni
 handed to PyBullet), so each triangle falls on the same pixels with the same depths. On a
 tie between layers the first layer's colour and label are kept (the depth is the same).
 Proven by tests/world/test_layered_render.py and tests/runtime/test_exactness.py.
+
+A copy takes its body's colour when it is made: nothing in a run changes colours (the
+detector's dataset randomiser does, and renders the world itself, without layers).
 """
 
 from __future__ import annotations
