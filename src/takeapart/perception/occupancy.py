@@ -84,8 +84,9 @@ from takeapart.perception.exclusion import ExcludedBodies
 from takeapart.perception.exclusion_kernels import least_distance_near
 from takeapart.perception.no_return_rays import PixelRays
 from takeapart.perception.ray_kernels import clear_ray_ends, crossed_voxels
+from takeapart.perception.self_filter import self_filter
 from takeapart.perception.still_filter import StillVerdicts
-from takeapart.perception.voxel_sets import decode_cells, member, sorted_isin, unique_cells
+from takeapart.perception.voxel_sets import decode_cells, sorted_isin, unique_cells
 
 __all__ = ["ExcludedBodies", "IntegrationStats", "OccupancyMap"]
 
@@ -362,8 +363,6 @@ class OccupancyMap:
         n_points = P.shape[1]
         if exclude is not None and exclude.empty:
             exclude = None
-        if pre is not None and exclude is None:
-            exclude = ExcludedBodies(padding=_still[0].padding)  # only the still ones
 
         clear_targets: list[np.ndarray] = []
         clear_lengths: list[np.ndarray] = []
@@ -432,43 +431,9 @@ class OccupancyMap:
         centres = self._centres(vox)
 
         # 3. self filter
-        n_filtered = 0
-        model = np.zeros(vox.shape[0], dtype=bool)
-        if pre is not None and vox.shape[0]:
-            n_filtered, model = self._filter_with_still(P, lin, vox_lin, dims, dense, centres,
-                                                        exclude, pre)  # fmt: skip
-        elif exclude is not None and vox.shape[0]:
-            pad, hd = exclude.padding, self._half_diag
-            if self.prune_filter:  # compiled, exact only where it can decide (the cutoff)
-                dist = None
-                dv = least_distance_near(exclude, centres, pad + hd) - pad
-            else:
-                dist = exclude.body_distances(centres)  # (voxels, bodies)
-                dv = dist.min(axis=1) - pad
-            whole = dv <= -hd
-            shell = ~whole & (dv <= hd)
-            model = whole.copy()
-            n_filtered += int(member(lin, vox_lin[whole], dims, dense).sum())
-            if shell.any():
-                shell_idx = np.flatnonzero(shell)
-                shell_lin = vox_lin[shell_idx]
-                raw = np.flatnonzero(member(lin, shell_lin, dims, dense))
-                pr = P[:, raw].T
-                if dist is None:
-                    # every raw point of the shell against the bodies within the padding
-                    drop = least_distance_near(exclude, pr, pad) <= pad
-                else:
-                    # each raw point tested only against the bodies that come within
-                    # padding + hd of its voxel's centre (1-Lipschitz distances)
-                    which = np.searchsorted(shell_lin, lin[raw])  # shell voxel of each point
-                    near = dist[shell_idx] <= pad + hd  # (shell voxels, bodies)
-                    drop = np.zeros(raw.size, dtype=bool)
-                    for j in np.flatnonzero(near.any(axis=0)):
-                        sel = np.flatnonzero(near[which, j])
-                        drop[sel] |= exclude.body_distance(pr[sel], j) <= pad
-                n_filtered += int(drop.sum())
-                surviving = np.unique(lin[raw[~drop]])
-                model[shell_idx[~np.isin(shell_lin, surviving)]] = True
+        n_filtered, model = self_filter(
+            P, lin, vox_lin, dims, dense, centres, exclude, self._half_diag, self.prune_filter, pre
+        )
         model_centres = centres[model]
         hit_centres = centres[~model]
         hit_vox = vox[~model]
@@ -534,27 +499,6 @@ class OccupancyMap:
             n_removed=n_removed,
             time_s=time.perf_counter() - t0,
         )
-
-    def _filter_with_still(self, P, lin, vox_lin, dims, dense, centres, moving, pre):
-        """The self filter given the still bodies' verdict per point (`pre`): each point is
-        also tested against the moving bodies (whole voxels deep inside one dropped, the
-        shell's points one by one, as in `integrate`). Returns (points dropped, the voxels
-        left with no point)."""
-        drop = pre.copy()
-        if not moving.empty:
-            pad, hd = moving.padding, self._half_diag
-            dv = least_distance_near(moving, centres, pad + hd) - pad
-            whole = dv <= -hd
-            drop |= member(lin, vox_lin[whole], dims, dense)
-            shell = ~whole & (dv <= hd)
-            if shell.any():
-                raw = np.flatnonzero(member(lin, vox_lin[shell], dims, dense) & ~drop)
-                if raw.size:
-                    pts = np.ascontiguousarray(P[:, raw].T)
-                    drop[raw] = least_distance_near(moving, pts, pad) <= pad
-        surviving = np.unique(lin[~drop])
-        model = ~np.isin(vox_lin, surviving)
-        return int(drop.sum()), model
 
     def _query_occupied(self, packed: np.ndarray) -> np.ndarray:
         out = np.zeros(packed.shape[0], dtype=bool)

@@ -296,20 +296,7 @@ class SimulatedCell:
     ) -> Frame:
         T = np.asarray(T_world_camera, dtype=float)
         rgba, zbuf, seg = render_buffers(self.client, T, intrinsics, light_direction, shadow)
-        return self.frame_from_buffers(name, T, intrinsics, rgba, zbuf, seg)
-
-    def frame_from_buffers(
-        self,
-        name: str,
-        T: np.ndarray,
-        intrinsics: CameraIntrinsics,
-        rgba: np.ndarray,
-        zbuf: np.ndarray,
-        seg: np.ndarray,
-    ) -> Frame:
-        """A `Frame` from the renderer's raw buffers (segmentation as this world's body ids
-        with the link index in the high bits, as PyBullet gives it)."""
-        seg = np.asarray(seg, dtype=np.int64).reshape(intrinsics.height, intrinsics.width)
+        # segmentation: body id in the low 24 bits, link index above (PyBullet's)
         uid = np.where(seg >= 0, seg & ((1 << 24) - 1), -1)
         lut = self.label_lut()
         seg_idx = np.where(uid >= 0, lut[np.clip(uid, 0, len(lut) - 1)], -1).astype(np.int32)
