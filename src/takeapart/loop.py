@@ -451,7 +451,8 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
             "makespan_s": self.ex.t,
             "path_length_m": float(sum(o.path_length_m for o in done)),
             "collisions": len(self.runtime.real_contacts),
-            "min_separation_m": float(self.runtime.min_separation),
+            # None where no control cycle ran (nothing reachable): nothing was judged
+            "min_separation_m": _finite_or_none(self.runtime.min_separation),
             "scans": self.scans,
             "extra_scans": self.extra_scans,
             "outages": self.outages,
@@ -463,3 +464,8 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
 
     def close(self) -> None:
         self.runtime.close()
+
+
+def _finite_or_none(x: float) -> float | None:
+    x = float(x)
+    return x if np.isfinite(x) else None
