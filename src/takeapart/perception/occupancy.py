@@ -310,18 +310,14 @@ class OccupancyMap:
         if still is not None and not self.prune_filter:
             exclude = still if exclude is None else exclude.merged(still)  # the baseline
             still = None
-        if still is not None:
-            rows, uv = depth_to_points(
-                depth_m, intrinsics, stride=stride, mask=mask, edge_threshold=edge_threshold,
-                T=T, rows=True, return_pixels=True,
-            )  # fmt: skip
+        rows = depth_to_points(
+            depth_m, intrinsics, stride=stride, mask=mask, edge_threshold=edge_threshold,
+            T=T, rows=True, return_pixels=still is not None,
+        )  # fmt: skip
+        if still is not None:  # the still bodies' verdicts, per pixel of the points
+            rows, uv = rows
             pixels = uv[:, 1] * np.asarray(depth_m).shape[1] + uv[:, 0]
             pre_drop = self._still.verdicts(depth_m, T, pixels, rows, still)
-        else:
-            rows = depth_to_points(
-                depth_m, intrinsics, stride=stride, mask=mask, edge_threshold=edge_threshold,
-                T=T, rows=True,
-            )  # fmt: skip
         return self.integrate(
             rows.T, T[:3, 3], exclude=exclude, free_rays=free_rays, _no_return=free_clear,
             _still=(still, pre_drop) if still is not None else None,

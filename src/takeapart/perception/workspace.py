@@ -202,20 +202,16 @@ class WorkspaceMap:
                 T_tcp = poses[7] @ robot.tool.T_flange_tcp
                 boxes_T.append(T_tcp @ np.asarray(T_tcp_part, float))
                 boxes_h.append(0.5 * np.asarray(size, float) + self.robot_padding)
-        return ExcludedBodies(
+        moving = ExcludedBodies(
             capsule_a=np.concatenate(a) if a else np.zeros((0, 3)),
             capsule_b=np.concatenate(b) if b else np.zeros((0, 3)),
             capsule_radius=(np.concatenate(r) + self.robot_padding) if r else np.zeros(0),
-            box_T_world_box=np.concatenate(
-                [np.array(boxes_T).reshape(-1, 4, 4)]
-                + ([self._static_T, self._known_T] if still else [])
-            ),
-            box_half_extents=np.concatenate(
-                [np.array(boxes_h).reshape(-1, 3)]
-                + ([self._static_h, self._known_h] if still else [])
-            ),
+            box_T_world_box=np.array(boxes_T).reshape(-1, 4, 4),
+            box_half_extents=np.array(boxes_h).reshape(-1, 3),
             padding=0.0,
         )
+        # the held boxes first, then the static cell and the known objects
+        return moving.merged(self.still_bodies()) if still else moving
 
     def integrate(
         self,

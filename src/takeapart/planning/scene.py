@@ -263,9 +263,18 @@ class PlanningScene:
         d = coal.distance(g1, t1, g2, t2, self._req, self._res)
         return float(d), self._res.getNearestPoint1().copy(), self._res.getNearestPoint2().copy()
 
-    def _bounds(self, bodies: list[_Body]) -> tuple[np.ndarray, np.ndarray]:
+    @staticmethod
+    def _bounds(bodies: list[_Body]) -> tuple[np.ndarray, np.ndarray]:
+        """Each body's bounding sphere: centres (N,3, NaN where not placed), radii (N,)."""
         c = np.array([b.centre if b.centre is not None else (np.nan,) * 3 for b in bodies])
         return c.reshape(-1, 3), np.array([b.bound for b in bodies], dtype=float)
+
+    @staticmethod
+    def _sphere_gaps(a: tuple, b: tuple) -> tuple[np.ndarray, list]:
+        """For two sets of spheres (centres, radii): the distances between centres (A,B)
+        and the lower bounds on the bodies' distances (lists, for the loops over pairs)."""
+        centre = np.sqrt(((a[0][:, None, :] - b[0][None, :, :]) ** 2).sum(axis=2))
+        return centre, (centre - a[1][:, None] - b[1][None, :]).tolist()
 
     def _env_bounds(self, own: list[_Body]) -> tuple[list[str], list, list, np.ndarray]:
         """Static names, the sphere lower bounds (own body x static, lists), each own body's
@@ -274,8 +283,7 @@ class PlanningScene:
         oc, orad = self._bounds(own)
         sc = np.array([self._static_bound[n][0] for n in names]).reshape(-1, 3)
         sr = np.array([self._static_bound[n][1] for n in names], dtype=float)
-        centre = np.sqrt(((oc[:, None, :] - sc[None, :, :]) ** 2).sum(axis=2))
-        lower = (centre - orad[:, None] - sr[None, :]).tolist()
+        centre, lower = self._sphere_gaps((oc, orad), (sc, sr))
         if self._octree_box is None:
             octree = [-np.inf] * len(own)
         else:
@@ -333,30 +341,29 @@ class PlanningScene:
         if held is not None:
             pairs += [(len(bodies), k) for k in self._held_self_links]
         every = bodies + ([held] if held is not None else [])
-        n_arm, cap_arm, lower_self = len(self._self_pairs), inf, []
+        lower_self, caps = [], []
         if pairs:
             c, r = self._bounds(every)
             ii, jj = np.array(pairs).T
             gap = np.sqrt(((c[ii] - c[jj]) ** 2).sum(axis=1))
-            cap_arm = float(np.nanmin(gap[:n_arm], initial=inf))
+            n_arm = len(self._self_pairs)
+            # the arm's own pairs cannot all be farther apart than their nearest centres
+            caps = [float(np.nanmin(gap[:n_arm], initial=inf))] * n_arm
+            caps += [inf] * (len(pairs) - n_arm)
             lower_self = (gap - r[ii] - r[jj]).tolist()
         for k, (i, j) in enumerate(pairs):
-            if k < n_arm and lower_self[k] > min(d_self, cap_arm) + slack:
-                continue
-            if k >= n_arm and lower_self[k] > d_self + slack:
+            if lower_self[k] > min(d_self, caps[k]) + slack:
                 continue
             a, b = every[i], every[j]
             d, pa, pb = self._dist(a.geom, a.tf, b.geom, b.tf)
             if d < d_self:
                 d_self, best_self = d, NearestPair("self", a.name, b.name, d, pa, pb)
         d_robot, best_robot = inf, None
+        own_spheres = self._bounds(own)
         for rep in self.replicas.values():
             others = rep.all_bodies()
-            oc, orad = self._bounds(own)
-            rc, rr = self._bounds(others)
-            centre = np.sqrt(((oc[:, None, :] - rc[None, :, :]) ** 2).sum(axis=2))
+            centre, lower = self._sphere_gaps(own_spheres, self._bounds(others))
             cap = float(np.nanmin(centre, initial=inf))
-            lower = (centre - orad[:, None] - rr[None, :]).tolist()
             for i, body in enumerate(own):
                 for j, other in enumerate(others):
                     if lower[i][j] > min(d_robot, cap) + slack:
@@ -384,13 +391,9 @@ class PlanningScene:
         own = self.own.all_bodies()
         slack = PRUNE_SLACK_M
         names, lower, octree_lower, _ = self._env_bounds(own)
-        reps = [(rep.all_bodies(),) for rep in self.replicas.values()]
-        oc, orad = self._bounds(own)
-        rep_lower = []
-        for (others,) in reps:
-            rc, rr = self._bounds(others)
-            gap = np.sqrt(((oc[:, None, :] - rc[None, :, :]) ** 2).sum(axis=2))
-            rep_lower.append((gap - orad[:, None] - rr[None, :]).tolist())
+        own_spheres = self._bounds(own)
+        reps = [rep.all_bodies() for rep in self.replicas.values()]
+        rep_lower = [self._sphere_gaps(own_spheres, self._bounds(o))[1] for o in reps]
         out: list[NearestPair] = []
         for i, body in enumerate(own):
             link = links[body.link] if body.link >= 0 else None
@@ -414,7 +417,7 @@ class PlanningScene:
             if best is not None:
                 out.append(best)
             best = None
-            for (others,), low in zip(reps, rep_lower, strict=True):
+            for others, low in zip(reps, rep_lower, strict=True):
                 for j, other in enumerate(others):
                     near = epsilon if best is None else min(epsilon, best.distance)
                     if low[i][j] > near + slack:

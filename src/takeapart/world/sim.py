@@ -135,11 +135,10 @@ class SimulatedCell:
 
     def set_joint_positions(self, robot: str, q: np.ndarray) -> None:
         q = np.asarray(q, dtype=float)
-        if robot not in self._q or not np.array_equal(q, self._q[robot]):
-            self.version += 1
-            self.moved[robot] = self.moved.get(robot, 0) + 1
-        elif robot in self._robot_uid:
+        if robot in self._q and np.array_equal(q, self._q[robot]):
             return  # where it stands already (PyBullet holds exactly these values)
+        self.version += 1
+        self.moved[robot] = self.moved.get(robot, 0) + 1
         uid = self._robot_uid[robot]
         for j, v in zip(self._joint_index[robot], q, strict=True):
             pb.resetJointState(uid, j, float(v), physicsClientId=self.client)
