@@ -18,7 +18,11 @@ when required, its 6-DoF pose". Here:
    ``plane_inlier_m``) gives the normal, turned towards the camera: the pose's z axis. For
    a cable-like part (long, and its cross-section as deep as wide) the normal is taken
    perpendicular to the long axis, in the plane of the long axis and the viewing ray.
-4. **In-plane axes**: x is the top face's first principal axis (its long side), y = z x x.
+4. **The face alone, and its axes** (`face_outline`): of the points on the top-face plane,
+   only the largest connected image region is the face (a mask that bled onto a neighbour's
+   top face, or onto the table, brought points that are not the part's). x is the long side
+   of the face's trimmed bounding rectangle of least area (the first principal axis of a
+   face seen in part, or of a nearly square one, can be tens of degrees off), y = z x x.
    The extent along x and y is the 1st-99th percentile range of the inliers; the face's centre
    is the middle of that range (the mean would lean towards the camera, where perspective
    samples the face more densely).
@@ -38,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from takeapart.perception.camera import CameraIntrinsics, depth_to_points
+from takeapart.perception.face_outline import connected_face, outline_axes
 
 __all__ = ["FusionConfig", "FusedObject", "fuse_mask", "orientation_error_deg"]
 
@@ -121,11 +126,21 @@ def fuse_mask(
         return None
     cam = T[:3, 3]
     normals = _pixel_normals(pts, uv, z.shape)
+    pts_all, step = pts, 1
     if len(pts) > cfg.max_points:
         step = int(np.ceil(len(pts) / cfg.max_points))
         pts, normals = pts[::step], normals[::step]
     surface_centroid = pts.mean(axis=0)
-    c, w, V, inl = _top_face(pts, normals, cam, cfg)
+    c, w, V, top = _top_face(pts, normals, cam, cfg)
+    # what the mask took from elsewhere (a strip of a neighbour's top face, a blob of the
+    # table) is not connected to the face in the image: `face_outline`
+    on_plane = np.abs((pts_all - c) @ V[:, 2]) < cfg.plane_inlier_m
+    face = connected_face(uv, on_plane, z.shape)[::step][top]
+    if not face.all() and face.sum() >= cfg.min_points:
+        c, w, V, keep = _fit_plane(pts[top[face]], cfg)
+        inl = pts[top[face]][keep]
+    else:
+        inl = pts[top]
     x = V[:, 0]
     # a cable-like object: long, and its cross-section shows as much depth as width
     elongated = bool(w[1] < 0.04 * max(w[0], 1e-12) and w[2] > 0.1 * max(w[1], 1e-12))
@@ -139,8 +154,7 @@ def fuse_mask(
         n = V[:, 2]
     if n @ (cam - c) < 0:
         n = -n
-    x = x - (x @ n) * n
-    x /= max(np.linalg.norm(x), 1e-12)
+    x = outline_axes(inl, n, x)
     y = np.cross(n, x)
     # in-plane extent and face centre
     rel = inl - c
@@ -207,8 +221,9 @@ def _top_face(
     """The face of the object that looks most towards the camera: the points whose pixel
     normals agree (within 15 degrees) with one of the dominant normal directions holding at
     least 15 % of the points, the most camera-facing such direction chosen; then a PCA plane
-    refitted on those points. A tall part seen obliquely shows a side face as large as its
-    top, and one PCA plane through both would be neither."""
+    refitted on those points (the indices of its inliers come back). A tall part seen
+    obliquely shows a side face as large as its top, and one PCA plane through both would be
+    neither."""
     ok = np.all(np.isfinite(normals), axis=1)
     nv = normals[ok]
     if len(nv) >= cfg.min_points:
@@ -240,9 +255,9 @@ def _top_face(
             rest &= ~members
         if best is not None:
             c, w, V, keep = _fit_plane(pts[best[1]], cfg)
-            return c, w, V, pts[best[1]][keep]
+            return c, w, V, best[1][keep]
     c, w, V, keep = _fit_plane(pts, cfg)
-    return c, w, V, pts[keep]
+    return c, w, V, np.flatnonzero(keep)
 
 
 def _height_from_ring(
