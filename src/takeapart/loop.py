@@ -205,6 +205,7 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
             self.outages.append({"t": self.ex.t, "camera": o.camera, "reason": o.reason})
         # parts already set down are known and are not the pack's anymore:
         dets = [d for d in res.detections if not set_down(self.cell, d, self.placed_boxes)]
+        dets = self._plausible(dets)  # loop_views: none of what is no part of the pack
         dets = self._near_working_arms(dets)  # none on an arm at work or in its tool
         self.book = self.book.update(dets, at_destination=at_destination)
         for o in self.book.objects:
