@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
-from takeapart import cell_checks, loop
+from takeapart import cell_checks, loop, reach_checks
 from takeapart.cell_checks import (
     check_cell,
     components_reachable_by_their_tool,
@@ -52,11 +52,11 @@ def default_checks(service):
 
 
 def test_the_checks_use_the_loops_approach_geometry():
-    assert cell_checks.APPROACH_M == loop.APPROACH_M
+    assert reach_checks.APPROACH_M == loop.APPROACH_M
     from takeapart import loop_motion
 
-    assert cell_checks.FINGER_STANDOFF_M == loop_motion.FINGER_STANDOFF_M
-    assert cell_checks.GRASP_CLEARANCE_M == loop.GRASP_CLEARANCE_M
+    assert reach_checks.FINGER_STANDOFF_M == loop_motion.FINGER_STANDOFF_M
+    assert reach_checks.GRASP_CLEARANCE_M == loop.GRASP_CLEARANCE_M
 
 
 def test_every_check_passes_on_the_default_cell(default_checks):
@@ -147,7 +147,8 @@ def test_a_dropoff_only_the_wrong_tool_reaches_fails():
     assert held.passed
     check = dropoffs_reachable_by_their_tool(cell, _table(cell), plans)
     assert not check.passed
-    assert "leaf_cell slot" in check.detail and "vacuum_gripper; tried r2" in check.detail
+    assert "leaf_cell slot" in check.detail
+    assert "vacuum_gripper; r2 above the slot: no IK" in check.detail
 
 
 def test_a_turned_dropoff_is_planned_turned():
@@ -237,3 +238,21 @@ def test_a_drop_off_place_too_near_a_base_fails_the_hold_check():
     _, check = cell_checks.dropoffs_hold_their_parts(cell)
     assert not check.passed
     assert "1 of them too near a robot's base" in check.detail and "5 must go there" in check.detail
+
+
+def test_a_dropoff_beside_the_robots_own_base_fails_with_the_part_in_the_tool():
+    # the measured random cell: the cable's area 0.27 m from the finger robot's base. Every
+    # slot has IK, but the arm folds over it, and in the run the cable it carried met its own
+    # upper arm (1146 contact cycles); the check now sees the part in the tool
+    cell = Cell.load(FIXTURES.parent / "failing_cells" / "dropoff_beside_base.yaml")
+    plans, held = dropoffs_hold_their_parts(cell)
+    assert held.passed
+    r2 = cell.robot("r2")
+    slot = plans["cable"].slots[0]
+    # IK alone says yes at both poses, at both set-down yaws
+    for turn in (0.0, np.pi):
+        poses = reach_checks._set_down_dict(r2, slot, 0.022, turn)
+        assert reach_checks._reach(r2, None, poses) is None
+    check = dropoffs_reachable_by_their_tool(cell, _table(cell), plans)
+    assert not check.passed
+    assert "cable slot 0 (three_finger_gripper; r2 set-down: r2/" in check.detail

@@ -18,21 +18,24 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from takeapart.grasping import FINGER_STANDOFF_M, top_down_grasp
+from takeapart.grasping import top_down_grasp
 from takeapart.loop_slots import clear_of_bases
 from takeapart.planning.scene import PlanningScene
 from takeapart.planning.sphere_scene import set_down_gap_m
+from takeapart.reach_checks import (
+    _q_ref,
+    _reach,
+    _scene_at_observation,
+    grasp_poses,
+    slot_reachable,
+)
 from takeapart.robots.urdf import TCP_LINK
 from takeapart.tasks.lookup import LookupTable
 from takeapart.tasks.placement import AreaFull, SlotPlan, plan_slots
-from takeapart.world.cell import Cell, CellRobot
+from takeapart.world.cell import Cell
 from takeapart.world.sim import Frame, SimulatedCell
 from takeapart.world.transforms import pose
 
-# the loop's approach geometry (takeapart.loop; a test keeps the two equal): importing the
-# loop here would load the planners for a command that plans nothing
-APPROACH_M = 0.10  # pre-grasp (and the pose above a slot) above the grasp
-GRASP_CLEARANCE_M = 0.015  # the held part's bottom above its support at the set-down
 DETECTION_MATCH_M = 0.05  # a detection of the label within this (xy) of the true centre
 
 
@@ -196,10 +199,6 @@ def check_cell(
     return checks, frames
 
 
-def _q_ref(r: CellRobot) -> np.ndarray:
-    return r.observation if r.observation is not None else r.home
-
-
 def _replicas(cell: Cell, sim: SimulatedCell) -> Check:
     """The exact scene's robot-robot distance agrees with the simulator's, pair by pair: in
     robot a's scene only b's replica (the others' would hide b's distance behind theirs)."""
@@ -226,42 +225,6 @@ def _replicas(cell: Cell, sim: SimulatedCell) -> Check:
     n = len(cell.robots) * (len(cell.robots) - 1) // 2
     detail = "; ".join(bad) if bad else f"{n} pair(s), worst {where}"
     return Check("replica_distance_matches_simulator", ok, detail)
-
-
-def _scene_at_observation(cell: Cell, robot: str) -> PlanningScene:
-    scene = PlanningScene(cell, robot)
-    for other in cell.robots:
-        if other.name != robot:
-            scene.set_joint_state(other.name, _q_ref(other))
-    return scene
-
-
-def grasp_poses(robot: CellRobot, T_world_part: np.ndarray, size: np.ndarray):
-    """The loop's grasp and pre-grasp TCP poses for `robot`'s tool on a part."""
-    T_grasp = top_down_grasp(T_world_part, size)
-    if robot.tool.grasp == "fingers":
-        T_grasp[2, 3] += FINGER_STANDOFF_M
-    T_pre = T_grasp.copy()
-    T_pre[2, 3] += APPROACH_M
-    return T_grasp, T_pre
-
-
-def _reach(
-    robot: CellRobot, scene: PlanningScene | None, poses: dict[str, np.ndarray]
-) -> str | None:
-    """None when every pose (in order, each IK nearest the previous solution) has IK and,
-    with a scene, is collision-free there; else the reason."""
-    q = _q_ref(robot)
-    for what, T in poses.items():
-        q = robot.ik.solve_nearest(T, q)
-        if q is None:
-            return f"{what}: no IK"
-        if scene is not None:
-            d = scene.distances(q)
-            if d.d_total <= 0:
-                n = d.nearest
-                return f"{what}: {n.a} touches {n.b}" if n is not None else f"{what}: contact"
-    return None
 
 
 def _tool_of(table: LookupTable, label: str) -> str | None:
@@ -351,28 +314,16 @@ def dropoffs_hold_their_parts(cell: Cell) -> tuple[dict[str, SlotPlan], Check]:
     return plans, Check("dropoffs_hold_their_parts", not bad, detail)
 
 
-def set_down_poses(robot: CellRobot, slot, height: float) -> tuple[np.ndarray, np.ndarray]:
-    """TCP at a slot's set-down (the part resting on it, the tool on the part's top, top-down,
-    the slot's yaw) and APPROACH_M above it."""
-    T_part = pose(slot.center + np.array([0.0, 0.0, height / 2]), (0.0, 0.0, slot.yaw))
-    size = np.array([slot.footprint[0], slot.footprint[1], height])
-    T_grasp, T_above = grasp_poses(robot, T_part, size)
-    T_grasp[2, 3] += GRASP_CLEARANCE_M
-    T_above[2, 3] += GRASP_CLEARANCE_M
-    return T_grasp, T_above
-
-
-def _set_down_dict(robot: CellRobot, slot, height: float) -> dict[str, np.ndarray]:
-    T_set, T_above = set_down_poses(robot, slot, height)
-    return {"above the slot": T_above, "set-down": T_set}
-
-
 def dropoffs_reachable_by_their_tool(
     cell: Cell, table: LookupTable, plans: dict[str, SlotPlan]
 ) -> Check:
     """Every planned slot's set-down and the pose above it have IK for a robot with the
-    class's tool (at the class's tallest part)."""
+    class's tool (at the class's tallest part), more than the monitor's contact margin from
+    collision there with the part in the tool (the other robots at observation): a slot
+    beside the robot's own base has IK, but the arm folds over it and the part it carries
+    meets its own upper arm."""
     sizes = class_sizes(cell)
+    scenes: dict[str, PlanningScene] = {}
     bad = []
     n = 0
     for label, plan in plans.items():
@@ -381,9 +332,15 @@ def dropoffs_reachable_by_their_tool(
         height = max(float(s[2]) for s in sizes[label])
         for slot in plan.slots[: len(sizes[label])]:
             n += 1
-            if not any(_reach(r, None, _set_down_dict(r, slot, height)) is None for r in robots):
-                names = ", ".join(r.name for r in robots) or "no robot"
-                bad.append(f"{label} slot {slot.index} ({tool}; tried {names})")
+            why = []
+            for r in robots:
+                reason = slot_reachable(cell, r, slot, height, scenes)
+                if reason is None:
+                    break
+                why.append(f"{r.name} {reason}")
+            else:
+                tried = "; ".join(why) if why else "no robot"
+                bad.append(f"{label} slot {slot.index} ({tool}; {tried})")
     return Check(
         "dropoffs_reachable_by_their_tool",
         not bad,

@@ -235,7 +235,7 @@ def dropoff_size(sizes: list, gap: float | None = None) -> list[float]:
 def _place_dropoffs(rng: np.random.Generator, data: dict, source: str) -> dict | None:
     """Drop-offs for every class in the pack, each where a robot with the class's tool reaches
     all its slots (None: a class found no such place)."""
-    from takeapart.cell_checks import _reach, _set_down_dict
+    from takeapart.reach_checks import slot_reachable
 
     cell = Cell(parse_cell(data, source), source)
     table = LookupTable.default(known_tools={r.tool.name for r in cell.robots})
@@ -248,6 +248,7 @@ def _place_dropoffs(rng: np.random.Generator, data: dict, source: str) -> dict |
     for c in cell.all_components:
         by_class.setdefault(c.label, []).append(c)
     out = []
+    scenes: dict = {}
     gx = np.arange(-half[0], half[0] + 1e-9, DROPOFF_STEP_M)
     gy = np.arange(-half[1], half[1] + 1e-9, DROPOFF_STEP_M)
     grid = np.array([(x, y) for x in gx for y in gy])
@@ -278,7 +279,7 @@ def _place_dropoffs(rng: np.random.Generator, data: dict, source: str) -> dict |
             if len(plan) < len(sizes) + DROPOFF_SPARE:  # the spare lost near a base
                 continue
             if enabled and not any(
-                all(_reach(r, None, _set_down_dict(r, s, height)) is None for s in plan.slots)
+                all(slot_reachable(cell, r, s, height, scenes) is None for s in plan.slots)
                 for r in robots
             ):
                 continue

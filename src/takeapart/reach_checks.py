@@ -1,0 +1,135 @@
+"""Can a robot reach a pose, free of collision? The reach questions of the self-checks
+(`takeapart.cell_checks`) and of the random cells' drop-off placement (`random_cell`): the
+loop's pick and set-down poses, each asked as the run will ask it, with the other robots at
+their observation poses and, at a set-down, the part in the tool.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from takeapart.grasping import FINGER_STANDOFF_M, top_down_grasp
+from takeapart.planning.scene import PlanningScene
+from takeapart.world.cell import Cell, CellRobot
+from takeapart.world.transforms import pose
+
+# the loop's approach geometry (takeapart.loop; a test keeps the two equal): importing the
+# loop here would load the planners for a command that plans nothing
+APPROACH_M = 0.10  # pre-grasp (and the pose above a slot) above the grasp
+GRASP_CLEARANCE_M = 0.015  # the held part's bottom above its support at the set-down
+SET_DOWN_CLEAR_M = 0.01  # the monitor's contact margin: nearer, it stops the set-down
+
+
+def _q_ref(r: CellRobot) -> np.ndarray:
+    return r.observation if r.observation is not None else r.home
+
+
+def _scene_at_observation(cell: Cell, robot: str) -> PlanningScene:
+    scene = PlanningScene(cell, robot)
+    for other in cell.robots:
+        if other.name != robot:
+            scene.set_joint_state(other.name, _q_ref(other))
+    return scene
+
+
+def grasp_poses(robot: CellRobot, T_world_part: np.ndarray, size: np.ndarray):
+    """The loop's grasp and pre-grasp TCP poses for `robot`'s tool on a part."""
+    T_grasp = top_down_grasp(T_world_part, size)
+    if robot.tool.grasp == "fingers":
+        T_grasp[2, 3] += FINGER_STANDOFF_M
+    T_pre = T_grasp.copy()
+    T_pre[2, 3] += APPROACH_M
+    return T_grasp, T_pre
+
+
+def _reach(
+    robot: CellRobot,
+    scene: PlanningScene | None,
+    poses: dict[str, np.ndarray],
+    clear_m: float = 0.0,
+) -> str | None:
+    """None when every pose (in order) has IK and, with a scene, is more than `clear_m` from
+    collision there; else the reason. The first pose may take any IK branch (the loop's
+    goal policies take a valid one), the nearest first; each later one the IK nearest the
+    previous (a straight motion follows its branch). The reason given is the nearest
+    branch's."""
+    items = list(poses.items())
+    what0, T0 = items[0]
+    firsts = robot.ik.solve_sorted(T0, _q_ref(robot))
+    if len(firsts) == 0:
+        return f"{what0}: no IK"
+    if scene is None:
+        firsts = firsts[:1]
+    first_reason = None
+    for q in firsts:
+        reason = _clear(scene, q, what0, clear_m)
+        for what, T in items[1:]:
+            if reason is not None:
+                break
+            q = robot.ik.solve_nearest(T, q)
+            reason = f"{what}: no IK" if q is None else _clear(scene, q, what, clear_m)
+        if reason is None:
+            return None
+        first_reason = first_reason or reason
+    return first_reason
+
+
+def _clear(scene: PlanningScene | None, q: np.ndarray, what: str, clear_m: float) -> str | None:
+    if scene is None:
+        return None
+    d = scene.distances(q)
+    if d.d_total > clear_m:
+        return None
+    n = d.nearest
+    near = "touches" if d.d_total <= 0 else f"{d.d_total:.3f} m from"
+    return f"{what}: {n.a} {near} {n.b}" if n is not None else f"{what}: contact"
+
+
+def set_down_poses(
+    robot: CellRobot, slot, height: float, turn: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """TCP at a slot's set-down (the part resting on it, the tool on the part's top, top-down,
+    the slot's yaw + `turn`) and APPROACH_M above it."""
+    T_part = pose(slot.center + np.array([0.0, 0.0, height / 2]), (0.0, 0.0, slot.yaw + turn))
+    size = np.array([slot.footprint[0], slot.footprint[1], height])
+    T_grasp, T_above = grasp_poses(robot, T_part, size)
+    T_grasp[2, 3] += GRASP_CLEARANCE_M
+    T_above[2, 3] += GRASP_CLEARANCE_M
+    return T_grasp, T_above
+
+
+def _set_down_dict(robot: CellRobot, slot, height: float, turn: float = 0.0) -> dict:
+    T_set, T_above = set_down_poses(robot, slot, height, turn)
+    return {"above the slot": T_above, "set-down": T_set}
+
+
+def _holding(scene: PlanningScene, robot: CellRobot, slot, height: float) -> PlanningScene:
+    """`scene` with the slot's part (its footprint, `height`) in `robot`'s tool, held as the
+    loop holds it: where the grasp put it, `GRASP_CLEARANCE_M` over its support (the same in
+    the tool at either of the two set-down yaws)."""
+    T_part = pose(slot.center + np.array([0.0, 0.0, height / 2]), (0.0, 0.0, slot.yaw))
+    size = np.array([slot.footprint[0], slot.footprint[1], height])
+    T_grasp, _ = grasp_poses(robot, T_part, size)
+    scene.attach("slot part", size, np.linalg.solve(T_grasp, T_part))
+    return scene
+
+
+def slot_reachable(
+    cell: Cell, robot: CellRobot, slot, height: float, scenes: dict[str, PlanningScene]
+) -> str | None:
+    """None when `robot` sets a part of `height` down in `slot` (above it, then at it, at the
+    slot's yaw or at yaw + pi as the loop may: `place_yaw`) more than `SET_DOWN_CLEAR_M`
+    from collision with the part in its tool, the others at observation; else the reason.
+    `scenes` caches each robot's scene."""
+    if _reach(robot, None, _set_down_dict(robot, slot, height)) is not None:
+        return _reach(robot, None, _set_down_dict(robot, slot, height))
+    scene = scenes.get(robot.name)
+    if scene is None:
+        scene = scenes[robot.name] = _scene_at_observation(cell, robot.name)
+    held = _holding(scene, robot, slot, height)
+    try:
+        reasons = [_reach(robot, held, _set_down_dict(robot, slot, height, turn),
+                          SET_DOWN_CLEAR_M) for turn in (0.0, np.pi)]  # fmt: skip
+    finally:
+        scene.detach()
+    return None if None in reasons else reasons[0]
