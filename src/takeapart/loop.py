@@ -165,6 +165,7 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
         self.policy = schedule_policy(schedule, self.table)  # an unknown schedule raises
         self.schedule = schedule
         self._taken: set[str] = set()  # tasks whose part the tool is meant to meet now
+        self._made_way: set[str] = set()  # robots at their home pose for another's motion
         self.book = TaskBook.empty(self.table)
         self.progress = progress or (lambda msg: None)
         self.objects: list[ObjectRecord] = []
@@ -282,6 +283,14 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
                 self._move(robot, q if states is None else q[0], label, stage, rec, states)
                 return
             except RuntimeError as exc:
+                other = self._blocking_robot(robot, str(exc))  # loop_motion: it makes way
+                if other is not None and self._make_way(other, robot, q, f"for {robot}: {label}"):
+                    q = self._goal_q(robot, T, q_ref)
+                    states = None if q is None or q.ndim != 2 else q
+                    if q is not None:
+                        self._move(robot, q if states is None else q[0], label, stage, rec,
+                                   states)  # fmt: skip
+                        return
                 if k == tries - 1 or "no path" not in str(exc):
                     raise
 

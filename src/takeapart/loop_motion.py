@@ -15,10 +15,21 @@ that the recovery motion and every later task failed. Now:
 - the failure recovery always gets the arm back to a valid state before it plans home: a
   straight retreat upwards first when the arm stands where a plan cannot start, then the
   planned motion to the observation pose (once more from higher up if that fails), so that
-  the following tasks still run.
+  the following tasks still run;
+- a robot at rest whose arm stands in every goal state of another's motion (three robots
+  round one pack: the third one's arm, at its observation pose, in the way of a drop-off)
+  makes way: of its observation and home configurations, each also turned about the base
+  joint by multiples of 45 degrees, it goes to the valid one farthest from the other arm at
+  that motion's goal states (its home pose alone was measured still 1 cm from the other
+  arm's lift-off there), the motion is asked again, and the robot goes back to its
+  observation pose before the next scan. Only a robot that the running code may move does
+  (`_movable`: every robot at rest under the paper schedule; under `concurrent` the others'
+  own tasks move them).
 """
 
 from __future__ import annotations
+
+import re
 
 import numpy as np
 
@@ -36,6 +47,8 @@ ESCAPE_M = 0.15  # the recovery's straight retreat upwards
 SLOT_TRIES = 2  # a set-down stopped in its slot is tried once more in a replanned slot
 APPROACH_M = 0.10  # pre-grasp height above the part's top face; above the slot likewise
 TOOL_COLUMN_M = 0.2  # half width of the tool's column in which an escape ignores the map
+# the planner's reason names the nearest pair of a goal in collision (`planning.planner`)
+NEAREST_PAIR = re.compile(r"nearest: ([^/\s]+)/\S+ - ([^/\s]+)/\S+ at")
 
 
 class LoopMotions:
@@ -215,3 +228,77 @@ class LoopMotions:
             self._event(robot, "recover_failed", m.reason)
             if k == 0:
                 self._escape_up(robot, rec, ESCAPE_M)
+
+    # -- making way -----------------------------------------------------------------------------
+    def _blocking_robot(self, robot: str, reason: str) -> str | None:
+        """The robot at rest, movable now, whose arm the planner names as nearest in a goal
+        in collision of `robot`'s motion, or None."""
+        m = NEAREST_PAIR.search(reason) if "goal_in_collision" in reason else None
+        if m is None:
+            return None
+        names = {r.name for r in self.cell.robots}
+        movable = self._movable()
+        for who in m.groups():
+            if who != robot and who in names and who in movable and not self.ex.busy(who):
+                return who
+        return None
+
+    def _way_out(self, robot: str, other: str, goals: np.ndarray) -> np.ndarray | None:
+        """Where `robot` (at rest) stands farthest from `other`'s arm at its `goals` (n, 6):
+        of the candidates in the module docstring, the valid one (the loop's goal margin from
+        the static cell and the map) whose least distance to `other` over the goals is
+        largest; None when none is valid."""
+        r = self.cell.robot(robot)
+        turns = np.radians(np.arange(-135.0, 181.0, 45.0))
+        cands = []
+        for q0 in (r.observation, r.home):
+            for t in turns:
+                q = np.asarray(q0, float).copy()
+                q[0] += t
+                if r.kinematics.within_limits(q):
+                    cands.append(q)
+        Q = np.array(cands)
+        scene = self.ex.robots[robot].fast
+        q_other = self.ex.robots[other].controller.q.copy()
+        d = np.full(len(Q), np.inf)
+        try:
+            for g in np.atleast_2d(goals):
+                scene.set_joint_state(other, g)
+                b = scene.distances_batch(Q)
+                d = np.minimum(d, b.d_robot)
+            free = np.minimum(np.minimum(b.d_static, b.d_self), b.d_map) > LOOP_GOAL_MARGIN_M
+        finally:
+            scene.set_joint_state(other, q_other)
+        if not free.any():
+            return None
+        return Q[int(np.argmax(np.where(free, d, -np.inf)))]
+
+    def _make_way(self, robot: str, other: str, goals: np.ndarray, why: str) -> bool:
+        """`robot` (at rest) out of `other`'s way (`_way_out`); whether it got there."""
+        q = self._way_out(robot, other, goals)
+        if q is None:
+            self._event(robot, "make_way_failed", "no valid place out of the way")
+            return False
+        m = self.ex.move(robot, q, "make way", stage="pick")
+        self._wait(robot, 120.0)
+        self._note_motion(None, m, path=False)
+        if m.status != "done":
+            self._event(robot, "make_way_failed", m.reason)
+            return False
+        self._made_way.add(robot)
+        self._event(robot, "make_way", why)
+        return True
+
+    def _back_from_making_way(self) -> None:
+        """The robots that made way back to their observation poses (before a scan)."""
+        for robot in sorted(self._made_way):
+            if self.ex.busy(robot) or robot not in self._movable():
+                continue
+            m = self.ex.move(robot, self.cell.robot(robot).observation, "back to observation",
+                             stage="pick")  # fmt: skip
+            self._wait(robot, 120.0)
+            self._note_motion(None, m, path=False)
+            if m.status == "done":
+                self._made_way.discard(robot)
+            else:
+                self._event(robot, "recover_failed", m.reason)

@@ -352,6 +352,7 @@ class LoopSchedule:
         finally:
             if self.workers is not None:
                 self._release_regions(robot)
+        self._back_from_making_way()  # loop_motion: the scan looks from observation poses
         self.scan(at_destination=self._confirmed_at_destination())
         if rec.status == "done" and self.book.get(task_id).state == TaskState.PENDING:
             rec.status, rec.reason = "failed", "not confirmed at its destination"
