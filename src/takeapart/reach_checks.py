@@ -121,8 +121,9 @@ def slot_reachable(
     slot's yaw or at yaw + pi as the loop may: `place_yaw`) more than `SET_DOWN_CLEAR_M`
     from collision with the part in its tool, the others at observation; else the reason.
     `scenes` caches each robot's scene."""
-    if _reach(robot, None, _set_down_dict(robot, slot, height)) is not None:
-        return _reach(robot, None, _set_down_dict(robot, slot, height))
+    no_ik = _reach(robot, None, _set_down_dict(robot, slot, height))
+    if no_ik is not None:
+        return no_ik
     scene = scenes.get(robot.name)
     if scene is None:
         scene = scenes[robot.name] = _scene_at_observation(cell, robot.name)
