@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from takeapart.loop_model import never_detected
-from takeapart.perception.plausibility import class_sides, implausible
+from takeapart.perception.plausibility import class_sizes, implausible, one_class_per_place
 from takeapart.perception.viewpoints import Viewpoint, axis_hit, viewpoints
 from takeapart.planning.goals import LOOP_GOAL_MARGIN_M
 
@@ -23,20 +23,25 @@ MAX_EXTRA_SCANS = 4
 
 class LoopViews:
     def _plausible(self, dets: list) -> list:
-        """The detections that can be parts of the pack (`perception.plausibility`); each
-        other one is an event."""
-        if getattr(self, "_class_sides", None) is None:
-            self._class_sides = class_sides(self.cell.components)
+        """The detections that can be parts of the pack, one class per place
+        (`perception.plausibility`); each other one is an event."""
+        if getattr(self, "_class_sizes", None) is None:
+            self._class_sizes = class_sizes(self.cell.components)
         T_pack = getattr(self.cell, "T_world_pack", None)
         base = -np.inf if T_pack is None else float(np.asarray(T_pack, float)[2, 3])
         keep = []
         for d in dets:
-            why = implausible(d, self._class_sides, base)
+            why = implausible(d, self._class_sizes, base)
             if why is None:
                 keep.append(d)
             else:
                 self._event("", "implausible", why)
-        return keep
+        one = one_class_per_place(keep)
+        for d in keep:
+            if not any(d is k for k in one):
+                self._event("", "implausible", f"{d.label} at {np.round(d.position, 3).tolist()}"
+                                               " is another class's part seen again")  # fmt: skip
+        return one
 
     def _look_at_point(self, robot) -> np.ndarray:
         """The point the alternatives look at: the pack's origin when the cell names one,

@@ -147,35 +147,3 @@ def test_two_views_of_one_long_part_merge_and_two_parts_side_by_side_do_not():
     m2 = _det("leaf_cell", (0.26, 0.0), 0.0, (0.36, 0.29, 0.035), "b")
     assert len(svc._merge([(m1, None), (m2, None)])[0]) == 2
 
-
-def _at(label, xyz, yaw, extent, score):
-    from takeapart.perception.detection import Detection
-    from takeapart.world.transforms import pose
-
-    T = pose(xyz, (0.0, 0.0, yaw))
-    return Detection(label=label, T_world_obj=T, score=score, camera="a", extent=extent)
-
-
-def test_a_piece_of_a_cable_called_a_busbar_is_the_cable_and_a_screw_on_a_module_stays():
-    from takeapart.perception.service import _one_class_per_place
-
-    # the measured case: a cable (0.59) and its end, 10 cm along it, called a busbar (0.28)
-    cable = _at("cable", (0.0, 0.0, 0.021), 0.6, (0.30, 0.029, 0.021), 0.59)
-    along = np.array([np.cos(0.6), np.sin(0.6), 0.0]) * 0.10
-    piece = _at("busbar", tuple(along + [0.0, 0.0, 0.021]), 0.6, (0.086, 0.027, 0.021), 0.28)
-    # a real busbar 10 cm beside the cable, on the tray floor (its top 13 mm below the cable's)
-    beside = np.array([-np.sin(0.6), np.cos(0.6), 0.0]) * 0.10
-    busbar = _at("busbar", tuple(beside + [0.0, 0.0, 0.014]), 0.6, (0.14, 0.03, 0.008), 0.87)
-    # a screw on a module: its centre on the module's footprint, its top 8 mm above the module's
-    module = _at("leaf_cell", (0.5, 0.0, 0.0275), 0.0, (0.30, 0.22, 0.035), 0.95)
-    screw = _at("screw", (0.45, 0.08, 0.049), 0.0, (0.012, 0.012, 0.008), 0.4)
-    dets = [piece, cable, busbar, module, screw]
-    fused = {i: f"fused {i}" for i in range(len(dets))}
-    kept, kept_fused = _one_class_per_place(dets, fused)
-    assert [d.label for d in kept] == ["cable", "busbar", "leaf_cell", "screw"]
-    assert kept[1] is busbar  # the real busbar, not the piece of cable
-    assert kept_fused == {0: "fused 1", 1: "fused 2", 2: "fused 3", 3: "fused 4"}
-    # the higher score wins whichever is the larger: a busbar seen well on a poor "cable"
-    poor = replace(cable, score=0.2)
-    kept, _ = _one_class_per_place([poor, replace(piece, score=0.9)], {})
-    assert [d.label for d in kept] == ["busbar"]

@@ -1,18 +1,33 @@
-"""Whether a detection can be a part of the pack the cell describes.
+"""Which detections can be parts of the pack the cell describes, and one class per place.
 
-The detector also fires on what is no part (measured on random cells: a "leaf cell" of
-0.71 x 0.48 m on the floor beside the table, its centre 0.8 m below the table top, score 0.36).
-Such a detection becomes a task that no drop-off area holds, and the area's plan then gives
-up the real parts of its class ("holds 0 parts of 0.709 x 0.476 m"). Two tests, each against
-what the cell's model says (the user's description of the pack, not the simulator's truth):
+The detector also fires on what is no part, and calls a part by another class. Measured on
+random cells:
 
-- **on the pack's support**: a part of the pack lies on the pack or beside it on the surface
-  the pack stands on, not more than `BELOW_SUPPORT_M` below the pack's base plane (a part
-  dropped onto the table is still found there);
-- **the class's size**: the measured top face (its sides sorted) is at most `SIZE_FACTOR`
-  times the largest part of that class in the cell model, side by side. A partial view is
-  smaller, never larger, so only the upper bound is tested; a class that the model does not
-  know is not tested.
+- a "leaf cell" of 0.71 x 0.48 m on the floor beside the table, its centre 0.8 m below the
+  table top (score 0.36): a task that no drop-off area holds, and the area's plan then gave
+  up the real modules ("holds 0 parts of 0.709 x 0.476 m");
+- the end of a cable, 0.16 x 0.03 m and as thick as the cable (21 mm), called a busbar, at
+  scores from 0.27 up to 0.40, once above the cable's own 0.32: a second task for one part,
+  with no drop-off area when the cell has no busbars.
+
+Three tests, each against what the cell's model says (the user's description of the pack,
+its classes and their sizes; not the simulator's truth):
+
+- **on the pack's support** (`implausible`): a part of the pack lies on the pack or beside it
+  on the surface the pack stands on, not more than `BELOW_SUPPORT_M` below the pack's base
+  plane (a part dropped onto the table is still found there);
+- **the class's size** (`implausible`): each measured dimension, sorted (a part dropped on its
+  side is the same part), is at most `SIZE_FACTOR` times the model's and `SIZE_ALLOWANCE_M`
+  more, for some part of the class. A partial view is smaller, never larger, so only the
+  upper bound is tested; an unmeasured extent is not. A class of which the cell has no part
+  at all is no part of this pack: the cell file describes what the pack holds (the loop also
+  reports each modelled part that is never detected), and a part of a class the file leaves
+  out would have no drop-off area anyway; it is an event, not a task;
+- **one class per place** (`one_class_per_place`): of two detections of different classes
+  that are one part's faces (top faces within `SAME_FACE_M` in height, one centre on the
+  other's footprint), the higher-scored is kept. A screw on a module stands above the
+  module's top face and stays. Asked after the size test, which has taken out the classes
+  that the measured part cannot be.
 """
 
 from __future__ import annotations
@@ -23,33 +38,72 @@ import numpy as np
 
 from takeapart.perception.detection import Detection
 
-__all__ = ["class_sides", "implausible"]
+__all__ = ["class_sizes", "implausible", "one_class_per_place"]
 
 BELOW_SUPPORT_M = 0.05
 SIZE_FACTOR = 1.5
+SIZE_ALLOWANCE_M = 0.005
+SAME_FACE_M = 0.005  # two top faces within this height of each other are one face
 
 
-def class_sides(components: Iterable) -> dict[str, np.ndarray]:
-    """The largest top-face sides (long, short) of each class among `components` (anything
-    with `label` and `size`)."""
-    sides: dict[str, np.ndarray] = {}
+def class_sizes(components: Iterable) -> dict[str, list[np.ndarray]]:
+    """The sorted dimensions (largest first) of each part of each class among `components`
+    (anything with `label` and `size`), one entry per distinct size."""
+    sizes: dict[str, list[np.ndarray]] = {}
     for c in components:
-        s = np.sort(np.asarray(c.size, float)[:2])[::-1]
-        sides[c.label] = np.maximum(sides.get(c.label, s), s)
-    return sides
+        s = np.sort(np.asarray(c.size, float))[::-1]
+        known = sizes.setdefault(c.label, [])
+        if not any(np.allclose(s, k) for k in known):
+            known.append(s)
+    return sizes
 
 
-def implausible(d: Detection, sides: dict[str, np.ndarray], base_z: float) -> str | None:
+def implausible(d: Detection, sizes: dict[str, list[np.ndarray]], base_z: float) -> str | None:
     """Why `d` cannot be a part of the pack, or None when it can."""
     z = float(d.position[2])
     if z < base_z - BELOW_SUPPORT_M:
         return f"{d.label} at z = {z:.3f} m, below the pack's support (z = {base_z:.3f} m)"
-    known = sides.get(d.label)
-    if known is not None and d.extent is not None:
-        seen = np.sort(np.asarray(d.extent, float)[:2])[::-1]
-        if np.any(seen > SIZE_FACTOR * known):
-            return (
-                f"{d.label} measured {seen[0]:.3f} x {seen[1]:.3f} m, over {SIZE_FACTOR} times "
-                f"the largest of its class in the cell ({known[0]:.3f} x {known[1]:.3f} m)"
-            )
-    return None
+    known = sizes.get(d.label)
+    if not known:
+        return f"{d.label}: the cell has no part of this class"
+    if d.extent is None:
+        return None
+    seen = np.sort(np.asarray(d.extent, float))[::-1]
+    if float(seen[-1]) <= 0.0:  # height unknown: the top face's two sides only
+        seen, known = seen[:2], [np.sort(k)[::-1][:2] for k in known]
+    if any(np.all(seen <= SIZE_FACTOR * k + SIZE_ALLOWANCE_M) for k in known):
+        return None
+    model = " or ".join(" x ".join(f"{v:.3f}" for v in k) for k in known)
+    shown = " x ".join(f"{v:.3f}" for v in seen)
+    return f"{d.label} measured {shown} m, too large for its class in the cell ({model} m)"
+
+
+def _top_height(d: Detection) -> float:
+    h = 0.0 if d.extent is None else float(d.extent[2])
+    return float((np.asarray(d.T_world_obj, float) @ np.array([0.0, 0.0, h / 2, 1.0]))[2])
+
+
+def _on_footprint(p: np.ndarray, q: Detection) -> bool:
+    """Whether the point `p` lies on the top-face footprint of `q` (its oriented extent)."""
+    if q.extent is None:
+        return False
+    T = np.asarray(q.T_world_obj, dtype=float)
+    local = T[:3, :3].T @ (np.asarray(p, float) - T[:3, 3])
+    return bool(np.all(np.abs(local[:2]) <= np.asarray(q.extent, float)[:2] / 2))
+
+
+def one_class_per_place(dets: list[Detection]) -> list[Detection]:
+    """`dets` less each detection that is another class's part seen again (module
+    docstring), best score first; the order of the rest kept."""
+    order = sorted(range(len(dets)), key=lambda i: -dets[i].score)
+    kept: list[int] = []
+    for i in order:
+        d = dets[i]
+        if not any(
+            dets[k].label != d.label
+            and abs(_top_height(dets[k]) - _top_height(d)) < SAME_FACE_M
+            and (_on_footprint(d.position, dets[k]) or _on_footprint(dets[k].position, d))
+            for k in kept
+        ):
+            kept.append(i)
+    return [dets[i] for i in sorted(kept)]

@@ -18,12 +18,6 @@ returns a `ServiceResult`:
   one's centre lies on the other's measured footprint (a long part seen partly by one
   camera: one cable's centroids 5 cm apart along it became two cables, one of them then
   "nothing to grasp");
-* **one class per place**: of two detections of different classes that are one part's faces
-  (the top faces within `SAME_FACE_M` in height, one centre on the other's footprint), the
-  higher-scored is kept. The detector calls a piece of a cable at the edge of a view a
-  busbar (score 0.28 beside the cable's 0.59, measured on a random cell): a second task for
-  one part, and one with no drop-off area when the cell has no busbars. A screw on a module
-  stands above the module's top face and stays;
 * **a camera that gives no usable frame is an outage, never "no objects"**: None, an empty or
   mis-shaped image, a non-finite pose, or a depth image with no valid return is listed in
   ``result.outages`` with the reason, and ``result.complete`` is False. The task layer must
@@ -210,7 +204,6 @@ class DetectionService:
             t_fuse += tc - tb
             per_camera[name] = n
         merged, fused_by_index = self._merge(found)
-        merged, fused_by_index = _one_class_per_place(merged, fused_by_index)
         timing = {
             "detect_ms": 1e3 * t_det,
             "fuse_ms": 1e3 * t_fuse,
@@ -299,39 +292,3 @@ def _on_each_other(a: Detection, b: Detection) -> bool:
             return True
     return False
 
-
-SAME_FACE_M = 0.005  # two top faces within this height of each other are one face
-
-
-def _top_height(d: Detection) -> float:
-    h = 0.0 if d.extent is None else float(d.extent[2])
-    return float((np.asarray(d.T_world_obj, float) @ np.array([0.0, 0.0, h / 2, 1.0]))[2])
-
-
-def _on_footprint(p: np.ndarray, q: Detection) -> bool:
-    """Whether the point `p` lies on the top-face footprint of `q` (its oriented extent)."""
-    if q.extent is None:
-        return False
-    T = np.asarray(q.T_world_obj, dtype=float)
-    local = T[:3, :3].T @ (np.asarray(p, float) - T[:3, 3])
-    return bool(np.all(np.abs(local[:2]) <= np.asarray(q.extent, float)[:2] / 2))
-
-
-def _one_class_per_place(
-    dets: list[Detection], fused: dict[int, FusedObject]
-) -> tuple[list[Detection], dict[int, FusedObject]]:
-    """Drop each detection that is another class's part seen again (module docstring),
-    best score first; the fusion details follow their detections' new indices."""
-    order = sorted(range(len(dets)), key=lambda i: -dets[i].score)
-    kept: list[int] = []
-    for i in order:
-        d = dets[i]
-        if not any(
-            dets[k].label != d.label
-            and abs(_top_height(dets[k]) - _top_height(d)) < SAME_FACE_M
-            and (_on_footprint(d.position, dets[k]) or _on_footprint(dets[k].position, d))
-            for k in kept
-        ):
-            kept.append(i)
-    kept.sort()
-    return [dets[i] for i in kept], {n: fused[i] for n, i in enumerate(kept) if i in fused}
