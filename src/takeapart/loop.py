@@ -208,6 +208,8 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
         dets = [d for d in res.detections if not set_down(self.cell, d, self.placed_boxes)]
         dets = self._plausible(dets)  # loop_views: none of what is no part of the pack
         dets = self._near_working_arms(dets)  # none on an arm at work or in its tool
+        arms = [(r, self.ex.robots[r.name].controller.q) for r in self.cell.robots]
+        dets = self._outside_arms(dets, arms)  # loop_views: no task for an arm seen as a part
         self.book = self.book.update(dets, at_destination=at_destination)
         for o in self.book.objects:
             self.first_seen.setdefault(o.id, (o.label, np.asarray(o.position, float).copy()))
@@ -222,7 +224,6 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
             for o in self.book.objects
             if o.state != TaskState.COMPLETED and o.id not in self._taken
         ]
-        arms = [(r, self.ex.robots[r.name].controller.q) for r in self.cell.robots]
         boxes = outside_the_arms(boxes, arms, lambda b: self._event("", "phantom", b.name))
         self.ex.set_known_objects(boxes + self.placed_boxes)
         if self.recorder is not None:
@@ -337,10 +338,14 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
             self.ex.set_known_objects(
                 [b for b in self.ex.known_boxes if b.name != f"seen_{task_id}"]
             )
-            # where the tool meets the part: its footprint and the column above it
+            # where the tool meets the part: its footprint and the column above it; on a
+            # part turned on the table, the footprint's world box and one map voxel more (a
+            # neighbour's voxels reach up to a voxel nearer than its faces, and the lift of
+            # a module turned 42 deg stopped at its corner, 6 mm from the next module's)
             c = np.asarray(obj.T_world_obj)[:3, 3]
-            h = 0.5 * np.max(size[:2]) + 0.04
-            region = (c - [h, h, size[2]], c + [h, h, APPROACH_M + LIFT_M + 0.2])
+            box = np.abs(np.asarray(obj.T_world_obj)[:2, :2]) @ (size[:2] / 2)
+            h = np.maximum(0.5 * np.max(size[:2]) + 0.04, box + self.ex.wmap.resolution + 0.01)
+            region = (c - [*h, size[2]], c + [*h, APPROACH_M + LIFT_M + 0.2])
             # the tool opens over the part, descends and closes on what is under it; the part
             # then sits in the tool where perception saw it, drawn GRASP_CLEARANCE_M up onto
             # the tool, relative to the TCP that the joint states give

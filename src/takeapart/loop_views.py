@@ -13,10 +13,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from takeapart.loop_model import never_detected
+from takeapart.loop_model import never_detected, outside_the_arms
 from takeapart.perception.plausibility import class_sizes, implausible, one_class_per_place
 from takeapart.perception.viewpoints import Viewpoint, axis_hit, viewpoints
 from takeapart.planning.goals import LOOP_GOAL_MARGIN_M
+from takeapart.world.cell import Box
 
 MAX_EXTRA_SCANS = 4
 
@@ -42,6 +43,23 @@ class LoopViews:
                 self._event("", "implausible", f"{d.label} at {np.round(d.position, 3).tolist()}"
                                                " is another class's part seen again")  # fmt: skip
         return one
+
+    def _outside_arms(self, dets: list, arms: list) -> list:
+        """The detections whose measured box does not reach into an arm where its joint
+        states put it (`loop_model.outside_the_arms`): an arm's link seen as a module became
+        a task that no robot could reach and that held every later class back ("left
+        pending"); the book keeps what earlier scans saw of a part an arm stands over."""
+        boxes = [
+            Box(str(i), d.T_world_obj, np.full(3, 0.05) if d.extent is None else d.extent)
+            for i, d in enumerate(dets)
+        ]
+
+        def told(b) -> None:
+            d = dets[int(b.name)]
+            self._event("", "phantom", f"{d.label} at {np.round(d.position, 3).tolist()}")
+
+        kept = {b.name for b in outside_the_arms(boxes, arms, told)}
+        return [d for i, d in enumerate(dets) if str(i) in kept]
 
     def _look_at_point(self, robot) -> np.ndarray:
         """The point the alternatives look at: the pack's origin when the cell names one,

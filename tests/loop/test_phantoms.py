@@ -25,3 +25,26 @@ def test_a_box_through_an_arm_is_dropped_and_a_part_on_the_tray_kept():
     # a box clear of every arm stays
     near = Box("seen_near", pose(shoulder + [0.0, 0.0, 0.5]), np.array([0.05, 0.05, 0.05]))
     assert [b.name for b in outside_the_arms([near], arms)] == ["seen_near"]
+
+
+def test_a_detection_through_an_arm_never_becomes_a_task():
+    """`LoopViews._outside_arms` on detections, before the task book sees them: an arm's link
+    seen as a module (measured on a random cell, a 'leaf cell' at a robot's base) made a task
+    that no robot reached and that held every later class back."""
+    from takeapart.loop_views import LoopViews
+    from takeapart.perception.detection import Detection
+
+    cell = Cell.load()
+    arms = [(r, r.observation) for r in cell.robots]
+    r = cell.robots[0]
+    shoulder = r.kinematics.link_poses(r.observation)[1][:3, 3]
+    part = cell.components[0]
+    ghost = Detection("leaf_cell", pose(shoulder), 0.5, "a", extent=(0.22, 0.30, 0.035))
+    real = Detection(part.label, part.T_world_part, 0.9, "a", extent=tuple(part.size))
+    unmeasured = Detection("screw", pose(shoulder + [0.0, 0.0, 0.5]), 0.5, "a")
+    events = []
+    views = LoopViews()
+    views._event = lambda robot, kind, detail: events.append((kind, detail))
+    kept = views._outside_arms([ghost, real, unmeasured], arms)
+    assert kept == [real, unmeasured]
+    assert [k for k, _ in events] == ["phantom"] and events[0][1].startswith("leaf_cell at")
