@@ -41,6 +41,10 @@ from takeapart.robots.tcp import tcp_path_length
 from takeapart.tasks.placement import AreaFull, place_yaw
 
 STRAIGHT_HOLD_S = 4.0  # a straight motion held this long is retried from higher up
+# ... or one that has not moved this long (longer than the start coordination's wait, 4 s,
+# before a given straight motion starts all the same)
+STALL_S = 8.0
+STALL_RAD = 0.01
 STRAIGHT_RETRIES = 1
 BACKOFF_M = 0.04
 ESCAPE_M = 0.15  # the recovery's straight retreat upwards
@@ -81,19 +85,35 @@ class LoopMotions:
         if path:
             rec.path_length_m += tcp_path_length(self.cell.robot(m.robot), np.asarray(m.q_path))
 
-    def _held_too_long(self, robot: str) -> bool:
+    def _held_too_long(self, robot: str, progress: dict) -> bool:
+        """Whether `robot`'s straight motion has been held `STRAIGHT_HOLD_S` at a stretch, or
+        has not moved for `STALL_S` (held and resumed over and over: a near-collision that
+        is not threatening lets the motion go on after a second, and the next cycle holds
+        it again, each time after a few millimetres; measured on a random cell, 33 s of
+        that at one place). `progress` holds the motion's end configuration, the least
+        distance to it so far (joint space, max-norm) and when that was last bettered by
+        `STALL_RAD`."""
         rt = self.ex.robots[robot]
-        return rt.state == "holding" and self.ex.t - rt.avoid_since > STRAIGHT_HOLD_S
+        if rt.state == "holding" and self.ex.t - rt.avoid_since > STRAIGHT_HOLD_S:
+            return True
+        d = float(np.max(np.abs(rt.controller.q - progress["end"])))
+        if d < progress["d"] - STALL_RAD:
+            progress["d"], progress["t"] = d, self.ex.t
+            return False
+        return self.ex.t - progress["t"] > STALL_S
 
     def _straight_once(self, robot, T_to, rec, region, speed, escape: bool = False):
         traj = self._straight_traj(robot, T_to, speed)
         m = self.ex.execute(robot, traj, "escape" if escape else "straight",
                             allowed_region=region, escape=escape)  # fmt: skip
         budget = traj.duration + 30.0
-        self._run(lambda: not self.ex.busy(robot) or self._held_too_long(robot), budget)
+        progress = {"end": traj.q[-1], "d": np.inf, "t": self.ex.t}
+        self._run(lambda: not self.ex.busy(robot) or self._held_too_long(robot, progress),
+                  budget)  # fmt: skip
         if self.ex.busy(robot):
-            why = "held" if self._held_too_long(robot) else "not done"
-            t = STRAIGHT_HOLD_S if why == "held" else budget
+            held = self._held_too_long(robot, progress)
+            t_held = max(STRAIGHT_HOLD_S, self.ex.t - progress["t"])
+            why, t = ("held", t_held) if held else ("not done", budget)
             self.ex.abort(robot, f"{why} after {t:.0f} s: {self._last_stop(robot)}")
         self._note_motion(rec, m)
         return m
