@@ -146,4 +146,3 @@ def test_two_views_of_one_long_part_merge_and_two_parts_side_by_side_do_not():
     m1 = _det("leaf_cell", (0.0, 0.0), 0.0, (0.36, 0.29, 0.035), "a")
     m2 = _det("leaf_cell", (0.26, 0.0), 0.0, (0.36, 0.29, 0.035), "b")
     assert len(svc._merge([(m1, None), (m2, None)])[0]) == 2
-
