@@ -165,6 +165,7 @@ class Terminated(BaseException):
 SIGNAL_GRACE_S = 4.0
 _leaving = threading.Event()
 _watchdog: list[threading.Timer] = []
+_stopping: list[tuple[int, str]] = []  # the first stop signal's (status, line)
 
 
 def _flush_streams() -> None:
@@ -186,6 +187,7 @@ def _arm_watchdog(code: int, line: str) -> None:
     atomically and last, and trial processes die with their parent (PR_SET_PDEATHSIG)."""
     if _watchdog:
         return
+    _stopping.append((code, line))
     # from now on the process is stopping: an exception that the signal's own exception sets
     # off inside a finalizer (it can land in llvmlite's `__del__` while numba compiles) would
     # print "Exception ignored ... Traceback"; the stop's one line is the whole report
@@ -285,6 +287,13 @@ def run(argv: list[str] | None = None) -> int:
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
     except Exception as exc:
         from typer._click.exceptions import ClickException, NoArgsIsHelpError
+
+        if _stopping:
+            # raised by what the signal's exception broke on its way (numba, interrupted
+            # while it compiled a kernel, later says "no compiled object yet"): the stop's
+            code, line = _stopping[0]
+            print(f"takeapart: {line}", file=sys.stderr)
+            return code
 
         if isinstance(exc, NoArgsIsHelpError):
             exc.show()

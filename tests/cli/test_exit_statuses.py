@@ -393,3 +393,31 @@ def test_once_a_signal_stops_the_process_a_finalizer_error_prints_no_traceback()
     before, _, after = out.stderr.partition("--- stopping")
     assert "Traceback" in before and "finalizer error" in before
     assert "Traceback" not in after and "finalizer error" not in after
+
+
+def test_an_error_that_the_stop_signal_sets_off_ends_with_the_signals_status():
+    """Seen once in CI: SIGINT landed while numba compiled a kernel, and the next call of that
+    kernel raised RuntimeError ("no compiled object yet"), an internal error, status 70,
+    instead of 130. After a stop signal, an error is the stop's consequence: its status and
+    its one line; before a signal, an error stays an internal error."""
+    code = (
+        "import sys\n"
+        "import takeapart.cli as cli\n"
+        "stop = '--stop' in sys.argv\n"
+        "@cli.app.command('boom')\n"
+        "def boom() -> None:\n"
+        "    if stop:\n"
+        "        cli._arm_watchdog(130, 'interrupted (SIGINT)')\n"
+        "    raise RuntimeError('no compiled object yet')\n"
+        "sys.exit(cli.run(['boom']))\n"
+    )
+    env = {**os.environ, "TAKEAPART_LOG_DIR": "/tmp"}
+    stopped = subprocess.run([sys.executable, "-c", code, "--stop"], capture_output=True,
+                             text=True, timeout=60, env=env)  # fmt: skip
+    assert stopped.returncode == 130, stopped.stderr
+    assert stopped.stderr.strip().splitlines()[-1] == "takeapart: interrupted (SIGINT)"
+    assert "internal error" not in stopped.stderr
+    plain = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           timeout=60, env=env)  # fmt: skip
+    assert plain.returncode == 70, plain.stderr
+    assert "internal error: RuntimeError: no compiled object yet" in plain.stderr
