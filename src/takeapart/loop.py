@@ -165,7 +165,7 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
         self.policy = schedule_policy(schedule, self.table)  # an unknown schedule raises
         self.schedule = schedule
         self._taken: set[str] = set()  # tasks whose part the tool is meant to meet now
-        self._made_way: set[str] = set()  # robots at their home pose for another's motion
+        self._made_way: set[str] = set()  # robots moved out of another's way (loop_motion)
         self.book = TaskBook.empty(self.table)
         self.progress = progress or (lambda msg: None)
         self.objects: list[ObjectRecord] = []
@@ -279,21 +279,23 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
             q = self._goal_q(robot, T, q_ref)
             if q is None:
                 raise RuntimeError(unreachable)
-            states = q if q.ndim == 2 else None
             try:
-                self._move(robot, q if states is None else q[0], label, stage, rec, states)
+                self._move_to_goal(robot, q, label, stage, rec)
                 return
             except RuntimeError as exc:
                 other = self._blocking_robot(robot, str(exc))  # loop_motion: it makes way
                 if other is not None and self._make_way(other, robot, q, f"for {robot}: {label}"):
                     q = self._goal_q(robot, T, q_ref)
-                    states = None if q is None or q.ndim != 2 else q
                     if q is not None:
-                        self._move(robot, q if states is None else q[0], label, stage, rec,
-                                   states)  # fmt: skip
+                        self._move_to_goal(robot, q, label, stage, rec)
                         return
                 if k == tries - 1 or "no path" not in str(exc):
                     raise
+
+    def _move_to_goal(self, robot: str, q: np.ndarray, label: str, stage: str, rec) -> None:
+        """`_move` to what `_goal_q` gave: goal states (n, 6), or one configuration (6,)."""
+        states = q if q.ndim == 2 else None
+        self._move(robot, q if states is None else q[0], label, stage, rec, states)
 
     def _wait(self, robot: str, max_time: float) -> None:
         """Step the cell until `robot`'s motion has ended (the others go on meanwhile)."""

@@ -281,12 +281,15 @@ class LoopMotions:
         scene = self.ex.robots[robot].fast
         q_other = self.ex.robots[other].controller.q.copy()
         d = np.full(len(Q), np.inf)
+        free = None  # clear of the static cell, itself and the map: the same for every goal
         try:
             for g in np.atleast_2d(goals):
                 scene.set_joint_state(other, g)
                 b = scene.distances_batch(Q)
                 d = np.minimum(d, b.d_robot)
-            free = np.minimum(np.minimum(b.d_static, b.d_self), b.d_map) > LOOP_GOAL_MARGIN_M
+                if free is None:
+                    clear = np.minimum(np.minimum(b.d_static, b.d_self), b.d_map)
+                    free = clear > LOOP_GOAL_MARGIN_M
         finally:
             scene.set_joint_state(other, q_other)
         if not free.any():
@@ -299,9 +302,7 @@ class LoopMotions:
         if q is None:
             self._event(robot, "make_way_failed", "no valid place out of the way")
             return False
-        m = self.ex.move(robot, q, "make way", stage="pick")
-        self._wait(robot, 120.0)
-        self._note_motion(None, m, path=False)
+        m = self._move_at_rest(robot, q, "make way")
         if m.status != "done":
             self._event(robot, "make_way_failed", m.reason)
             return False
@@ -314,11 +315,16 @@ class LoopMotions:
         for robot in sorted(self._made_way):
             if self.ex.busy(robot) or robot not in self._movable():
                 continue
-            m = self.ex.move(robot, self.cell.robot(robot).observation, "back to observation",
-                             stage="pick")  # fmt: skip
-            self._wait(robot, 120.0)
-            self._note_motion(None, m, path=False)
+            m = self._move_at_rest(robot, self.cell.robot(robot).observation,
+                                   "back to observation")  # fmt: skip
             if m.status == "done":
                 self._made_way.discard(robot)
             else:
                 self._event(robot, "recover_failed", m.reason)
+
+    def _move_at_rest(self, robot: str, q: np.ndarray, label: str):
+        """A planned motion of a robot in no task (kept in `view_motions`), waited for."""
+        m = self.ex.move(robot, q, label, stage="pick")
+        self._wait(robot, 120.0)
+        self._note_motion(None, m, path=False)
+        return m

@@ -85,14 +85,18 @@ def _clear(scene: PlanningScene | None, q: np.ndarray, what: str, clear_m: float
     return f"{what}: {n.a} {near} {n.b}" if n is not None else f"{what}: contact"
 
 
+def _slot_part(slot, height: float, turn: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """The pose and size of a part of `height` resting in `slot` at its yaw + `turn`."""
+    T_part = pose(slot.center + np.array([0.0, 0.0, height / 2]), (0.0, 0.0, slot.yaw + turn))
+    return T_part, np.array([slot.footprint[0], slot.footprint[1], height])
+
+
 def set_down_poses(
     robot: CellRobot, slot, height: float, turn: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
     """TCP at a slot's set-down (the part resting on it, the tool on the part's top, top-down,
     the slot's yaw + `turn`) and APPROACH_M above it."""
-    T_part = pose(slot.center + np.array([0.0, 0.0, height / 2]), (0.0, 0.0, slot.yaw + turn))
-    size = np.array([slot.footprint[0], slot.footprint[1], height])
-    T_grasp, T_above = grasp_poses(robot, T_part, size)
+    T_grasp, T_above = grasp_poses(robot, *_slot_part(slot, height, turn))
     T_grasp[2, 3] += GRASP_CLEARANCE_M
     T_above[2, 3] += GRASP_CLEARANCE_M
     return T_grasp, T_above
@@ -107,8 +111,7 @@ def _holding(scene: PlanningScene, robot: CellRobot, slot, height: float) -> Pla
     """`scene` with the slot's part (its footprint, `height`) in `robot`'s tool, held as the
     loop holds it: where the grasp put it, `GRASP_CLEARANCE_M` over its support (the same in
     the tool at either of the two set-down yaws)."""
-    T_part = pose(slot.center + np.array([0.0, 0.0, height / 2]), (0.0, 0.0, slot.yaw))
-    size = np.array([slot.footprint[0], slot.footprint[1], height])
+    T_part, size = _slot_part(slot, height)
     T_grasp, _ = grasp_poses(robot, T_part, size)
     scene.attach("slot part", size, np.linalg.solve(T_grasp, T_part))
     return scene

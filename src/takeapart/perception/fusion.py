@@ -137,8 +137,9 @@ def fuse_mask(
     on_plane = np.abs((pts_all - c) @ V[:, 2]) < cfg.plane_inlier_m
     face = connected_face(uv, on_plane, z.shape)[::step][top]
     if not face.all() and face.sum() >= cfg.min_points:
-        c, w, V, keep = _fit_plane(pts[top[face]], cfg)
-        inl = pts[top[face]][keep]
+        kept = pts[top[face]]
+        c, w, V, keep = _fit_plane(kept, cfg)
+        inl = kept[keep]
     else:
         inl = pts[top]
     x = V[:, 0]

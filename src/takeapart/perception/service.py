@@ -291,4 +291,3 @@ def _on_each_other(a: Detection, b: Detection) -> bool:
         if np.all(np.abs(local[:2]) <= half):
             return True
     return False
-
