@@ -238,6 +238,27 @@ def test_points_outside_the_grid_follow_the_lipschitz_extension():
     assert np.all(f.distance(p) <= truth)  # the box reaches outside the grid: still safe
 
 
+def test_outside_the_grid_the_projection_bound_when_every_obstacle_is_inside():
+    """Voxels only (always inside the grid): outside it the distance grows as the distance
+    from the grid's box and the clamped point's combine (Pythagoras at the projection), still
+    never above the truth; the Lipschitz bound would put a point 0.25 m out near zero."""
+    f = DistanceField((LO, HI), max_distance=0.3)
+    vox = np.array([[0, 0, 2]])
+    f.update((vox + 0.5) * H)
+    assert f.contained
+    rng = np.random.default_rng(3)
+    p = rng.uniform(f.lo - 0.4, f.hi + 0.4, (2000, 3))
+    p = p[~np.all((p >= f.lo) & (p <= f.hi), axis=1)]
+    q = np.clip(p, f.lo, f.hi)
+    out = np.linalg.norm(p - q, axis=1)
+    d, dq = f.distance(p), f.distance(q)
+    np.testing.assert_allclose(d, np.sqrt(np.maximum(dq, 0) ** 2 + out**2))
+    assert np.all(d <= exact_distance(p, vox, []) + 1e-9)
+    assert np.all(d >= out - 1e-12)  # nothing lies outside the grid
+    far = np.array([[f.hi[0] + 0.25, 0.0, 0.1]])
+    assert f.distance(far)[0] >= 0.25
+
+
 def test_empty_field_and_bad_arguments():
     f = DistanceField((LO, HI), max_distance=0.3)
     p = np.random.default_rng(0).uniform(f.lo, f.hi, (100, 3))

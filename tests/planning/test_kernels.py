@@ -1,7 +1,9 @@
 """The compiled kernels agree with their numpy references."""
 
 import numpy as np
+import pytest
 
+from takeapart.perception.camera import Box
 from takeapart.perception.distance_field import DistanceField
 from takeapart.planning import kernels
 from takeapart.planning.segments import point_segment_distance, segment_segment_distance
@@ -9,19 +11,20 @@ from takeapart.robots.batch_fk import BatchFK
 from takeapart.world.cell import Cell
 
 
-def test_field_kernel_matches_distance_field(rng):
-    field = DistanceField(((-0.5, -0.5, -0.2), (0.5, 0.5, 0.6)), voxel_size=0.03, cell_size=0.015)
+@pytest.mark.parametrize("box_beyond", [False, True])
+def test_field_kernel_matches_distance_field(rng, box_beyond):
+    """Both extensions outside the grid: the projection bound (voxels only) and the Lipschitz
+    one (a box that reaches beyond the grid)."""
+    boxes = [Box.aabb((0.3, -0.2, 0.0), (0.9, 0.2, 0.2))] if box_beyond else []
+    field = DistanceField(((-0.5, -0.5, -0.2), (0.5, 0.5, 0.6)), voxel_size=0.03,
+                          cell_size=0.015, boxes=boxes)  # fmt: skip
+    assert field.contained is not box_beyond
     field.update(rng.uniform(-0.3, 0.3, (80, 3)))
     pts = rng.uniform(-0.8, 0.9, (500, 3))  # inside and outside the grid
     ref = field.distance(pts)
-    shape = np.asarray(field.shape, np.int64)
+    values, lo, inv_c, cell, shape, contained = field.kernel_arrays()
     got = np.array(
-        [
-            kernels.field_distance(
-                *p, field._values, field._lo_u, field._inv_c, field.cell_size, shape
-            )
-            for p in pts
-        ]
+        [kernels.field_distance(*p, values, lo, inv_c, cell, shape, contained) for p in pts]
     )
     np.testing.assert_allclose(got, ref, atol=1e-9)
 

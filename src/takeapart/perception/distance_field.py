@@ -60,10 +60,21 @@ threads when that pays (scipy's EDT releases the GIL).
 
 Points outside the grid
 -----------------------
-The same Lipschitz argument extends the field: with ``q`` the point clamped to the grid,
-``d(p) = d(q) - |p - q|``, still a lower bound for every obstacle the field holds (boxes
-reaching beyond the grid included). Occupied voxels outside the grid are not represented:
-make the grid cover the occupancy map's bounds.
+With ``q`` the point clamped to the grid (its projection onto the grid's box), two bounds:
+
+- **Every obstacle inside the grid** (the occupied voxels always are; boxes where they lie
+  within it: ``contained``): the grid is convex, so for every obstacle point ``o`` in it
+  ``|p - o|^2 >= |p - q|^2 + |q - o|^2`` (the angle at the projection is obtuse), and
+
+      d(p) = sqrt(max(d(q), 0)^2 + |p - q|^2),
+
+  a lower bound that grows with the distance from the grid. (By the Lipschitz bound below,
+  an elbow 0.2 m outside the map's volume came out 2 mm from "the map", over nothing.)
+- **Boxes reaching beyond the grid:** the Lipschitz argument, ``d(p) = d(q) - |p - q|``,
+  still a lower bound for every obstacle the field holds.
+
+Occupied voxels outside the grid are not represented: make the grid cover the occupancy
+map's bounds.
 """
 
 from __future__ import annotations
@@ -100,6 +111,14 @@ _SIGN = 2.0 * _CORNERS - 1.0
 _SIGN.flags.writeable = False
 _ONES3 = np.ones(3)
 _ONES3.flags.writeable = False
+
+
+def _box_within(box: Box, lo: np.ndarray, hi: np.ndarray) -> bool:
+    """Whether an oriented box lies inside the axis-aligned box [lo, hi]."""
+    T = np.asarray(box.T_world_box, dtype=np.float64)
+    h = np.asarray(box.half_extents, dtype=np.float64)
+    reach = np.abs(T[:3, :3]) @ h  # the oriented box's half extent along each world axis
+    return bool(np.all(T[:3, 3] - reach >= lo - 1e-12) and np.all(T[:3, 3] + reach <= hi + 1e-12))
 
 
 def box_signed_distance(points: np.ndarray, box: Box) -> np.ndarray:
@@ -175,6 +194,8 @@ class DistanceField:
         self._margin = int(math.ceil(self.max_distance / self.cell_size - 1e-9))
         self._workers = max(1, min(4, os.cpu_count() or 1)) if workers is None else int(workers)
         self.boxes = tuple(boxes)
+        # every obstacle inside the grid's box: the projection bound outside it (docstring)
+        self.contained = all(_box_within(b, self.lo, self.hi) for b in self.boxes)
 
         # query constants
         self._inv_c = 1.0 / self.cell_size
@@ -208,12 +229,13 @@ class DistanceField:
         v.flags.writeable = False
         return v
 
-    def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, float, float, np.ndarray]:
+    def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, float, float, np.ndarray, bool]:
         """What a compiled kernel needs to evaluate ``distance`` itself: the node values in
         cell units (C-contiguous, updated in place by ``update``: do not write), the grid
-        origin in cell units, 1 / cell_size, cell_size and the shape (int64). The query is
-        the Lipschitz envelope ``max_i(values[g_i] - |u - g_i|) * cell_size`` with ``u`` the
-        point in cell units clamped to the grid, minus the distance to the grid outside it.
+        origin in cell units, 1 / cell_size, cell_size, the shape (int64) and ``contained``.
+        The query is the Lipschitz envelope ``max_i(values[g_i] - |u - g_i|) * cell_size``
+        with ``u`` the point in cell units clamped to the grid, extended outside the grid by
+        the projection bound (``contained``) or the Lipschitz one (the module docstring).
         (The attributes ``_values``, ``_lo_u`` and ``_inv_c`` are the same arrays.)"""
         return (
             self._values,
@@ -221,6 +243,7 @@ class DistanceField:
             self._inv_c,
             self.cell_size,
             np.asarray(self.shape, dtype=np.int64),
+            self.contained,
         )
 
     def node_positions(self) -> np.ndarray:
@@ -402,7 +425,11 @@ class DistanceField:
         np.sqrt(d, out=d)
         np.subtract(vals, d, out=d)
         est = d.max(axis=0)
-        est -= np.sqrt(out2)
+        if self.contained:
+            out = out2 > 0.0
+            est[out] = np.sqrt(np.maximum(est[out], 0.0) ** 2 + out2[out])
+        else:
+            est -= np.sqrt(out2)
         est *= self.cell_size
         return est
 

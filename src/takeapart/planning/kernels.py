@@ -275,9 +275,10 @@ def spheres_spheres_min(S1, R1, S2, R2, out):
 
 
 @nb.njit(**_JIT)
-def field_distance(px, py, pz, values, lo, inv_c, cell, shape):
+def field_distance(px, py, pz, values, lo, inv_c, cell, shape, contained):
     """`DistanceField.distance` for one point: the Lipschitz lower envelope of the eight
-    corner values (values in cell units), minus the distance to the grid outside it."""
+    corner values (values in cell units); outside the grid the projection bound
+    (`contained`: every obstacle inside the grid) or minus the distance to the grid."""
     u = (px * inv_c) - lo[0]
     v = (py * inv_c) - lo[1]
     w = (pz * inv_c) - lo[2]
@@ -303,7 +304,13 @@ def field_distance(px, py, pz, values, lo, inv_c, cell, shape):
     ou = u - uc
     ov = v - vc
     ow = w - wc
-    return (best - math.sqrt(ou * ou + ov * ov + ow * ow)) * cell
+    out2 = ou * ou + ov * ov + ow * ow
+    if out2 == 0.0:
+        return best * cell
+    if contained:
+        b = max(best, 0.0)
+        return math.sqrt(b * b + out2) * cell
+    return (best - math.sqrt(out2)) * cell
 
 
 @nb.njit(**_JIT)
@@ -338,7 +345,9 @@ def spheres_boxes_min(S, SR, skip_mount, box_R, box_c, box_h, box_mount, out):
 
 
 @nb.njit(**_JIT)
-def spheres_field_min(S, SR, values, lo, inv_c, cell, shape, allow_lo, allow_hi, use_allow, out):
+def spheres_field_min(
+    S, SR, values, lo, inv_c, cell, shape, contained, allow_lo, allow_hi, use_allow, out
+):
     """out[k] = min(out[k], min over spheres of (field distance - radius)), skipping spheres
     whose centre lies in the allowed box [allow_lo, allow_hi] (the target's approach volume,
     where the tool may meet the part it is about to take)."""
@@ -354,7 +363,7 @@ def spheres_field_min(S, SR, values, lo, inv_c, cell, shape, allow_lo, allow_hi,
                 and allow_lo[2] <= z <= allow_hi[2]
             ):
                 continue
-            dd = field_distance(x, y, z, values, lo, inv_c, cell, shape) - SR[i]
+            dd = field_distance(x, y, z, values, lo, inv_c, cell, shape, contained) - SR[i]
             if dd < best:
                 best = dd
         out[k] = best
