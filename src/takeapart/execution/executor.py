@@ -398,9 +398,12 @@ class ReactiveExecutor(Reactions):
         rt.pending_traj, rt.state = traj, "planning"
 
     def _remember_others(self, rt: ArmState) -> None:
+        """What the trajectory being made knows: the other robots where they stand, the map
+        as it is (the monitor's margin is for what changed since)."""
         rt.plan_others = {
             n: o.controller.q.copy() for n, o in self.robots.items() if n != rt.name
         }
+        rt.monitor.remember_map()
 
     def _fail(self, rt: ArmState, reason: str) -> None:
         rec = rt.motion

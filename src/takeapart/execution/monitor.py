@@ -24,6 +24,14 @@ map inside the target's approach volume is ignored (`set_allowed_region`), as Mo
 the gripper to touch the object it picks. Map voxels count `map_margin` (5 cm) nearer than they
 are: one fixed camera sees only the faces of a moving obstacle that point at it, and the arm
 may meet the others first.
+
+That margin is for what moves, so it applies to the voxels that the current trajectory's plan
+did not know (`remember_map`, called when a trajectory is planned or a straight motion given,
+as `ArmState.plan_others` keeps the other robots): a voxel that was in the map then was in
+the plan's scene, counts at its own distance, and is no threat to avoid (`Decision.map_new`
+is False), just as a robot standing where the plan saw it is not. (A random cell's descent to
+a busbar was held for good 6 cm from the never-moving end of a cable: the margin put it at
+1 cm, a predicted contact.) Without a remembered map every voxel counts as new.
 """
 
 from __future__ import annotations
@@ -56,6 +64,8 @@ class Decision:
     d_self: float
     vectors: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     pairs: tuple[NearestPair, ...] = ()
+    # the map near the arm holds voxels the plan did not know (the module docstring)
+    map_new: bool = True
 
 
 class CollisionMonitor:
@@ -76,6 +86,10 @@ class CollisionMonitor:
         self._pending: dict[str, np.ndarray] = {}
         self.map_margin = map_margin
         self.last_distances = None  # the fast scene's distances at the last `check`
+        self._centers: np.ndarray | None = None  # the map's occupied voxel centres
+        self._resolution = 0.0
+        self._known: np.ndarray | None = None  # voxel keys the plan knew (sorted), or None
+        self._new = np.zeros((0, 3))  # occupied centres not among them
 
     def update_joint_states(self, joint_states: dict[str, np.ndarray]) -> None:
         """The other robots' joint states into the replicas (the exact scene's lazily: it is
@@ -93,18 +107,70 @@ class CollisionMonitor:
 
     def update_map(self, field, occupied_centers: np.ndarray | None, resolution: float) -> None:
         self.fast.set_field(field)
+        self._centers, self._resolution = occupied_centers, float(resolution)
         if occupied_centers is not None:
             self.exact.set_occupancy(occupied_centers, resolution)
+        self._new = self._unknown_centers()
+
+    def remember_map(self) -> None:
+        """The map as it stands now is what the current trajectory's plan knew."""
+        c = self._centers
+        self._known = None if c is None else np.sort(self._keys(c))
+        self._new = np.zeros((0, 3))
+
+    def _keys(self, centers: np.ndarray) -> np.ndarray:
+        k = np.floor(np.asarray(centers, float) / self._resolution).astype(np.int64) + (1 << 20)
+        return (k[:, 0] << 42) | (k[:, 1] << 21) | k[:, 2]
+
+    def _unknown_centers(self) -> np.ndarray:
+        c = self._centers
+        if c is None or len(c) == 0:
+            return np.zeros((0, 3))
+        if self._known is None:
+            return c
+        return c[~np.isin(self._keys(c), self._known, assume_unique=False)]
+
+    def _new_voxels_distance(self, q: np.ndarray) -> float:
+        """A lower bound of the distance from the arm (and what it holds) to the voxels the
+        plan did not know, spheres in the allowed region left out (as the field's query)."""
+        if self._known is None:
+            return -np.inf  # nothing remembered: the field's distance stands for them all
+        new = self._new
+        if len(new) == 0:
+            return np.inf
+        x = self.fast.own.geometry(np.atleast_2d(q))
+        S = np.vstack([x["s"][0], x["h"][0]]) if x["h"].shape[1] else x["s"][0]
+        R = np.concatenate([x["sr"], x["hr"]]) if x["h"].shape[1] else x["sr"]
+        allow = self.fast._allow
+        if allow is not None:
+            keep = ~np.all((S >= allow[0]) & (S <= allow[1]), axis=1)
+            S, R = S[keep], R[keep]
+        if len(S) == 0:
+            return np.inf
+        half_diag = 0.5 * np.sqrt(3.0) * self._resolution
+        d = np.linalg.norm(new[:, None, :] - S[None], axis=2) - R[None] - half_diag
+        return float(d.min())
 
     def set_allowed_region(self, lo: np.ndarray | None, hi: np.ndarray | None = None) -> None:
         self.fast.set_allowed_region(lo, hi)
         self.exact.set_allowed_region(lo, hi)
 
     def check(self, q: np.ndarray) -> Decision:
-        m = self.map_margin
         d = self.fast.distances_batch(q)
         self.last_distances = d
-        d_map = float(d.d_map[0]) - m
+        d_map = float(d.d_map[0])
+        m, map_new = self.map_margin, True
+        if d_map - m <= self.epsilon:
+            # the margin for the voxels the plan did not know, their distance for the rest
+            d_new = self._new_voxels_distance(q)
+            if d_new > -np.inf:
+                map_new = d_new - m <= self.epsilon
+                d_map = min(d_map, d_new - m)
+                m = m if map_new else 0.0
+            else:
+                d_map -= m
+        else:
+            d_map -= m
         d_near = min(d_map, float(d.d_robot[0]))
         d_self = float(d.d_self[0])
         d_tot = min(float(d.d_static[0]), d_map, float(d.d_robot[0]), d_self)
@@ -114,7 +180,8 @@ class CollisionMonitor:
             e = self._exact().distances(q)
             if e.d_total <= self.contact_margin or d_map <= self.contact_margin:
                 pairs = (e.nearest,) if e.nearest is not None else ()
-                return Decision(CONTACT, min(e.d_env, e.d_robot, d_map), e.d_self, pairs=pairs)
+                return Decision(CONTACT, min(e.d_env, e.d_robot, d_map), e.d_self, pairs=pairs,
+                                map_new=map_new)  # fmt: skip
             d_self = e.d_self
         if d_near <= self.epsilon:
             # the trigger ignores the static cell, the steering does not: turning away from
@@ -136,5 +203,6 @@ class CollisionMonitor:
                 if n < 1e-9:
                     continue
                 vec.append(u / n * max(self.epsilon - dist, 0.0) / self.epsilon)
-            return Decision(NEAR, min(dists), d_self, np.array(vec).reshape(-1, 3), pairs)
+            return Decision(NEAR, min(dists), d_self, np.array(vec).reshape(-1, 3), pairs,
+                            map_new=map_new)  # fmt: skip
         return Decision(CLEAR, d_near, d_self)

@@ -258,12 +258,15 @@ class Reactions:
         """A near-collision calls for avoidance only while the gap is closing, and only with
         something the plan did not know about: a robot that is moving or that has moved since
         this trajectory was made (one standing where it stood then was in the scene, as a
-        replica, when the path was planned with its d_min), or the map."""
+        replica, when the path was planned with its d_min), or voxels of the map that the plan
+        did not know."""
         if decision.d_min >= last_d - 1e-5:
             return False
         for p in decision.pairs:
             if p.b == "octomap":
-                return True
+                if decision.map_new:  # voxels the plan knew are no threat (`monitor`)
+                    return True
+                continue
             if p.kind == "robot":
                 name = p.b.split("/")[0]
                 other = self.robots.get(name)
