@@ -2,6 +2,13 @@
 (`takeapart.cell_checks`) and of the random cells' drop-off placement (`random_cell`): the
 loop's pick and set-down poses, each asked as the run will ask it, with the other robots at
 their observation poses and, at a set-down, the part in the tool.
+
+A robot reaches a pose only on its working branch: the IK branch (`branch_signs`: wrist,
+elbow, shoulder) of its observation pose. Under the run's condition-number limit
+(`planning.condition_limit`, on by default) no plan crosses a singular set, so every motion
+of a run stays on the branch it starts on; a pose whose only collision-free solutions lie on
+another branch is out of reach for that run, and the check says so rather than pass a cell
+that the run then fails (9 tasks of 50 random cells did, before this rule).
 """
 
 from __future__ import annotations
@@ -9,7 +16,9 @@ from __future__ import annotations
 import numpy as np
 
 from takeapart.grasping import FINGER_STANDOFF_M, top_down_grasp
+from takeapart.planning.condition_limit import branch_signs
 from takeapart.planning.scene import PlanningScene
+from takeapart.robots.singularity import SingularityMeasure
 from takeapart.world.cell import Cell, CellRobot
 from takeapart.world.transforms import pose
 
@@ -22,6 +31,21 @@ SET_DOWN_CLEAR_M = 0.01  # the monitor's contact margin: nearer, it stops the se
 
 def _q_ref(r: CellRobot) -> np.ndarray:
     return r.observation if r.observation is not None else r.home
+
+
+OFF_BRANCH = (
+    "no IK on the working branch (the observation pose's; reaching another crosses a "
+    "singular configuration, above the run's condition-number limit)"
+)
+
+
+def working_branch_solutions(robot: CellRobot, T: np.ndarray) -> list[np.ndarray]:
+    """The IK solutions of TCP pose `T` on the robot's working branch (the module
+    docstring), nearest its observation pose first."""
+    m = SingularityMeasure.of(robot)
+    q_ref = _q_ref(robot)
+    want = branch_signs(m, q_ref)
+    return [q for q in robot.ik.solve_sorted(T, q_ref) if branch_signs(m, q) == want]
 
 
 def _scene_at_observation(cell: Cell, robot: str) -> PlanningScene:
@@ -49,15 +73,17 @@ def _reach(
     clear_m: float = 0.0,
 ) -> str | None:
     """None when every pose (in order) has IK and, with a scene, is more than `clear_m` from
-    collision there; else the reason. The first pose may take any IK branch (the loop's
-    goal policies take a valid one), the nearest first; each later one the IK nearest the
-    previous (a straight motion follows its branch). The reason given is the nearest
-    branch's."""
+    collision there; else the reason. The first pose may take any IK solution on the
+    working branch (the loop's goal policies take a valid one; joints with a range over 2 pi
+    give several), the nearest first; each later one the IK nearest the previous (a straight
+    motion follows its branch). The reason given is the nearest solution's."""
     items = list(poses.items())
     what0, T0 = items[0]
-    firsts = robot.ik.solve_sorted(T0, _q_ref(robot))
+    firsts = working_branch_solutions(robot, T0)
     if len(firsts) == 0:
-        return f"{what0}: no IK"
+        if len(robot.ik.solve_sorted(T0, _q_ref(robot))) == 0:
+            return f"{what0}: no IK"
+        return f"{what0}: {OFF_BRANCH}"
     if scene is None:
         firsts = firsts[:1]
     first_reason = None
