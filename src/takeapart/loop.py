@@ -48,7 +48,6 @@ from takeapart.perception.detection import Detection
 from takeapart.perception.service import DetectionService
 from takeapart.perception.workspace import WorkspaceMap
 from takeapart.planning import goals
-from takeapart.planning.queries import lifted
 from takeapart.recording import Recorder
 from takeapart.robots.tcp import tcp_path_length
 from takeapart.runtime.fast import FastPaths
@@ -358,7 +357,7 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
             T_tcp_part = np.linalg.inv(self._tcp(robot)) @ T_obj
             if not self.ex.grasp(robot, task_id, size, T_tcp_part):
                 raise RuntimeError("nothing to grasp under the pre-grasp: the gripper closed empty")
-            self._straight(robot, lifted(T_grasp, LIFT_M), rec, region)
+            self._lift(robot, T_grasp, (LIFT_M, APPROACH_M), rec, region)
             setting_down = True  # from here on the part is let go of away from its source
             sl, T_above, slot_region = self._set_down(robot, task_id, obj.label, sl, T_grasp,
                                                       size, rec)  # fmt: skip

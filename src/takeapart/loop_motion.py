@@ -55,6 +55,14 @@ TOOL_COLUMN_M = 0.2  # half width of the tool's column in which an escape ignore
 NEAREST_PAIR = re.compile(r"nearest: ([^/\s]+)/\S+ - ([^/\s]+)/\S+ at")
 
 
+class OutOfReach(RuntimeError):
+    """A straight TCP line that the arm cannot follow (no IK, or a joint jump over 0.2 rad
+    in a centimetre): raised before anything moves."""
+
+    def __init__(self) -> None:
+        super().__init__("straight motion leaves the arm's reach")
+
+
 class LoopMotions:
     def _straight_traj(self, robot: str, T_to: np.ndarray, speed: float) -> JointTrajectory:
         """A straight TCP path from where the arm is to `T_to` (position interpolated, the
@@ -70,7 +78,7 @@ class LoopMotions:
             T[:3, 3] = (1 - s) * T0[:3, 3] + s * T_to[:3, 3]
             q = r.ik.solve_nearest(T, qs[-1])
             if q is None or np.max(np.abs(q - qs[-1])) > 0.2:
-                raise RuntimeError("straight motion leaves the arm's reach")
+                raise OutOfReach()
             qs.append(q)
         t = np.linspace(0.0, max(dist / speed, 0.2), n)
         return JointTrajectory.from_positions(t, np.asarray(qs))
@@ -139,6 +147,20 @@ class LoopMotions:
             self._event(robot, "straight_retry", f"{m.reason}; backing off {BACKOFF_M} m")
             self._escape_up(robot, rec, BACKOFF_M)
 
+    def _lift(self, robot, T_grasp, heights, rec, region) -> None:
+        """The lift off the source with the part: straight up by the first of `heights`
+        that the arm reaches along the whole line (a part at the edge of the arm's reach has
+        IK at its pre-grasp, APPROACH_M up, but not 0.15 m up: the wrist would leave the
+        sphere the upper arm and forearm span; measured on a random cell)."""
+        for k, h in enumerate(heights):
+            try:
+                self._straight(robot, lifted(T_grasp, h), rec, region)
+                return
+            except OutOfReach:
+                if k == len(heights) - 1:
+                    raise
+                self._event(robot, "lift_lower", f"{h:.2f} m up is out of reach")
+
     @staticmethod
     def _slot_poses(T_grasp: np.ndarray, sl, size: np.ndarray) -> list[np.ndarray]:
         """[above the slot, at it]: the TCP poses of a set-down of a part grasped at
@@ -185,7 +207,7 @@ class LoopMotions:
                 self._straight(robot, T_place, rec, (slot - [hs, hs, 0.05], slot + [hs, hs, 0.01]))
                 return sl, T_above, slot_region
             except RuntimeError as exc:
-                if k == SLOT_TRIES - 1 or "leaves the arm's reach" in str(exc):
+                if k == SLOT_TRIES - 1 or isinstance(exc, OutOfReach):
                     raise
                 self._event(robot, "slot_blocked", f"{label} slot {sl.index}: {exc}")
                 self._escape_up(robot, rec, APPROACH_M)
