@@ -256,3 +256,34 @@ def test_a_dropoff_beside_the_robots_own_base_fails_with_the_part_in_the_tool():
     check = dropoffs_reachable_by_their_tool(cell, _table(cell), plans)
     assert not check.passed
     assert "cable slot 0 (three_finger_gripper; r2 set-down: r2/" in check.detail
+
+
+def test_a_pick_reachable_only_on_another_ik_branch_fails_the_reach_check():
+    """Random cell 1695008548: r1's leaf cells have a collision-free pre-grasp solution, but
+    only on other branches than r1's observation pose's; the run (its plans keep the
+    condition-number limit, so no plan leaves the branch) failed both, and the check passed
+    them while it accepted any branch."""
+    from takeapart.planning.condition_limit import branch_signs
+    from takeapart.planning.scene import PlanningScene
+    from takeapart.robots.singularity import SingularityMeasure
+
+    cell = Cell.load(FIXTURES.parent / "failing_cells" / "pick_on_another_branch.yaml")
+    check = cell_checks.components_reachable_by_their_tool(cell, _table(cell))
+    assert not check.passed
+    assert "leaf_cell_1 (vacuum_gripper): r1 pre-grasp" in check.detail
+    # what the run could not use: a solution clear of collision on another branch
+    r1 = cell.robot("r1")
+    m = SingularityMeasure.of(r1)
+    scene = PlanningScene(cell, "r1")
+    for other in cell.robots:
+        if other.name != "r1":
+            scene.set_joint_state(other.name, other.observation)
+    leaf = next(c for c in cell.components if c.id == "leaf_cell_1")
+    _, T_pre = reach_checks.grasp_poses(r1, leaf.T_world_part, leaf.size)
+    work = branch_signs(m, r1.observation)
+    clear = [q for q in r1.ik.solve_sorted(T_pre, r1.observation)
+             if scene.distances(q).d_total > 0.0]  # fmt: skip
+    assert clear and all(branch_signs(m, q) != work for q in clear)
+    assert not reach_checks.working_branch_solutions(r1, T_pre) or all(
+        scene.distances(q).d_total <= 0.0 for q in reach_checks.working_branch_solutions(r1, T_pre)
+    )
