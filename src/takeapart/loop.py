@@ -42,7 +42,7 @@ from takeapart.loop_confirm import LoopConfirmation
 from takeapart.loop_model import match_components, never_detected, outside_the_arms, set_down
 from takeapart.loop_motion import APPROACH_M, LoopMotions
 from takeapart.loop_schedule import LoopSchedule, schedule_policy
-from takeapart.loop_slots import DropoffSlots, plan_areas
+from takeapart.loop_slots import DropoffSlots, SlotReach, plan_areas
 from takeapart.loop_views import MAX_EXTRA_SCANS, LoopViews
 from takeapart.perception.detection import Detection
 from takeapart.perception.service import DetectionService
@@ -175,6 +175,7 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
         self.extents: dict[str, np.ndarray] = {}
         # the drop-off slots, planned once per area after the first scan (`loop_slots`)
         self.slots = DropoffSlots(cell, self.ex.wmap.map.is_occupied)
+        self.slot_reach = SlotReach(cell)
         self.slot_of: dict[str, tuple[str, object]] = {}  # task id -> (label, its Slot)
         # the cell model beside the book: first-seen positions, object id -> component id
         self.first_seen: dict[str, tuple[str, np.ndarray]] = {}
@@ -244,9 +245,20 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
             RobotCapability.from_pose(
                 r.name, {r.tool.name}, r.kinematics.fk(self.ex.robots[r.name].controller.q),
                 reaches=self._reach[r.name], places=places, busy_s=self._busy_s(r.name),
+                sets_down=lambda label, name=r.name: self._sets_down(name, label),
             )
             for r in self.cell.robots
         ]
+
+    def _reaches_slot(self, robot: str, label: str) -> Callable:
+        height = self.slots.heights.get(label, 0.05)
+        return lambda slot: self.slot_reach(robot, slot, height)
+
+    def _sets_down(self, robot: str, label: str) -> bool:
+        """Whether `robot` reaches a free slot of `label`'s area (an area not planned yet,
+        or with no free slot, is the slot planner's to answer: True)."""
+        free = self.slots.free(label) if label in self.slots.plans else []
+        return not free or any(map(self._reaches_slot(robot, label), free))
 
     def _move(self, robot: str, q_goal: np.ndarray, label: str, stage: str, rec: ObjectRecord,
               goal_states: np.ndarray | None = None):  # fmt: skip
@@ -316,7 +328,7 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
         # slot of its class's area, turned to the slot's yaw about the tool's z axis
         T_pre, T_grasp = self._pick_poses(task_id, robot)
         try:
-            sl = self.slots.take(obj.label, task_id, size)
+            sl = self.slots.take(obj.label, task_id, size, self._reaches_slot(robot, obj.label))
         except AreaFull as exc:
             # no room left for this part (measured larger, or more parts than planned): it
             # stays where it is, with the reason; nothing has moved

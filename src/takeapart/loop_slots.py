@@ -19,6 +19,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from takeapart.planning.sphere_scene import box_signed_distance, set_down_gap_m
+from takeapart.reach_checks import sets_down_on_branch
 from takeapart.tasks.placement import (
     AreaFull,
     Occupied,
@@ -28,6 +29,26 @@ from takeapart.tasks.placement import (
     plan_slots,
 )
 from takeapart.world.cell import Cell
+
+
+class SlotReach:
+    """Which robot reaches which slot (`reach_checks.sets_down_on_branch`), cached per robot,
+    slot centre and height: the allocation gives a task only to a robot that reaches a free
+    slot of its class, and `DropoffSlots.take` gives that robot such a slot (a random cell's
+    leaf cell went to a robot that reached the area's centre but not its first slot, which
+    the other vacuum robot reached: 'drop-off out of reach')."""
+
+    def __init__(self, cell: Cell):
+        self.cell = cell
+        self._cache: dict[tuple, bool] = {}
+
+    def __call__(self, robot: str, slot: Slot, height: float) -> bool:
+        key = (robot, *np.round(np.asarray(slot.center, float) * 1e4).astype(int).tolist(),
+               round(float(slot.yaw), 4), round(float(height), 4))  # fmt: skip
+        if key not in self._cache:
+            self._cache[key] = sets_down_on_branch(self.cell.robot(robot), slot, height)
+        return self._cache[key]
+
 
 SIZE_TOLERANCE_M = 0.005  # a part this much larger than its slot's footprint still fits
 CLEAR_M = 0.05  # a replan keeps its places this far from what the map holds (its margin)
@@ -132,10 +153,17 @@ class DropoffSlots:
         live = self.plans[label].slots if label in self.plans else ()
         return [s for s in live if s.index not in taken]
 
-    def take(self, label: str, task_id: str, part_size: np.ndarray) -> Slot:
-        """The next free slot of `label`'s area for a part of `part_size`, reserved for
-        `task_id`; replans the free places when the part is larger than the slots or none is
-        left; raises AreaFull when the area cannot hold it."""
+    def take(
+        self,
+        label: str,
+        task_id: str,
+        part_size: np.ndarray,
+        reaches: Callable[[Slot], bool] | None = None,
+    ) -> Slot:
+        """The next free slot of `label`'s area for a part of `part_size` (the first that
+        `reaches` accepts, where one does: the robot that sets it down reaches it), reserved
+        for `task_id`; replans the free places when the part is larger than the slots or
+        none is left; raises AreaFull when the area cannot hold it."""
         if label in self.full:
             raise AreaFull(self.full[label])
         if label not in self.plans:  # a class first seen after the start
@@ -150,7 +178,7 @@ class DropoffSlots:
             done = sum(1 for t in self.taken[label].values() if t != "(blocked)")
             self._replan(label, part_size, max(self.count.get(label, 1) - done, 1))
             free = self.free(label)
-        s = free[0]
+        s = next((x for x in free if reaches(x)), free[0]) if reaches is not None else free[0]
         self.taken[label][s.index] = task_id
         return s
 

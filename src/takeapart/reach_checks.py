@@ -133,6 +133,14 @@ def _set_down_dict(robot: CellRobot, slot, height: float, turn: float = 0.0) -> 
     return {"above the slot": T_above, "set-down": T_set}
 
 
+def sets_down_on_branch(robot: CellRobot, slot, height: float) -> bool:
+    """Whether `robot` has IK on its working branch above `slot` and at its set-down (a
+    part of `height`), at the slot's yaw or yaw + pi (the loop's allocation and slot
+    choice: IK only, the run checks collisions when it plans)."""
+    return any(_reach(robot, None, _set_down_dict(robot, slot, height, turn)) is None
+               for turn in (0.0, np.pi))  # fmt: skip
+
+
 def _holding(scene: PlanningScene, robot: CellRobot, slot, height: float) -> PlanningScene:
     """`scene` with the slot's part (its footprint, `height`) in `robot`'s tool, held as the
     loop holds it: where the grasp put it, `GRASP_CLEARANCE_M` over its support (the same in

@@ -181,3 +181,30 @@ def test_a_place_in_front_of_a_base_is_not_usable_and_one_further_off_is():
     assert len(c) % 4 == 0 and np.all(rad > 0)
     assert np.all(np.linalg.norm(c[:, :2] - b[:2], axis=1) < 0.3)
     assert BASE_CLEAR_M > 0.05 + 0.01  # more than the monitor's map margin and contact margin
+
+
+def test_a_robot_takes_the_first_free_slot_it_reaches_and_the_first_where_it_reaches_none():
+    cell = _cell()
+    slots = DropoffSlots(cell, _nothing)
+    slots.plan("leaf_cell", [LEAF] * 3, 3)
+    first, second, _ = slots.free("leaf_cell")
+    got = slots.take("leaf_cell", "a", LEAF, lambda s: s.index != first.index)
+    assert got.index == second.index  # the first free one it reaches
+    assert slots.take("leaf_cell", "b", LEAF, lambda s: False).index == first.index
+    assert [s.index for s in slots.free("leaf_cell")] == [2]
+
+
+def test_slot_reach_answers_by_ik_on_the_working_branch():
+    """Every default leaf slot is reachable by the vacuum robot (the default job sets parts
+    down there); a slot moved 3 m off is not, and answers are cached per slot."""
+    from takeapart.loop_slots import SlotReach
+
+    cell = _cell()
+    slots = DropoffSlots(cell, _nothing)
+    slots.plan("leaf_cell", [LEAF] * 3, 3)
+    vac = next(r.name for r in cell.robots if r.tool.name == "vacuum_gripper")
+    reach = SlotReach(cell)
+    assert all(reach(vac, s, LEAF[2]) for s in slots.free("leaf_cell"))
+    far = dataclasses.replace(slots.free("leaf_cell")[0], center=np.array([3.0, 0.0, 0.0]))
+    assert not reach(vac, far, LEAF[2])
+    assert len(reach._cache) == 4

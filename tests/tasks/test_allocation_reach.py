@@ -154,3 +154,16 @@ def test_three_ur10e_a_third_vacuum_robot_out_of_the_dropoffs_reach_gets_no_leaf
     blind = [RobotCapability(c.name, c.tools, c.ee_position) for c in caps]
     plan = plan_tasks(dets, blind, LookupTable.default())
     assert any(t.label == "leaf_cell" for t in plan.plan["third"])
+
+
+def test_a_robot_that_sets_no_part_of_the_class_down_never_gets_the_task() -> None:
+    """`sets_down`: the loop's answer whether the robot reaches a free slot of the class's
+    area (the area's centre may be in reach while its free slots are not)."""
+    a, b, c = three_robots()
+    c_wide = RobotCapability("c", {VAC}, c.ee_position, disc([0, 0], 5.0), PLACES,
+                             sets_down=lambda label: label != "leaf_cell")  # fmt: skip
+    dets = [Detection("leaf_cell", pose(x, 0.1, 0.03)) for x in (-0.3, 0.0, 0.3)]
+    tasks = build_tasks(dets, LookupTable.default()).tasks
+    assert c_wide.unreached(tasks[0]) == ["drop-off"]
+    plan = plan_tasks(dets, [a, b, c_wide], LookupTable.default())
+    assert plan.plan["c"] == () and len(plan.plan["b"]) == 3

@@ -36,8 +36,10 @@ class RobotCapability:
     end effector is now (world frame, metres) and, optionally, which world points it reaches
     (`reaches(point) -> bool`; None: every point), where it would set each class's parts
     down (`places`: label -> drop-off centre, world; a class not there is checked at the
-    part only) and, for the allocation of robots at work at once (`allocation_time`), how
-    long until it is free (`busy_s`)."""
+    part only), whether it can set a class's parts down at all (`sets_down(label) -> bool`,
+    the loop's: a free slot of the class's area that it reaches; None: every class) and, for
+    the allocation of robots at work at once (`allocation_time`), how long until it is free
+    (`busy_s`)."""
 
     name: str
     tools: frozenset[str]
@@ -45,6 +47,7 @@ class RobotCapability:
     reaches: Callable[[np.ndarray], bool] | None = None
     places: Mapping[str, np.ndarray] | None = None
     busy_s: float = 0.0  # how long until it is free (the rest of its task now), estimated
+    sets_down: Callable[[str], bool] | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -70,22 +73,24 @@ class RobotCapability:
         reaches: Callable[[np.ndarray], bool] | None = None,
         places: Mapping[str, np.ndarray] | None = None,
         busy_s: float = 0.0,
+        sets_down: Callable[[str], bool] | None = None,
     ) -> RobotCapability:
         """From the end effector's pose (4x4, world frame)."""
         T = np.asarray(T_world_ee, dtype=np.float64)
         if T.shape != (4, 4):
             raise ValueError(f"robot {name!r}: T_world_ee must be 4x4, got shape {T.shape}")
-        return cls(name, frozenset(tools), T[:3, 3], reaches, places, busy_s)
+        return cls(name, frozenset(tools), T[:3, 3], reaches, places, busy_s, sets_down)
 
     def unreached(self, task: Task) -> list[str]:
         """What of the task this robot cannot reach: "part", "drop-off" (empty: all)."""
-        if self.reaches is None:
-            return []
         out = []
-        if not self.reaches(task.position):
+        reaches = self.reaches if self.reaches is not None else (lambda p: True)
+        if not reaches(task.position):
             out.append("part")
         place = None if self.places is None else self.places.get(task.label)
-        if place is not None and not self.reaches(np.asarray(place, dtype=np.float64)):
+        if place is not None and not reaches(np.asarray(place, dtype=np.float64)):
+            out.append("drop-off")
+        elif self.sets_down is not None and not self.sets_down(task.label):
             out.append("drop-off")
         return out
 
