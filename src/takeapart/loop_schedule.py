@@ -301,6 +301,16 @@ class LoopSchedule:
         )
         book = replace(self.book, objects=keep)
         plan = plan_tasks(book, self._capabilities(), self.table, policy=self.policy)
+        if plan.unassigned:
+            # a task that no robot can do (tool, part and a drop-off slot in reach) fails with
+            # the allocation's reason, and the job goes on without it: under the paper's
+            # schedule it would hold every later class back ("left pending", measured on a
+            # random cell whose module one robot reached and its slots another)
+            for u in plan.unassigned:
+                self.given_up[u.id] = u.reason
+                self.failed.append({"id": u.id, "reason": u.reason})
+                self._event("", "unassigned", f"{u.id}: {u.reason}")
+            return self._next_task(attempts, busy)
         states = book.states()
         names = [r.name for r in self.cell.robots]
         if not self.concurrent:

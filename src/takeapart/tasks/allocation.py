@@ -37,7 +37,8 @@ class RobotCapability:
     (`reaches(point) -> bool`; None: every point), where it would set each class's parts
     down (`places`: label -> drop-off centre, world; a class not there is checked at the
     part only), whether it can set a class's parts down at all (`sets_down(label) -> bool`,
-    the loop's: a free slot of the class's area that it reaches; None: every class) and, for
+    the loop's: a free slot of the class's area that it reaches; it then decides the
+    drop-off instead of `places`, which only place the trip's estimate) and, for
     the allocation of robots at work at once (`allocation_time`), how long until it is free
     (`busy_s`)."""
 
@@ -87,10 +88,12 @@ class RobotCapability:
         reaches = self.reaches if self.reaches is not None else (lambda p: True)
         if not reaches(task.position):
             out.append("part")
+        # the drop-off: `sets_down` where given (the free slots), else the area's centre
         place = None if self.places is None else self.places.get(task.label)
-        if place is not None and not reaches(np.asarray(place, dtype=np.float64)):
-            out.append("drop-off")
-        elif self.sets_down is not None and not self.sets_down(task.label):
+        if self.sets_down is not None:
+            if not self.sets_down(task.label):
+                out.append("drop-off")
+        elif place is not None and not reaches(np.asarray(place, dtype=np.float64)):
             out.append("drop-off")
         return out
 
