@@ -287,3 +287,32 @@ def test_a_pick_reachable_only_on_another_ik_branch_fails_the_reach_check():
     assert not reach_checks.working_branch_solutions(r1, T_pre) or all(
         scene.distances(q).d_total <= 0.0 for q in reach_checks.working_branch_solutions(r1, T_pre)
     )
+
+
+def test_a_part_and_its_slots_reached_only_by_different_robots_fails(monkeypatch):
+    """Three robots, two with the vacuum gripper: where one reaches a module and only the
+    other reaches the leaf cells' slots, no robot can take that module away; the check says
+    so, naming both. The reach answers are set by hand (the rule, not the geometry)."""
+    cell = Cell.load(FIXTURES / "three_robots.yaml")
+    table = _table(cell)
+    plans, held = dropoffs_hold_their_parts(cell)
+    assert held.passed
+    vac = [r.name for r in cell.robots if r.tool.name == "vacuum_gripper"]
+    part_robot, slot_robot = vac
+    leaf = next(c for c in cell.components if c.label == "leaf_cell")
+
+    def slot_reach(cell_, robot, slot, height, scenes):
+        return None if robot.tool.name != "vacuum_gripper" or robot.name == slot_robot else "far"
+
+    def part_reach(robot, scene, poses, clear_m=0.0):
+        return None if robot.name == part_robot else "far"
+
+    monkeypatch.setattr(cell_checks, "slot_reachable", slot_reach)
+    monkeypatch.setattr(cell_checks, "_reach", part_reach)
+    check = dropoffs_reachable_by_their_tool(cell, table, plans)
+    assert not check.passed
+    assert (f"{leaf.id}: its part reached by {part_robot}, its drop-off's slots by "
+            f"{slot_robot}, never by one robot") in check.detail  # fmt: skip
+    # the robot that reaches the part reaching a slot too: every part has its robot
+    monkeypatch.setattr(cell_checks, "slot_reachable", lambda c, r, s, h, sc: None)
+    assert dropoffs_reachable_by_their_tool(cell, table, plans).passed

@@ -321,26 +321,49 @@ def dropoffs_reachable_by_their_tool(
     class's tool (at the class's tallest part), more than the monitor's contact margin from
     collision there with the part in the tool (the other robots at observation): a slot
     beside the robot's own base has IK, but the arm folds over it and the part it carries
-    meets its own upper arm."""
+    meets its own upper arm. And every part is reached, with a slot of its class, by one
+    robot: one robot reaching the part and another its slots would leave the part in the
+    run (a random cell's module, reached by one vacuum robot only, whose slots only the
+    other reached)."""
     sizes = class_sizes(cell)
     scenes: dict[str, PlanningScene] = {}
     bad = []
     n = 0
+    slot_robots: dict[str, set[str]] = {}  # label -> robots that reach one of its slots
     for label, plan in plans.items():
         tool = _tool_of(table, label)
         robots = [r for r in cell.robots if r.tool.name == tool]
         height = max(float(s[2]) for s in sizes[label])
+        reached = slot_robots.setdefault(label, set())
         for slot in plan.slots[: len(sizes[label])]:
             n += 1
             why = []
             for r in robots:
                 reason = slot_reachable(cell, r, slot, height, scenes)
                 if reason is None:
-                    break
-                why.append(f"{r.name} {reason}")
-            else:
+                    reached.add(r.name)
+                else:
+                    why.append(f"{r.name} {reason}")
+            if len(why) == len(robots):
                 tried = "; ".join(why) if why else "no robot"
                 bad.append(f"{label} slot {slot.index} ({tool}; {tried})")
+    for c in cell.components:
+        tool = _tool_of(table, c.label)
+        if tool is None or c.label not in slot_robots or not slot_robots[c.label]:
+            continue  # said by the other checks
+        robots = [r for r in cell.robots if r.tool.name == tool]
+        part = []
+        for r in robots:
+            if r.name not in scenes:
+                scenes[r.name] = _scene_at_observation(cell, r.name)
+            scene = scenes[r.name]
+            T_grasp, T_pre = grasp_poses(r, c.T_world_part, c.size)
+            if _reach(r, scene, {"pre-grasp": T_pre, "grasp": T_grasp}) is None:
+                part.append(r.name)
+        by_slot = ", ".join(sorted(slot_robots[c.label]))
+        if part and not set(part) & slot_robots[c.label]:
+            bad.append(f"{c.id}: its part reached by {', '.join(part)}, its drop-off's slots "
+                       f"by {by_slot}, never by one robot")  # fmt: skip
     return Check(
         "dropoffs_reachable_by_their_tool",
         not bad,
