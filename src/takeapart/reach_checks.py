@@ -16,9 +16,8 @@ from __future__ import annotations
 import numpy as np
 
 from takeapart.grasping import FINGER_STANDOFF_M, top_down_grasp
-from takeapart.planning.condition_limit import branch_signs
+from takeapart.planning.condition_limit import on_branch
 from takeapart.planning.scene import PlanningScene
-from takeapart.robots.singularity import SingularityMeasure
 from takeapart.world.cell import Cell, CellRobot
 from takeapart.world.transforms import pose
 
@@ -42,10 +41,7 @@ OFF_BRANCH = (
 def working_branch_solutions(robot: CellRobot, T: np.ndarray) -> list[np.ndarray]:
     """The IK solutions of TCP pose `T` on the robot's working branch (the module
     docstring), nearest its observation pose first."""
-    m = SingularityMeasure.of(robot)
-    q_ref = _q_ref(robot)
-    want = branch_signs(m, q_ref)
-    return [q for q in robot.ik.solve_sorted(T, q_ref) if branch_signs(m, q) == want]
+    return on_branch(robot, robot.ik.solve_sorted(T, _q_ref(robot)), _q_ref(robot))
 
 
 def _scene_at_observation(cell: Cell, robot: str) -> PlanningScene:
@@ -79,10 +75,11 @@ def _reach(
     motion follows its branch). The reason given is the nearest solution's."""
     items = list(poses.items())
     what0, T0 = items[0]
-    firsts = working_branch_solutions(robot, T0)
-    if len(firsts) == 0:
-        if len(robot.ik.solve_sorted(T0, _q_ref(robot))) == 0:
-            return f"{what0}: no IK"
+    every = robot.ik.solve_sorted(T0, _q_ref(robot))
+    if len(every) == 0:
+        return f"{what0}: no IK"
+    firsts = on_branch(robot, every, _q_ref(robot))
+    if not firsts:
         return f"{what0}: {OFF_BRANCH}"
     if scene is None:
         firsts = firsts[:1]

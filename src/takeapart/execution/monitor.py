@@ -89,7 +89,7 @@ class CollisionMonitor:
         self._centers: np.ndarray | None = None  # the map's occupied voxel centres
         self._resolution = 0.0
         self._known: np.ndarray | None = None  # voxel keys the plan knew (sorted), or None
-        self._new = np.zeros((0, 3))  # occupied centres not among them
+        self._new: np.ndarray | None = None  # occupied centres not among them (None: not yet)
 
     def update_joint_states(self, joint_states: dict[str, np.ndarray]) -> None:
         """The other robots' joint states into the replicas (the exact scene's lazily: it is
@@ -110,32 +110,36 @@ class CollisionMonitor:
         self._centers, self._resolution = occupied_centers, float(resolution)
         if occupied_centers is not None:
             self.exact.set_occupancy(occupied_centers, resolution)
-        self._new = self._unknown_centers()
+        self._new = None  # found when something is near (`_unknown_centers`)
 
     def remember_map(self) -> None:
         """The map as it stands now is what the current trajectory's plan knew."""
         c = self._centers
         self._known = None if c is None else np.sort(self._keys(c))
-        self._new = np.zeros((0, 3))
+        self._new = None
 
     def _keys(self, centers: np.ndarray) -> np.ndarray:
         k = np.floor(np.asarray(centers, float) / self._resolution).astype(np.int64) + (1 << 20)
         return (k[:, 0] << 42) | (k[:, 1] << 21) | k[:, 2]
 
     def _unknown_centers(self) -> np.ndarray:
-        c = self._centers
-        if c is None or len(c) == 0:
-            return np.zeros((0, 3))
-        if self._known is None:
-            return c
-        return c[~np.isin(self._keys(c), self._known, assume_unique=False)]
+        """The occupied centres the plan did not know, once per map update."""
+        if self._new is None:
+            c = self._centers
+            if c is None or len(c) == 0:
+                self._new = np.zeros((0, 3))
+            elif self._known is None:
+                self._new = c
+            else:
+                self._new = c[~np.isin(self._keys(c), self._known)]
+        return self._new
 
     def _new_voxels_distance(self, q: np.ndarray) -> float:
         """A lower bound of the distance from the arm (and what it holds) to the voxels the
         plan did not know, spheres in the allowed region left out (as the field's query)."""
         if self._known is None:
             return -np.inf  # nothing remembered: the field's distance stands for them all
-        new = self._new
+        new = self._unknown_centers()
         if len(new) == 0:
             return np.inf
         x = self.fast.own.geometry(np.atleast_2d(q))
@@ -158,19 +162,15 @@ class CollisionMonitor:
     def check(self, q: np.ndarray) -> Decision:
         d = self.fast.distances_batch(q)
         self.last_distances = d
-        d_map = float(d.d_map[0])
+        d_raw = float(d.d_map[0])
         m, map_new = self.map_margin, True
-        if d_map - m <= self.epsilon:
+        d_map = d_raw - m
+        d_new = self._new_voxels_distance(q) if d_map <= self.epsilon else -np.inf
+        if d_new > -np.inf:
             # the margin for the voxels the plan did not know, their distance for the rest
-            d_new = self._new_voxels_distance(q)
-            if d_new > -np.inf:
-                map_new = d_new - m <= self.epsilon
-                d_map = min(d_map, d_new - m)
-                m = m if map_new else 0.0
-            else:
-                d_map -= m
-        else:
-            d_map -= m
+            map_new = d_new - m <= self.epsilon
+            d_map = min(d_raw, d_new - m)
+            m = m if map_new else 0.0
         d_near = min(d_map, float(d.d_robot[0]))
         d_self = float(d.d_self[0])
         d_tot = min(float(d.d_static[0]), d_map, float(d.d_robot[0]), d_self)

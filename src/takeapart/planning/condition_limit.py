@@ -112,13 +112,18 @@ class ConditionLimit:
         return ok
 
 
+def on_branch(robot, solutions, q_branch: np.ndarray) -> list[np.ndarray]:
+    """Those of `solutions` (in their order) on q_branch's branch (`branch_signs`)."""
+    m = SingularityMeasure.of(robot)
+    want = branch_signs(m, q_branch)
+    return [q for q in solutions if branch_signs(m, q) == want]
+
+
 def start_branch_solutions(robot, q_start: np.ndarray, q_goal: np.ndarray) -> list[np.ndarray]:
     """The IK solutions of q_goal's TCP pose on q_start's branch (`branch_signs`), nearest
     q_goal first."""
-    m = SingularityMeasure.of(robot)
-    want = branch_signs(m, q_start)
     T = robot.kinematics.fk(q_goal)
-    return [q for q in robot.ik.solve_sorted(T, q_goal) if branch_signs(m, q) == want]
+    return on_branch(robot, robot.ik.solve_sorted(T, q_goal), q_start)
 
 
 def same_branch_goal(robot, validity, q_start: np.ndarray, q_goal: np.ndarray) -> np.ndarray | None:
