@@ -17,8 +17,9 @@ from __future__ import annotations
 import numpy as np
 
 from takeapart.perception.placement_check import (
+    MIN_PIXELS,
     TopFaceEvidence,
-    face_in_view,
+    face_pixels,
     top_face_evidence,
 )
 from takeapart.perception.viewpoints import axis_hit
@@ -28,6 +29,11 @@ from takeapart.world.cell import Box
 CONFIRM_WAITS_S = (0.5, 1.0, 2.0, 4.0, 8.0)  # back-off before a placement counts as unconfirmed
 _FIELDS = ("present", "absent", "occluded", "no_return")
 LOOK_SPEED_MPS = 0.1  # the short move that brings the wrist camera over a part set down
+# a top face on fewer pixels than this in every fixed camera is looked at by the wrist camera
+# too: an arm standing in front of a few of them leaves too few to decide. A random cell's
+# busbar (18 pixels) had 16 hidden by an arm at its observation pose through the whole
+# back-off; it went unconfirmed, and the next busbar was set down onto it.
+LOOK_BELOW_PIXELS = 3 * MIN_PIXELS
 
 
 class LoopConfirmation:
@@ -65,6 +71,11 @@ class LoopConfirmation:
             e = evidence.get(i)
             seen = "no frame" if e is None else f"{e.present} present, {e.absent} absent pixels"
             self._event("", "not_confirmed", f"{i}: {seen}")
+        for i in absent + list(waiting):
+            # the part may lie there all the same (hidden, or set down off its slot): its slot
+            # is kept from every other part, and the area's free places are planned again
+            if i in self.slot_of:
+                self.slots.block(self.slot_of[i][0], i)
         gone = {f"placed_{i}" for i in absent + list(waiting)}
         if gone:
             self.placed_boxes = [b for b in self.placed_boxes if b.name not in gone]
@@ -93,16 +104,18 @@ class LoopConfirmation:
         return verdicts
 
     def _fixed_cameras_see(self, box: Box) -> bool:
-        """Whether a fixed camera sees the place of the box's top face, within its field of
-        view and depth range (`placement_check.face_in_view`; an arm above it hides it for
-        the moment, but the camera sees that place). Not from the depth: an arm in front of a
-        place beyond the range returns depth, and the place then went unconfirmed once the
-        arm had moved away (seen with three robots, the concurrent schedule's waits)."""
+        """Whether a fixed camera sees the place of the box's top face on at least
+        `LOOK_BELOW_PIXELS` pixels, within its field of view and depth range
+        (`placement_check.face_pixels`; an arm above it hides it for the moment, but the
+        camera sees that place). Not from the depth: an arm in front of a place beyond the
+        range returns depth, and the place then went unconfirmed once the arm had moved away
+        (seen with three robots, the concurrent schedule's waits)."""
         for cam in self.runtime.cameras.values():
             f = cam.capture()
             if f is None:
                 return True  # an outage: the camera is there; the confirmation waits for it
-            if face_in_view(f.intrinsics, f.T_world_camera, box.T_world_box, box.size):
+            n = face_pixels(f.intrinsics, f.T_world_camera, box.T_world_box, box.size)
+            if n >= LOOK_BELOW_PIXELS:
                 return True
         return False
 

@@ -117,3 +117,42 @@ def test_an_outage_at_the_confirmation_is_waited_out_and_the_part_confirmed(tmp_
     assert sum(float(e["detail"].rsplit(": ", 1)[1].rstrip(" s")) for e in waits) >= 3.0
     assert res["completed"] == ["leaf_cell_1"] and res["collisions"] == 0
     assert not any(e["kind"] == "not_confirmed" for e in events)
+
+
+class FirstPlacementHidden(DisassemblyLoop):
+    """Every camera that could confirm the first part set down sees something in front of its
+    top face (an arm standing there through the whole back-off): it goes unconfirmed, although
+    it lies on its slot."""
+
+    hidden: str | None = None
+
+    def _placement_verdicts(self, boxes):
+        from takeapart.perception.placement_check import TopFaceEvidence
+
+        out = super()._placement_verdicts(boxes)
+        for i in boxes:
+            self.hidden = self.hidden or i
+            if i == self.hidden:
+                out[i] = ("unknown", TopFaceEvidence(0, 0, occluded=20))
+        return out
+
+
+def test_a_slot_whose_part_went_unconfirmed_is_kept_from_the_next_part(tmp_path):
+    """The part may lie there all the same: the next part of its class goes elsewhere (before,
+    the retry's failure gave the slot back, and a random cell's second busbar was set down
+    onto the first: 23 contacts)."""
+    cell = cell_with(tmp_path, {"leaf_cell_1": {}, "leaf_cell_2": {}})
+    loop, rt = _loop(cell, loop_cls=FirstPlacementHidden, record=False, max_extra_scans=0)
+    try:
+        res = loop.run(max_tasks=4)
+        assert loop.hidden is not None
+        first = loop.cell_ids[loop.hidden]  # the model's ids, for the world's truth
+        other = "leaf_cell_2" if first == "leaf_cell_1" else "leaf_cell_1"
+        assert [loop.cell_ids[i] for i in res["completed"]] == [other], res["failed"]
+        assert res["collisions"] == 0
+        # both truly on the drop-off area, side by side: apart by more than a module's width
+        a, b = (rt.sim.body_pose(c)[:3, 3] for c in (first, other))
+        assert _on_its_dropoff(cell, rt, first) and _on_its_dropoff(cell, rt, other)
+        assert np.linalg.norm(a[:2] - b[:2]) > 0.2
+    finally:
+        loop.close()

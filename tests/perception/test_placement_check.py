@@ -105,3 +105,22 @@ def test_face_in_view_is_geometry_not_what_stands_in_front():
     edge = pose((0.48, 0.0, 0.02))
     assert face_in_view(K, T_CAM, edge, SIZE)
     assert not face_in_view(K, T_CAM, edge, SIZE, min_pixels=10_000)
+
+
+def test_face_pixels_counts_the_distinct_pixels_of_the_face_points_by_hand():
+    from takeapart.loop_confirm import LOOK_BELOW_PIXELS
+    from takeapart.perception.placement_check import face_pixels
+
+    busbar = np.array([0.14, 0.03, 0.008])
+    T = pose((0.0, 0.0, 0.004))
+    # inner face: 9 points along 0.14 m (+-0.042 m, 1 cm apart), 2 across 0.03 m (+-0.005 m)
+    assert len(top_face_points(T, busbar)) == 18
+    # 0.992 m below the camera at fx = 200: 1 cm is 2.0 px, so every point has its own pixel
+    assert face_pixels(K, T_CAM, T, busbar) == 18
+    # 2.5 m below: 1 cm is 0.8 px, neighbouring points share pixels
+    far = pose((0.0, 0.0, 2.5), (np.pi, 0.0, 0.0))
+    assert 0 < face_pixels(K, far, T, busbar) < 18
+    # a face this small is looked at by the wrist camera too; a module's is not
+    assert face_pixels(K, T_CAM, T, busbar) < LOOK_BELOW_PIXELS
+    module = np.array([0.22, 0.30, 0.035])
+    assert face_pixels(K, T_CAM, pose((0.0, 0.0, 0.0175)), module) >= LOOK_BELOW_PIXELS

@@ -119,18 +119,17 @@ def top_face_evidence(
     )
 
 
-def face_in_view(
+def face_pixels(
     intrinsics: CameraIntrinsics,
     T_world_camera: np.ndarray,
     T_world_box: np.ndarray,
     size: np.ndarray,
-    min_pixels: int = MIN_PIXELS,
-) -> bool:
-    """Whether the camera sees the place of a box's top face at all: at least `min_pixels`
-    of its points fall inside the image within the camera's depth range. Geometry only:
-    whatever stands in front of the face now (an arm above it) does not change that the
-    camera will see the place once it has moved away; a face beyond the range it never
-    sees, however near an arm in front of it comes."""
+) -> int:
+    """How many pixels of the camera the points of a box's top face (`top_face_points`)
+    fall on, within the camera's depth range. Geometry only: whatever stands in front of
+    the face now (an arm above it) does not change that the camera will see the place once
+    it has moved away; a face beyond the range it never sees, however near an arm in front
+    of it comes."""
     pts = top_face_points(np.asarray(T_world_box, float), np.asarray(size, float))
     T_cw = np.linalg.inv(np.asarray(T_world_camera, float))
     p = pts @ T_cw[:3, :3].T + T_cw[:3, 3]
@@ -140,5 +139,16 @@ def face_in_view(
     u = np.rint(K.fx * p[ok, 0] / z[ok] + K.cx).astype(int)
     v = np.rint(K.fy * p[ok, 1] / z[ok] + K.cy).astype(int)
     inside = (u >= 0) & (u < K.width) & (v >= 0) & (v < K.height)
-    return int(np.unique(v[inside] * K.width + u[inside]).size) >= min_pixels
+    return int(np.unique(v[inside] * K.width + u[inside]).size)
 
+
+def face_in_view(
+    intrinsics: CameraIntrinsics,
+    T_world_camera: np.ndarray,
+    T_world_box: np.ndarray,
+    size: np.ndarray,
+    min_pixels: int = MIN_PIXELS,
+) -> bool:
+    """Whether the camera sees the place of a box's top face at all: at least `min_pixels`
+    of its pixels (`face_pixels`)."""
+    return face_pixels(intrinsics, T_world_camera, T_world_box, size) >= min_pixels
