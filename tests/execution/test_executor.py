@@ -95,10 +95,14 @@ def test_give_up_rule_ends_an_impossible_motion(cell):
     assert ex.t < 5.0
 
 
-def test_moving_obstacle_across_the_path_triggers_avoidance_and_replan(cell):
+@pytest.mark.parametrize("route_horizon_s", [0.0, 1.0])
+def test_moving_obstacle_across_the_path_triggers_avoidance_and_replan(cell, route_horizon_s):
+    """The paper's reaction (avoidance, then a replan) with the look along the route off;
+    with it on, the crate is seen on the route ahead first, the arm stops and replans."""
     from takeapart.world.obstacles import ScriptedObstacle
 
     ex, sim = _executor(cell, planner="gmm")
+    ex.route_horizon_s = route_horizon_s
     r2 = cell.robot("r2")
     goal = pick_goal(cell.component("leaf_cell_1"))
     start_tcp = r2.kinematics.fk(r2.observation)[:3, 3]
@@ -112,8 +116,13 @@ def test_moving_obstacle_across_the_path_triggers_avoidance_and_replan(cell):
     rec = ex.move("r2", r2.ik.solve_nearest(goal, r2.observation), "leaf_cell_1")
     ex.run(max_time=30.0)
     sim.close()
-    assert rec.near_collisions >= 1 and rec.replans >= 1, ex.log
-    assert any(e.kind == "near" and any(p[1] == "octomap" for p in e.pairs) for e in ex.events)
+    assert rec.replans >= 1, ex.log
+    if route_horizon_s == 0.0:
+        assert rec.near_collisions >= 1, ex.log
+        assert any(e.kind == "near" and any(p[1] == "octomap" for p in e.pairs)
+                   for e in ex.events)  # fmt: skip
+    else:
+        assert any(ev == "stop" and "route" in d for _, r, ev, d in ex.log), ex.log
     assert rec.status == "done", (rec.reason, ex.log)
     np.testing.assert_allclose(rec.q_path[-1], rec.q_goal, atol=1e-3)
     assert sim.real_contacts == []
@@ -158,3 +167,47 @@ def test_a_route_blocked_longer_than_the_users_time_is_given_up_with_the_reason(
     ex, rec = _blocked_run(cell, blocked_for_s=4.0, clear_at_s=30.0)
     assert rec.status == "failed" and "blocked" in rec.reason, rec.reason
     assert 4.0 <= rec.t_end <= 8.0
+
+
+def _parked_on_the_route(cell, route_horizon_s, target="leaf_cell_1", lead_s=0.8):
+    """r2 sets off across the pack; once its tool moves at 0.8 m/s, a 15 cm box comes down
+    onto its route where the tool will be `lead_s` later (from 0.2 m above, in 0.3 s), stays
+    3 s and is taken away (gone within a cycle: lifted, it would pass through the arm that
+    stopped beside it)."""
+    from takeapart.world.obstacles import ScriptedObstacle
+
+    ex, sim = _executor(cell, planner="default")
+    ex.route_horizon_s = route_horizon_s
+    r2 = cell.robot("r2")
+    rec = ex.move("r2", _pregrasp(cell, "r2", target), target)
+    ctl = ex.robots["r2"].controller
+
+    def fast() -> bool:
+        J = r2.kinematics.jacobian(ctl.q)
+        return ctl.mode == Mode.TRACKING and np.linalg.norm((J @ ctl.qd)[:3]) > 0.8
+
+    ex.run(until=fast, max_time=10.0)
+    assert fast()
+    path = ctl.ahead(0.02)
+    assert len(path) > lead_s / 0.02
+    park = r2.kinematics.fk(path[int(round(lead_s / 0.02))])[:3, 3]
+    t = ex.t
+    box = Box("parked", pose(park + [0, 0, 0.2]), np.array([0.15, 0.15, 0.15]), (0.9, 0.3, 0.1, 1))
+    times = np.array([t, t + 0.3, t + 3.3, t + 3.3 + ex.dt / 2])
+    sim.add_obstacle(ScriptedObstacle(box, times, np.array([park + [0, 0, 0.2], park, park,
+                                                            park + [0, 0, 3.0]])))  # fmt: skip
+    ex.run(max_time=30.0)
+    sim.close()
+    return ex, sim, rec
+
+
+def test_a_box_parked_on_the_route_ahead_is_stopped_for_in_time():
+    """The look along the route sees the box on the trajectory ahead as soon as the map holds
+    it, and the arm brakes while it can (the check at the arm's own configuration alone
+    stops it 1 cm before the box: too late at speed, and the arm meets it)."""
+    cell = Cell.load()
+    ex, sim, rec = _parked_on_the_route(cell, route_horizon_s=1.0)
+    assert any(r == "r2" and ev == "stop" and "route" in d for _, r, ev, d in ex.log), ex.log
+    assert sim.real_contacts == []
+    assert rec.status == "done", (rec.reason, ex.log)
+    np.testing.assert_allclose(rec.q_path[-1], rec.q_goal, atol=1e-3)

@@ -91,13 +91,19 @@ class JointController:
         """Protective stop (contact): brake at `halt_factor` times the acceleration limit."""
         return self.stop(self.halt_factor)
 
-    def ahead(self, dt_s: float, horizon_s: float = 0.5) -> np.ndarray:
+    def ahead(self, dt_s: float, horizon_s: float = 0.5, within_s: float | None = None):
         """Where the arm will be, sampled every `dt_s` from now (row 0 = q), as far as its
         current command says: the rest of the trajectory it tracks (at the pace of its
-        trajectory's own time, as at full speed), the stop it brakes along, or `horizon_s` of
-        the joint velocity it tracks; q alone when it stands."""
+        trajectory's own time, as at full speed; only its next `within_s` where given), the
+        stop it brakes along, or `horizon_s` of the joint velocity it tracks; q alone when it
+        stands."""
         if self.mode == Mode.TRACKING and self._traj is not None:
-            n = int(np.ceil((self._traj.duration - self._tau) / dt_s - 1e-9))
+            left = self._traj.duration - self._tau
+            if within_s is not None and within_s < left:
+                n = int(np.floor(within_s / dt_s + 1e-9))
+                rows = [self._traj.sample(self._tau + k * dt_s)[0] for k in range(1, n + 1)]
+                return np.vstack([self.q, *rows])
+            n = int(np.ceil(left / dt_s - 1e-9))
             rows = [self._traj.sample(self._tau + k * dt_s)[0] for k in range(1, n)]
             return np.vstack([self.q, *rows, self._traj.q[-1]])
         if self.mode == Mode.STOPPING:

@@ -101,6 +101,9 @@ class ReactiveExecutor(Reactions):
         self.yield_patience_s = 1.0  # a robot yielded to that stands this long is passed by
         self.hold_s = 1.0  # a held straight motion goes on after this long without closing in
         self.give_up_brake = 2.0  # a stop from avoidance brakes at twice the planned limit
+        # the look along the route (`Reactions._route_blocked`): how far ahead, how finely
+        self.route_horizon_s = 1.0
+        self.route_dt_s = 0.04
         # start coordination (`execution.coordination`): an arm starts a trajectory only
         # when it keeps clear of the other arms' ways (pairs up to `start_slack_s` apart)
         self.coordinate_starts = True

@@ -90,6 +90,7 @@ class CollisionMonitor:
         self._resolution = 0.0
         self._known: np.ndarray | None = None  # voxel keys the plan knew (sorted), or None
         self._new: np.ndarray | None = None  # occupied centres not among them (None: not yet)
+        self._route_due = False  # the map changed since the last look along the route
 
     def update_joint_states(self, joint_states: dict[str, np.ndarray]) -> None:
         """The other robots' joint states into the replicas (the exact scene's lazily: it is
@@ -111,6 +112,7 @@ class CollisionMonitor:
         if occupied_centers is not None:
             self.exact.set_occupancy(occupied_centers, resolution)
         self._new = None  # found when something is near (`_unknown_centers`)
+        self._route_due = True
 
     def remember_map(self) -> None:
         """The map as it stands now is what the current trajectory's plan knew."""
@@ -137,23 +139,48 @@ class CollisionMonitor:
     def _new_voxels_distance(self, q: np.ndarray) -> float:
         """A lower bound of the distance from the arm (and what it holds) to the voxels the
         plan did not know, spheres in the allowed region left out (as the field's query)."""
+        return float(self._new_voxels_distances(np.atleast_2d(q))[0])
+
+    def _new_voxels_distances(self, Q: np.ndarray) -> np.ndarray:
+        """`_new_voxels_distance` for each row of `Q`."""
+        Q = np.atleast_2d(Q)
         if self._known is None:
-            return -np.inf  # nothing remembered: the field's distance stands for them all
+            return np.full(len(Q), -np.inf)  # nothing remembered: the field stands for them
         new = self._unknown_centers()
         if len(new) == 0:
-            return np.inf
-        x = self.fast.own.geometry(np.atleast_2d(q))
-        S = np.vstack([x["s"][0], x["h"][0]]) if x["h"].shape[1] else x["s"][0]
+            return np.full(len(Q), np.inf)
+        x = self.fast.own.geometry(Q)
+        S = np.concatenate([x["s"], x["h"]], axis=1) if x["h"].shape[1] else x["s"]
         R = np.concatenate([x["sr"], x["hr"]]) if x["h"].shape[1] else x["sr"]
-        allow = self.fast._allow
-        if allow is not None:
-            keep = ~np.all((S >= allow[0]) & (S <= allow[1]), axis=1)
-            S, R = S[keep], R[keep]
-        if len(S) == 0:
-            return np.inf
         half_diag = 0.5 * np.sqrt(3.0) * self._resolution
-        d = np.linalg.norm(new[:, None, :] - S[None], axis=2) - R[None] - half_diag
-        return float(d.min())
+        out = np.full(len(Q), np.inf)
+        allow = self.fast._allow
+        for k in range(len(Q)):
+            Sk, Rk = S[k], R
+            if allow is not None:
+                keep = ~np.all((Sk >= allow[0]) & (Sk <= allow[1]), axis=1)
+                Sk, Rk = Sk[keep], Rk[keep]
+            if len(Sk):
+                d = np.linalg.norm(new[:, None, :] - Sk[None], axis=2) - Rk[None] - half_diag
+                out[k] = d.min()
+        return out
+
+    def route_check_due(self) -> bool:
+        """Whether the map changed since the last look along the route (`route_contact`):
+        once per map update, since nothing new can appear in between."""
+        due, self._route_due = self._route_due, False
+        return due
+
+    def route_contact(self, Q_ahead: np.ndarray) -> int | None:
+        """The first row of `Q_ahead` (where the arm will be along its trajectory) that meets
+        the voxels the plan did not know, counted `map_margin` nearer (the unseen faces of
+        what moves), within the contact margin; None where none does. The check at the arm's
+        own configuration stops it 1 cm before touching, which is too late for an arm closing
+        in on something parked on its route at speed (a box parked 0.5 m ahead of a carry at
+        1.6 m/s was met 0.1 s after it came within epsilon)."""
+        d = self._new_voxels_distances(Q_ahead) - self.map_margin
+        hit = np.flatnonzero(d <= self.contact_margin)
+        return int(hit[0]) if len(hit) else None
 
     def set_allowed_region(self, lo: np.ndarray | None, hi: np.ndarray | None = None) -> None:
         self.fast.set_allowed_region(lo, hi)

@@ -107,6 +107,8 @@ class Reactions:
                 rt.state = "idle"
                 self._note(rt.name, "done", rec.label)
                 return
+            if rec.straight is None and self._route_blocked(rt):
+                return
             if decision.kind == NEAR:
                 rec.near_collisions += 1
                 self._publish(rt, decision)
@@ -253,6 +255,26 @@ class Reactions:
         c = decision.vectors.sum(axis=0)
         own = float(np.dot(v, c / np.linalg.norm(c))) if np.linalg.norm(c) > 1e-9 else 0.0
         return closing > max(own, 0.0) + 0.02
+
+    def _route_blocked(self, rt: ArmState) -> bool:
+        """Look along the route: once per map update, the next `route_horizon_s` of the
+        planned trajectory against the voxels its plan did not know (`monitor.route_contact`).
+        Where it meets them, the arm brakes now and plans again (then waits for the way to
+        clear, as after any stop): something parked on the route is stopped for while the arm
+        can still stop, not 1 cm before it. A given straight motion (a descent, a lift) is
+        short and slow and keeps the check at its own configuration."""
+        if not rt.monitor.route_check_due():
+            return False
+        Q = rt.controller.ahead(self.route_dt_s, within_s=self.route_horizon_s)
+        k = rt.monitor.route_contact(Q)
+        if k is None:
+            return False
+        rt.motion.contacts_predicted += 1
+        rt.controller.stop(self.give_up_brake)
+        rt.state, rt.avoid_since = "stopping", self.t
+        self._note(rt.name, "stop", f"the route meets what its plan did not know "
+                                    f"{k * self.route_dt_s:.2f} s ahead")  # fmt: skip
+        return True
 
     def _threatening(self, rt: ArmState, decision, last_d: float) -> bool:
         """A near-collision calls for avoidance only while the gap is closing, and only with

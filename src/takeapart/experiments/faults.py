@@ -18,8 +18,9 @@ Built here:
   direction in the tool's plane) and turns by up to 10 degrees: it is then set down off where
   the loop believes it;
 - `blocker`: 0.05 to 0.2 s into a carry's transfer, a 15 cm box comes down onto its route
-  ahead of the arm (60 to 80 % of the way along, or later), stays 2 to 20 s and leaves
-  (case study II's failure: an object parked on the route);
+  ahead of the arm (where the tool will be 0.8 s later, and 60 to 80 % of the way along, or
+  later), stays 2 to 20 s and is taken away (case study II's failure: an object parked on
+  the route);
 - `occlusion`: when the k-th task's arm is back at its observation pose, a dark 25 cm box
   hides a part still in the pack from the wrist cameras (0.35 m above it) for 2 to 10 s;
 - `outage`: the fixed cameras return nothing for 1 to 10 s, starting 5 to 60 s into the run;
@@ -38,8 +39,8 @@ import numpy as np
 BUILT = ("none", "drop", "slip", "outage", "blocker", "occlusion", "singular-start", "deadlock")
 NOT_BUILT: tuple[str, ...] = ()
 BLOCKER_S = (2.0, 20.0)
-BLOCKER_CLEAR_M = 0.45  # the parked box's column keeps this from every robot link
-BLOCKER_AHEAD_M = 0.8  # and lies at least this far ahead along the TCP's route
+BLOCKER_CLEAR_M = 0.3  # the parked box's column keeps this from every robot link
+BLOCKER_LEAD_S = 0.8  # and lies where the tool will be this much later
 BLOCKER_DELAY_S = (0.05, 0.2)  # into the carry's transfer (room left on the route)
 OCCLUSION_S = (2.0, 10.0)
 SLIP_SHIFT_M = (0.01, 0.03)
@@ -185,8 +186,12 @@ def install(loop, plan: FaultPlan) -> None:
                 part = _park_blocker(loop, robot, plan)
                 what = part or ""
                 m = ex.robots[robot].motion
-                if part is None and m is not None and m.status == "running":
-                    return  # no clear place on the route yet: again next cycle
+                if part is None:
+                    if m is not None and m.status == "running":
+                        return  # no clear place on the route yet: again next cycle
+                    state["at"] = None  # the carry ended with none: the next carry
+                    plan.carry = state["carries"]
+                    return
             state["at"] = None
             plan.injected = part is not None
             plan.detail = f"{robot} {what} at {ex.t:.1f} s"
@@ -270,10 +275,13 @@ def _new_motions(ex, seen: set, status: str, suffix: str):
 
 def _park_blocker(loop, robot: str, plan: FaultPlan) -> str | None:
     """A box comes down from 0.2 m above onto the running motion's route in 0.3 s, stays
-    `plan.duration_s`, and leaves upwards. It parks on the TCP path, from `plan.ahead` of the
-    way along on, at the first point at least `BLOCKER_AHEAD_M` ahead of the TCP whose column
-    keeps `BLOCKER_CLEAR_M` from every robot link now (an object parked on the route ahead,
-    not dropped onto an arm); None (tried again next cycle) while no point does."""
+    `plan.duration_s`, and is taken away (gone within a cycle: lifted, it would pass through
+    an arm that stopped beside it). It parks where the tool will be `BLOCKER_LEAD_S` later
+    (or later still, from `plan.ahead` of the way along on) at the first such point whose
+    column keeps `BLOCKER_CLEAR_M` from every robot link now (an object parked on the route
+    ahead, not dropped onto an arm); None (tried again next cycle) while no point does. The
+    lead is time, not distance: the arm gets the same time to see it and brake at any speed
+    (it is on the route 0.5 s before the arm would be; the camera's frame takes up to 0.1 s)."""
     from takeapart.robots.ur_params import LINK_NAMES
     from takeapart.world.cell import Box
     from takeapart.world.obstacles import ScriptedObstacle
@@ -286,18 +294,15 @@ def _park_blocker(loop, robot: str, plan: FaultPlan) -> str | None:
     links = np.array(
         [sim.link_pose(r.name, n)[:3, 3] for r in loop.cell.robots for n in LINK_NAMES]
     )
-    path = np.asarray(m.planned_paths[-1])
+    dt = 0.02
+    ahead = loop.ex.robots[robot].controller.ahead(dt)  # where the arm will be, every dt
     kin = loop.cell.robot(robot).kinematics
-    tcp = np.array([kin.fk(q)[:3, 3] for q in path])
-    now = kin.fk(loop.ex.robots[robot].controller.q)[:3, 3]
-    i_now = int(np.argmin(np.linalg.norm(tcp - now, axis=1)))
-    along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(tcp, axis=0), axis=1))])
+    first = max(int(np.ceil(BLOCKER_LEAD_S / dt)), int(plan.ahead * (len(ahead) - 1)))
     park = None
-    for i in range(max(i_now, int(plan.ahead * (len(path) - 1))), len(path)):
-        p = tcp[i]
+    for q in ahead[first:]:
+        p = kin.fk(q)[:3, 3]
         d = np.hypot(*(links[:, :2] - p[:2]).T)  # to the box's column, in plan view
-        clear = np.all((d > BLOCKER_CLEAR_M) | (links[:, 2] < p[2] - BLOCKER_CLEAR_M))
-        if clear and along[i] - along[i_now] >= BLOCKER_AHEAD_M:
+        if np.all((d > BLOCKER_CLEAR_M) | (links[:, 2] < p[2] - BLOCKER_CLEAR_M)):
             park = p
             break
     if park is None:
@@ -305,10 +310,10 @@ def _park_blocker(loop, robot: str, plan: FaultPlan) -> str | None:
     t = loop.runtime.t
     up = park + [0.0, 0.0, 0.2]
     gone = park + [0.0, 0.0, 3.0]
-    times = np.array([t, t + 0.3, t + 0.3 + plan.duration_s, t + 1.3 + plan.duration_s,
-                      t + 3.3 + plan.duration_s])  # fmt: skip
+    t_leave = t + 0.3 + plan.duration_s
+    times = np.array([t, t + 0.3, t_leave, t_leave + 0.5 * loop.ex.dt])
     box = Box("blocker", pose(up), np.array([0.15, 0.15, 0.15]), (0.9, 0.3, 0.1, 1.0))
-    loop.runtime.add_obstacle(ScriptedObstacle(box, times, np.array([up, park, park, up, gone])))
+    loop.runtime.add_obstacle(ScriptedObstacle(box, times, np.array([up, park, park, gone])))
     return (
         f"parked a box at ({park[0]:.2f}, {park[1]:.2f}, {park[2]:.2f}) for {plan.duration_s:.1f} s"
     )
