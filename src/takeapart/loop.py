@@ -186,7 +186,7 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
         self.max_extra_scans = max_extra_scans
         self.extra_scans = 0
         self.view_motions: list = []
-        self._views: list | None = None
+        self._views_at: dict = {}  # None (about the pack) or a point -> its viewpoints
         self._tried: set[tuple[str, str]] = set()
         self.recorder = (
             Recorder(self.ex, world=self.runtime, meta={"planner": planner, "seed": seed})

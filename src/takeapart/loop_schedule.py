@@ -372,7 +372,8 @@ class LoopSchedule:
             self.rescan_from_another_viewpoint(where, f"{task_id} ({rec.reason})")
         for o in self.book.objects:  # a lost part not found yet: look near where it was lost
             if o.search_gate_m is not None:
-                self.rescan_from_another_viewpoint(o.position, f"{o.id} (lost on the way)")
+                self.rescan_from_another_viewpoint(o.position, f"{o.id} (lost on the way)",
+                                                   aim=True)  # fmt: skip
         return rec
 
     def _start(self, task_id: str, robot: str, attempts: dict[str, int]):

@@ -69,38 +69,48 @@ class LoopViews:
             return np.asarray(T_pack, float)[:3, 3]
         return axis_hit(robot.observation_camera_pose)
 
-    def _all_viewpoints(self) -> list[tuple[str, Viewpoint]]:
-        if self._views is None:
-            self._views = []
-            for r in self.cell.robots:
-                if r.camera is None or r.observation_camera_pose is None:
-                    continue
-                scene = self.ex.robots[r.name].fast
+    def _all_viewpoints(self, at: np.ndarray | None = None) -> list[tuple[str, Viewpoint]]:
+        """Every robot's reachable viewpoints about the pack (`_look_at_point`), or, `at` a
+        point given, aimed at it (`viewpoints(..., aim=True)`, named for the point)."""
+        key = None if at is None else tuple(np.round(np.asarray(at, float), 2))
+        if key in self._views_at:
+            return self._views_at[key]
+        views = []
+        for r in self.cell.robots:
+            if r.camera is None or r.observation_camera_pose is None:
+                continue
+            scene = self.ex.robots[r.name].fast
 
-                def valid(q, scene=scene) -> bool:
-                    return float(scene.distances_batch(q).d_total[0]) > LOOP_GOAL_MARGIN_M
+            def valid(q, scene=scene) -> bool:
+                return float(scene.distances_batch(q).d_total[0]) > LOOP_GOAL_MARGIN_M
 
-                self._views += [(r.name, v) for v in viewpoints(r, valid, self._look_at_point(r))]
-        return self._views
+            if at is None:
+                views += [(r.name, v) for v in viewpoints(r, valid, self._look_at_point(r))]
+                continue
+            where = f" at ({key[0]:.2f}, {key[1]:.2f})"
+            views += [(r.name, Viewpoint(v.name + where, v.T_world_camera, v.q))
+                      for v in viewpoints(r, valid, np.asarray(at, float), aim=True)]  # fmt: skip
+        self._views_at[key] = views
+        return views
 
-    def _next_viewpoint(self, near: np.ndarray) -> tuple[str, Viewpoint] | None:
-        """The untried viewpoint whose camera is nearest `near`."""
+    def _next_viewpoint(self, near: np.ndarray, aim: bool = False) -> tuple[str, Viewpoint] | None:
+        """The untried viewpoint whose camera is nearest `near`; with `aim`, those that look
+        at `near` first (a part lost on the way, away from where the scans look)."""
         movable = self._movable()  # under the concurrent schedule: not an arm at work
-        left = [
-            (rb, v)
-            for rb, v in self._all_viewpoints()
-            if (rb, v.name) not in self._tried and rb in movable
-        ]
-        if not left:
-            return None
-        return min(left, key=lambda rv: float(np.linalg.norm(rv[1].T_world_camera[:3, 3] - near)))
+        for views in ([self._all_viewpoints(near)] if aim else []) + [self._all_viewpoints()]:
+            left = [(rb, v) for rb, v in views if (rb, v.name) not in self._tried and rb in movable]
+            if left:
+                return min(left, key=lambda rv: float(np.linalg.norm(rv[1].T_world_camera[:3, 3]
+                                                                     - near)))  # fmt: skip
+        return None
 
-    def rescan_from_another_viewpoint(self, near: np.ndarray, why: str) -> bool:
-        """Move an eye-in-hand robot to the next viewpoint, scan there, come back; whether a
-        scan was made (False once the bound or the viewpoints are used up)."""
+    def rescan_from_another_viewpoint(self, near: np.ndarray, why: str, aim: bool = False) -> bool:
+        """Move an eye-in-hand robot to the next viewpoint (with `aim`, one that looks at
+        `near` first), scan there, come back; whether a scan was made (False once the bound
+        or the viewpoints are used up)."""
         if self.extra_scans >= self.max_extra_scans:
             return False
-        pick = self._next_viewpoint(np.asarray(near, float))
+        pick = self._next_viewpoint(np.asarray(near, float), aim)
         if pick is None:
             return False
         robot, vp = pick

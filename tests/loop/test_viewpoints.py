@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from takeapart.perception.viewpoints import axis_hit, candidate_poses, viewpoints
+from takeapart.perception.viewpoints import aimed_at, axis_hit, candidate_poses, viewpoints
 from takeapart.robots.urdf import FLANGE_LINK
 from takeapart.world.cell import Cell
 
@@ -62,3 +62,30 @@ def test_viewpoints_are_reachable_and_filtered_by_the_check():
         some = {v.name for v in vps[:1]}
         kept = viewpoints(r, lambda q, ok=vps[0].q: bool(np.allclose(q, ok)))
         assert {v.name for v in kept} == some
+
+
+def test_aimed_at_turns_the_camera_about_its_centre_by_the_least_rotation():
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])  # looking straight down from 1 m
+    T[:3, 3] = [0.0, 0.0, 1.0]
+    target = np.array([0.5, 0.0, 0.0])
+    A = aimed_at(T, target)
+    np.testing.assert_allclose(A[:3, 3], T[:3, 3])  # the same place
+    assert _off_axis(A, target) < 1e-9 and np.dot(target - A[:3, 3], A[:3, 2]) > 0
+    np.testing.assert_allclose(A[:3, :3] @ A[:3, :3].T, np.eye(3), atol=1e-12)
+    # turned about the axis across the two directions (here y), by atan(0.5 / 1): the image's
+    # y axis, along that axis, stays as it was
+    np.testing.assert_allclose(A[:3, 1], T[:3, 1], atol=1e-12)
+    angle = np.arccos(np.clip(np.dot(A[:3, 2], T[:3, 2]), -1, 1))
+    assert angle == pytest.approx(np.arctan2(0.5, 1.0))
+    np.testing.assert_allclose(aimed_at(T, [0.0, 0.0, 0.0]), T)  # already looking at it
+
+
+def test_aimed_viewpoints_look_at_the_point_given():
+    cell = Cell.load()
+    r = cell.robot("r2")
+    target = axis_hit(r.observation_camera_pose) + [0.25, -0.2, 0.0]
+    views = viewpoints(r, lambda q: True, target, aim=True)
+    assert views and views[0].name == "aim"
+    for v in views:
+        assert _off_axis(v.T_world_camera, target) < 1e-6, v.name

@@ -87,3 +87,23 @@ def test_obstacle_can_be_added_and_moved(cell, sim):
     assert any("ball" in (c.a, c.b) for c in sim.collisions())
     with pytest.raises(ValueError):
         sim.add_obstacle(Box("ball", pose((0, 0, 2.0)), np.array([0.1, 0.1, 0.1])))
+
+
+def test_support_share_is_the_face_a_surface_bears(cell, sim):
+    """A module held over the tray's floor falls flat (the floor bears all of it); held over
+    the 2 cm wall, the wall's top bears a strip across its 0.3 m side (the rays every
+    centimetre: 2 rows of 31), where a real module would tip over."""
+    part = "leaf_cell_1"
+    T = sim.body_pose(part)
+    T[2, 3] += 0.2
+    sim.set_body_pose(part, T)
+    bottom, top, bodies = sim.support_under(part)
+    assert bodies == {"tray_floor"} and sim.support_share(part) == pytest.approx(1.0)
+    wall = sim.body_pose("tray_wall_y-")
+    over = T.copy()
+    over[:2, 3] = wall[:2, 3]
+    sim.set_body_pose(part, over)
+    _, top, bodies = sim.support_under(part)
+    assert bodies == {"tray_wall_y-"}
+    assert top == pytest.approx(wall[2, 3] + 0.045, abs=0.01)  # the wall's top
+    assert sim.support_share(part) == pytest.approx(2 / 31)

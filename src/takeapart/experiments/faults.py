@@ -12,8 +12,9 @@ Built here:
 - `drop`: during the carry of the k-th part (k drawn among the first three carries, or fewer
   where the cell has fewer parts), 0.05 to 0.6 s after its transfer starts, the gripper loses
   the part: it falls straight down onto what lies under it (the pack's tray, mostly, or the
-  table), at the first moment from then on when that is not another part: a part dropped
-  onto another would need an on-top rule in the precedence, which the loop does not have;
+  table), at the first moment from then on when that is not another part and bears it flat
+  (`_falls_clear`): a part dropped onto another would need an on-top rule in the precedence,
+  which the loop does not have;
 - `slip`: at the same kind of moment, the part shifts in the tool by 1 to 3 cm (a random
   direction in the tool's plane) and turns by up to 10 degrees: it is then set down off where
   the loop believes it;
@@ -46,6 +47,7 @@ OCCLUSION_S = (2.0, 10.0)
 SLIP_SHIFT_M = (0.01, 0.03)
 SLIP_YAW_RAD = np.radians(10.0)
 DROP_DELAY_S = (0.05, 0.6)
+DROP_SUPPORT_SHARE = 0.9  # of a dropped part's bottom face borne by what it falls onto
 OUTAGE_START_S = (5.0, 60.0)
 OUTAGE_LENGTH_S = (1.0, 10.0)
 
@@ -251,15 +253,20 @@ def _singular_start(loop, plan: FaultPlan, state: dict, ex) -> None:
 
 
 def _falls_clear(loop, robot: str) -> bool:
-    """Whether what `robot` holds would fall onto the table, the tray or a drop-off, not onto
-    another part (a part on top of another needs an on-top rule in the precedence that the
-    loop does not have yet)."""
+    """Whether what `robot` holds would fall flat onto the table, the tray or a drop-off: not
+    onto another part (a part on top of another needs an on-top rule in the precedence that
+    the loop does not have yet), and borne by that surface under most of its bottom face
+    (`DROP_SUPPORT_SHARE`): the world lets a part fall straight down and has no physics to
+    tip it, so a module let go of over the tray's wall stayed on the wall's 2 cm top, 7 cm
+    above the busbar under it, which a real module would tip onto or into the tray beside."""
     sim = loop.runtime.sim
     held = [p for p, r in sim.attached().items() if r == robot]
     if not held:
         return True
     _, _, bodies = sim.support_under(held[0])
-    return bool(bodies) and all(sim.body_kind(b) == "static" for b in bodies)
+    if not bodies or not all(sim.body_kind(b) == "static" for b in bodies):
+        return False
+    return sim.support_share(held[0]) >= DROP_SUPPORT_SHARE
 
 
 def _new_motions(ex, seen: set, status: str, suffix: str):

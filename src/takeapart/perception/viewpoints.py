@@ -55,6 +55,21 @@ def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
     return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
 
 
+def aimed_at(T_world_camera: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """The camera pose turned about its own centre, by the least rotation, until its optical
+    axis passes through `target` (a part lost away from where the observation pose looks)."""
+    T = np.asarray(T_world_camera, float)
+    z_old = T[:3, 2]
+    z_new = np.asarray(target, float) - T[:3, 3]
+    z_new = z_new / np.linalg.norm(z_new)
+    axis = np.cross(z_old, z_new)
+    s, c = np.linalg.norm(axis), float(np.dot(z_old, z_new))
+    out = T.copy()
+    if s > 1e-9:
+        out[:3, :3] = _rotation(axis, float(np.arctan2(s, c))) @ T[:3, :3]
+    return out
+
+
 def _about(T: np.ndarray, point: np.ndarray, R: np.ndarray) -> np.ndarray:
     """The pose T rotated by R about an axis through `point` (a rigid motion of the camera)."""
     out = np.eye(4)
@@ -92,15 +107,22 @@ def viewpoints(
     target: np.ndarray | None = None,
     yaws_deg: Sequence[float] = YAWS_DEG,
     tilts_deg: Sequence[float] = TILTS_DEG,
+    aim: bool = False,
 ) -> list[Viewpoint]:
     """The reachable alternatives to `robot`'s observation pose (none for a robot without an
-    eye-in-hand camera or an observation pose). `valid(q)` is the caller's scene check."""
+    eye-in-hand camera or an observation pose). `valid(q)` is the caller's scene check. With
+    `aim`, the observation pose is first turned to look at `target` (`aimed_at`: "aim"),
+    and the alternatives are carried about it from there."""
     T_obs = robot.observation_camera_pose
     if robot.camera is None or T_obs is None or robot.observation is None:
         return []
     target = axis_hit(T_obs) if target is None else np.asarray(target, float)
     out = []
-    for name, T in candidate_poses(T_obs, target, yaws_deg, tilts_deg):
+    poses = candidate_poses(T_obs, target, yaws_deg, tilts_deg)
+    if aim:
+        T_obs = aimed_at(T_obs, target)
+        poses = [("aim", T_obs), *candidate_poses(T_obs, target, yaws_deg, tilts_deg)]
+    for name, T in poses:
         if T[2, 3] <= target[2] + 0.2:  # a camera that would sit at the table
             continue
         q = robot.solve_camera_pose(T, robot.observation)

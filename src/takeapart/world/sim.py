@@ -224,7 +224,17 @@ class SimulatedCell:
     def support_under(self, part: str) -> tuple[float, float, set[str]]:
         """What a part would fall onto: (its bottom's height, the highest surface under its
         footprint (-inf over nothing), the bodies that surface belongs to), by rays straight
-        down from its bottom face, one every centimetre."""
+        down from its bottom face, one every centimetre (`support_share`: how much of the
+        face that surface bears)."""
+        return self._support(part)[:3]
+
+    def support_share(self, part: str) -> float:
+        """The share of the part's bottom face (rays one every centimetre) that the highest
+        surface under it bears: 1 lying flat on a floor, a few per cent on the edge of a wall
+        (where a real part would tip over; the world has no physics for that)."""
+        return self._support(part)[3]
+
+    def _support(self, part: str) -> tuple[float, float, set[str], float]:
         T = self.body_pose(part)
         size = next(
             (c.size for c in self.cell.all_components if c.id == part), np.full(3, 0.05)
@@ -244,9 +254,10 @@ class SimulatedCell:
         own = self._bodies[part]
         hits = [(hit[3][2], hit[0]) for hit in hits if hit[0] >= 0 and hit[0] != own]
         if not hits:
-            return bottom, -np.inf, set()
+            return bottom, -np.inf, set(), 0.0
         top = max(z for z, _ in hits)
-        return bottom, top, {self._names[u] for z, u in hits if z > top - 0.005}
+        on_top = [(z, u) for z, u in hits if z > top - 0.005]
+        return bottom, top, {self._names[u] for z, u in on_top}, len(on_top) / len(starts)
 
     def drop_to_support(self, part: str, min_fall: float = 0.0) -> None:
         """Let a free part fall straight down onto the highest surface under its footprint
