@@ -329,7 +329,7 @@ def _park_blocker(loop, robot: str, plan: FaultPlan) -> str | None:
 def _occlusion_hook(loop, plan: FaultPlan):
     """After the k-th task's arm is back at its observation pose (before the scan), a dark
     box hides a part still in the pack from the eye-in-hand cameras: 0.35 m above it for
-    `plan.duration_s`, then it is taken away."""
+    `plan.duration_s`, then it is taken away (gone within a cycle)."""
     from takeapart.world.cell import Box
     from takeapart.world.obstacles import ScriptedObstacle
     from takeapart.world.transforms import pose
@@ -355,7 +355,8 @@ def _occlusion_hook(loop, plan: FaultPlan):
             c = left[int(plan.ahead * len(left)) % len(left)]
             p = sim.body_pose(c.id)[:3, 3] + [0.0, 0.0, 0.35]
             t = loop.runtime.t
-            times = np.array([t, t + plan.duration_s, t + plan.duration_s + 1.0])
+            # taken away within a cycle: lifted, it met an arm that worked beside it
+            times = np.array([t, t + plan.duration_s, t + plan.duration_s + 0.5 * loop.ex.dt])
             gone = p + [0.0, 0.0, 3.0]
             box = Box("occluder", pose(p), np.array([0.25, 0.25, 0.10]), (0.15, 0.15, 0.15, 1.0))
             loop.runtime.add_obstacle(ScriptedObstacle(box, times, np.array([p, p, gone])))
