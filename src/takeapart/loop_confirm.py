@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from takeapart.perception.placed_fit import DepthView, fit_placed_pose
 from takeapart.perception.placement_check import (
     MIN_PIXELS,
     TopFaceEvidence,
@@ -34,6 +35,11 @@ LOOK_SPEED_MPS = 0.1  # the short move that brings the wrist camera over a part 
 # busbar (18 pixels) had 16 hidden by an arm at its observation pose through the whole
 # back-off; it went unconfirmed, and the next busbar was set down onto it.
 LOOK_BELOW_PIXELS = 3 * MIN_PIXELS
+# a confirmed part's box is moved to the fitted pose when that explains the depth this much
+# better (face and ring shares summed, `placed_fit`) and lies this far from the believed one
+REFIT_GAIN = 0.05
+REFIT_MIN_M = 0.004
+REFIT_MIN_RAD = np.radians(1.5)
 
 
 class LoopConfirmation:
@@ -67,6 +73,7 @@ class LoopConfirmation:
                 elif ev is not None and ev.occluded == 0:
                     waiting.pop(i)  # nothing stands in the way: looking again shows no more
                     absent.append(i)  # not confirmed (named below with its evidence)
+        self._refit_placed(out, placed)
         for i in absent + sorted(waiting):
             e = evidence.get(i)
             seen = "no frame" if e is None else f"{e.present} present, {e.absent} absent pixels"
@@ -81,6 +88,31 @@ class LoopConfirmation:
             self.placed_boxes = [b for b in self.placed_boxes if b.name not in gone]
             self.ex.set_known_objects([b for b in self.ex.known_boxes if b.name not in gone])
         return tuple(out)
+
+    def _refit_placed(self, confirmed: list[str], placed: dict[str, Box]) -> None:
+        """Each confirmed part's box moved to where the depth shows it lies
+        (`perception.placed_fit`: the fixed cameras' live frames and the wrist camera's frame
+        above the slot): a part that slipped in the tool lies 1-3 cm off the pose it was let
+        go of in, and the map then holds the sliver outside its box as an unknown obstacle,
+        which held the next part's set-down beside it for good."""
+        fixed = [f for f in (c.capture() for c in self.runtime.cameras.values()) if f is not None]
+        for i in confirmed:
+            b = placed[f"placed_{i}"]
+            frames = [f for f in (*fixed, self.release_frames.get(i)) if f is not None]
+            views = [DepthView(f.depth, f.intrinsics, f.T_world_camera) for f in frames]
+            fit = fit_placed_pose(views, b.T_world_box, b.size)
+            if fit is None or fit.score < fit.believed_score + REFIT_GAIN:
+                continue
+            if fit.shift_m < REFIT_MIN_M and abs(fit.yaw_rad) < REFIT_MIN_RAD:
+                continue
+            moved = Box(b.name, fit.T_world_box, b.size)
+            self.placed_boxes = [moved if x.name == b.name else x for x in self.placed_boxes]
+            self.ex.set_known_objects(
+                [moved if x.name == b.name else x for x in self.ex.known_boxes]
+            )
+            self._event("", "placed_refit", f"{i}: {100 * fit.shift_m:.1f} cm, "
+                        f"{np.degrees(fit.yaw_rad):+.1f} deg from where it was let go of "
+                        f"(score {fit.believed_score:.2f} -> {fit.score:.2f})")  # fmt: skip
 
     def _placement_verdicts(self, boxes: dict[str, Box]) -> dict[str, tuple]:
         """Per task: ("present" | "absent" | "unknown", the evidence): the fixed cameras'

@@ -7,8 +7,9 @@ again when issue 18 made completion perception's alone (the held part's detected
 pose, the cameras' confirmation, the cable's look from the wrist camera) and issue 15 changed
 the merge of partial views: 6 of 6, 0 contacts, makespan 79.27 s; edited when issue 16 named
 the schedule: the old `schedule` timeline is `timeline`, `schedule` is "paper", `release`
-its policy, and `idle_s` counts only the time joints moved, the rest unchanged from a run),
-and one
+its policy, and `idle_s` counts only the time joints moved, the rest unchanged from a run;
+recorded again when issue 18 had small top faces looked at by the wrist camera too and the
+confirmed parts' boxes refitted to the depth: 6 of 6, 0 contacts, makespan 81.46 s), and one
 task of the loop gives the same results with every fast path off."""
 
 from __future__ import annotations
