@@ -388,7 +388,7 @@ class ReactiveExecutor(Reactions):
                 # the held part shifted in the tool: corrected, the next frame maps without it
                 rt.state, rt.busy_until = "waiting", self.t + self.give_up.retry_wait_s
                 return
-            if reason.startswith("start_invalid") and self._retreat(rt):
+            if reason.startswith("start_invalid") and (self._retreat(rt) or self._free_start(rt)):
                 return
             rt.state = "waiting"
             rt.busy_until += self.give_up.retry_wait_s

@@ -17,7 +17,9 @@ from takeapart.execution.coordination import first_conflict, trajectory_samples
 from takeapart.execution.monitor import CLEAR, CONTACT, NEAR, Decision, MonitorEvent
 from takeapart.execution.records import ArmState
 from takeapart.execution.singularity import escape_path, keep_conditioned, sv_damping
+from takeapart.execution.start_state import free_start_nearby
 from takeapart.execution.trajectory import JointTrajectory
+from takeapart.planning.validity import DEFAULT_D_MIN
 from takeapart.robots.singularity import SingularityMeasure
 
 
@@ -358,6 +360,31 @@ class Reactions:
         rt.controller.follow(JointTrajectory.from_positions(t, back))
         rt.state = "retreating"
         self._note(rt.name, "retreat", f"{t[-1]:.2f} s back along its path")
+        return True
+
+    def _free_start(self, rt: ArmState) -> bool:
+        """No plan starts where the arm stands (inside d_min, not in contact) and there is no
+        path come by to back along: a short slow joint move to the nearest valid state nearby
+        (`start_state.free_start_nearby`, MoveIt's FixStartStateCollision), then a plan from
+        there. At most `max_escapes` per motion, shared with the singular escapes."""
+        rec = rt.motion
+        if rec is None or rec.escapes >= self.give_up.max_escapes:
+            return False
+        ctl, p = rt.controller, self.cell.robot(rt.name).params
+        rng = np.random.default_rng([rec.escapes, int(round(self.t / self.dt))])
+        d_total = lambda Q: rt.fast.distances_batch(np.atleast_2d(Q)).d_total  # noqa: E731
+        q_new = free_start_nearby(ctl.q, d_total, DEFAULT_D_MIN, p.lower, p.upper, rng)
+        if q_new is None:
+            return False
+        rec.escapes += 1
+        # smoothstep from rest to rest, its peak joint speed (1.5x the mean) at 30 % of the limit
+        T = max(1.5 * float(np.max(np.abs(q_new - ctl.q) / ctl.v_max)) / 0.3, 0.2)
+        tau = np.linspace(0.0, 1.0, 21)
+        Q = ctl.q + (3 * tau**2 - 2 * tau**3)[:, None] * (q_new - ctl.q)
+        ctl.follow(JointTrajectory.from_positions(tau * T, Q))
+        rt.state = "retreating"
+        self._note(rt.name, "free_start", f"{np.max(np.abs(q_new - ctl.q)):.3f} rad to a "
+                                          f"start the planner accepts")  # fmt: skip
         return True
 
     def _avoid(self, rt: ArmState, decision) -> None:
