@@ -42,7 +42,7 @@ from takeapart.loop_confirm import LoopConfirmation
 from takeapart.loop_model import match_components, never_detected, outside_the_arms, set_down
 from takeapart.loop_motion import APPROACH_M, LoopMotions
 from takeapart.loop_schedule import LoopSchedule, schedule_policy
-from takeapart.loop_slots import DropoffSlots, SlotReach, plan_areas
+from takeapart.loop_slots import DropoffSlots, SlotReach, lies_on, plan_areas
 from takeapart.loop_views import MAX_EXTRA_SCANS, LoopViews
 from takeapart.perception.detection import Detection
 from takeapart.perception.service import DetectionService
@@ -103,18 +103,10 @@ class ObjectRecord:
     cell_id: str | None = None  # the cell model's component this object stands for
 
     def to_dict(self) -> dict:
-        return {
-            "id": self.id,
-            "cell_id": self.cell_id,
-            "label": self.label,
-            "robot": self.robot,
-            "time_s": None if self.t_end is None else self.t_end - self.t_start,
-            "path_length_m": self.path_length_m,
-            "replans": self.replans,
-            "near_collisions": self.near_collisions,
-            "status": self.status,
-            "reason": self.reason,
-        }
+        d = {k: getattr(self, k) for k in ("id", "cell_id", "label", "robot")}
+        d["time_s"] = None if self.t_end is None else self.t_end - self.t_start
+        rest = ("path_length_m", "replans", "near_collisions", "status", "reason")
+        return d | {k: getattr(self, k) for k in rest}
 
 
 class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
@@ -205,7 +197,8 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
         for o in res.outages:
             self.outages.append({"t": self.ex.t, "camera": o.camera, "reason": o.reason})
         # parts already set down are known and are not the pack's anymore:
-        dets = [d for d in res.detections if not set_down(self.cell, d, self.placed_boxes)]
+        lost = self.book.objects  # a lost part that fell onto an area is retaken from there
+        dets = [d for d in res.detections if not set_down(self.cell, d, self.placed_boxes, lost)]
         dets = self._plausible(dets)  # loop_views: none of what is no part of the pack
         dets = self._near_working_arms(dets)  # none on an arm at work or in its tool
         arms = [(r, self.ex.robots[r.name].controller.q) for r in self.cell.robots]
@@ -250,9 +243,12 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
             for r in self.cell.robots
         ]
 
-    def _reaches_slot(self, robot: str, label: str) -> Callable:
-        height = self.slots.heights.get(label, 0.05)
-        return lambda slot: self.slot_reach(robot, slot, height)
+    def _reaches_slot(self, robot: str, label: str, task_id: str | None = None) -> Callable:
+        """A slot that `robot` reaches (for `task_id`: one no other part still to take lies on)."""
+        height, rest = self.slots.heights.get(label, 0.05), [o for o in self.book.objects if
+            task_id is not None and o.state == TaskState.PENDING and o.id != task_id]  # fmt: skip
+        return lambda slot: (self.slot_reach(robot, slot, height)
+                             and not lies_on(slot, rest, self.extents))  # fmt: skip
 
     def _sets_down(self, robot: str, label: str) -> bool:
         """Whether `robot` reaches a free slot of `label`'s area (an area not planned yet,
@@ -328,7 +324,8 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
         # slot of its class's area, turned to the slot's yaw about the tool's z axis
         T_pre, T_grasp = self._pick_poses(task_id, robot)
         try:
-            sl = self.slots.take(obj.label, task_id, size, self._reaches_slot(robot, obj.label))
+            sl = self.slots.take(obj.label, task_id, size,
+                                 self._reaches_slot(robot, obj.label, task_id))
         except AreaFull as exc:
             # no room left for this part (measured larger, or more parts than planned): it
             # stays where it is, with the reason; nothing has moved

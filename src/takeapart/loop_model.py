@@ -108,7 +108,7 @@ def _yaw(T: np.ndarray) -> float:
     return float(np.arctan2(T[1, 0], T[0, 0]))
 
 
-def _share_inside(points: np.ndarray, center, size, yaw: float, margin: float = 0.0) -> float:
+def share_inside(points: np.ndarray, center, size, yaw: float, margin: float = 0.0) -> float:
     """The share of `points` that lie over the rectangle (`center`, `size`, `yaw`)."""
     c, s = np.cos(yaw), np.sin(yaw)
     d = points - np.asarray(center, float)[:2]
@@ -129,7 +129,7 @@ def at_dropoff(cell: Cell, detection, margin: float = 0.03) -> bool:
         return True
     pts = footprint_points(detection.T_world_obj, detection.extent)
     return any(
-        _share_inside(pts, d.center, d.size, float(getattr(d, "yaw", 0.0)), margin) >= ON_AREA_SHARE
+        share_inside(pts, d.center, d.size, float(getattr(d, "yaw", 0.0)), margin) >= ON_AREA_SHARE
         for d in cell.dropoffs.values()
     )
 
@@ -142,16 +142,30 @@ def over_placed(detection, placed: Sequence, share: float = PLACED_SHARE) -> boo
     Td = np.asarray(detection.T_world_obj, float)
     for b in placed:
         T = np.asarray(b.T_world_box, float)
-        if _share_inside(Td[:2, 3].reshape(1, 2), T[:2, 3], b.size, _yaw(T)) > 0:
+        if share_inside(Td[:2, 3].reshape(1, 2), T[:2, 3], b.size, _yaw(T)) > 0:
             return True
         if detection.extent is not None:
             theirs = footprint_points(T, b.size)
-            if _share_inside(theirs, Td[:2, 3], detection.extent, _yaw(Td)) > share:
+            if share_inside(theirs, Td[:2, 3], detection.extent, _yaw(Td)) > share:
                 return True
     return False
 
 
-def set_down(cell: Cell, detection, placed: Sequence) -> bool:
+def set_down(cell: Cell, detection, placed: Sequence, tracked: Sequence = ()) -> bool:
     """Whether a detection is of a part set down already (`at_dropoff`, `over_placed`): the
-    scan leaves it out of the pack's parts."""
-    return at_dropoff(cell, detection) or over_placed(detection, placed)
+    scan leaves it out of the pack's parts. Over an area but on no part set down, and of the
+    class of a part lost on the way within that part's search gate (`tracked`: the task
+    book's objects), it is the lost part where it fell: it is retaken, not left out (a module
+    dropped onto its own area lay across the slot the next module was to go to, unseen as
+    a part, and held that set-down and every later one)."""
+    if over_placed(detection, placed):
+        return True
+    if not at_dropoff(cell, detection):
+        return False
+    p = np.asarray(detection.position, float)[:2]
+    return not any(
+        o.search_gate_m and o.label == detection.label
+        and np.linalg.norm(p - np.asarray(o.position, float)[:2]) <= o.search_gate_m
+        for o in tracked
+    )  # fmt: skip
+

@@ -213,7 +213,8 @@ class LoopMotions:
                 self._escape_up(robot, rec, APPROACH_M)
                 self.slots.block(label, task_id)
                 try:
-                    sl = self.slots.take(label, task_id, size, self._reaches_slot(robot, label))
+                    sl = self.slots.take(label, task_id, size,
+                                         self._reaches_slot(robot, label, task_id))
                 except AreaFull as full:
                     raise RuntimeError(f"{exc}; no other slot: {full}") from None
                 self.slot_of[task_id] = (label, sl)

@@ -18,6 +18,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from takeapart.loop_model import footprint_points, share_inside
 from takeapart.planning.sphere_scene import box_signed_distance, set_down_gap_m
 from takeapart.reach_checks import sets_down_on_branch
 from takeapart.tasks.placement import (
@@ -264,3 +265,13 @@ def plan_areas(slots: DropoffSlots, book, extents: dict[str, np.ndarray]) -> dic
         if label in slots.full:
             full[label] = (slots.full[label], [o.id for o in objs])
     return full
+
+
+def lies_on(slot, objects: Sequence, extents: dict) -> bool:
+    """Whether one of `objects` (tracked parts still to take) lies over `slot`'s footprint:
+    a part lost on the way onto its area (`set_down`) holds that slot until it is retaken."""
+    for o in objects:
+        pts = footprint_points(o.T_world_obj, extents.get(o.id))
+        if share_inside(pts, slot.center, slot.footprint, slot.yaw) > 0:
+            return True
+    return False

@@ -14,7 +14,12 @@ from __future__ import annotations
 import numpy as np
 
 from takeapart.loop_model import never_detected, outside_the_arms
-from takeapart.perception.plausibility import class_sizes, implausible, one_class_per_place
+from takeapart.perception.plausibility import (
+    class_sizes,
+    implausible,
+    one_class_per_place,
+    one_part_per_place,
+)
 from takeapart.perception.viewpoints import Viewpoint, axis_hit, viewpoints
 from takeapart.planning.goals import LOOP_GOAL_MARGIN_M
 from takeapart.world.cell import Box
@@ -42,7 +47,12 @@ class LoopViews:
             if not any(d is k for k in one):
                 self._event("", "implausible", f"{d.label} at {np.round(d.position, 3).tolist()}"
                                                " is another class's part seen again")  # fmt: skip
-        return one
+        parts = one_part_per_place(one, self._class_sizes)
+        for d in one:
+            if not any(d is k for k in parts):
+                self._event("", "implausible", f"{d.label} at {np.round(d.position, 3).tolist()}"
+                                               " is a piece of another seen again")  # fmt: skip
+        return parts
 
     def _outside_arms(self, dets: list, arms: list) -> list:
         """The detections whose measured box does not reach into an arm where its joint

@@ -87,3 +87,25 @@ def test_the_singularity_faults_are_drawn_within_their_ranges():
         d = plan_fault("deadlock", seed, n_parts=6)
         assert PUSH_S[0] <= d.duration_s <= PUSH_S[1] and 0.05 <= d.delay_s <= 0.6
     assert kinds == {"wrist", "elbow"}
+
+
+def _T(x, y, yaw=0.0):
+    T = np.eye(4)
+    c, s = np.cos(yaw), np.sin(yaw)
+    T[:2, :2] = [[c, -s], [s, c]]
+    T[:2, 3] = [x, y]
+    return T
+
+
+def test_the_footprint_gap_that_keeps_a_dropped_part_off_its_neighbours():
+    from takeapart.experiments.faults import _corners, _footprint_gap
+
+    a = _corners(_T(0, 0), np.array([0.2, 0.1, 0.0]))
+    b = np.array([0.2, 0.1, 0.0])
+    assert _footprint_gap(a, _corners(_T(0.3, 0), b)) == pytest.approx(0.1)  # side by side
+    assert _footprint_gap(a, _corners(_T(0.15, 0), b)) == 0.0  # overlapping
+    assert _footprint_gap(a, _corners(_T(0.3, 0.3), b)) == pytest.approx(np.hypot(0.1, 0.2))
+    # a square turned 45 deg: its corner points at a's side
+    sq = _corners(_T(0.3, 0, np.pi / 4), np.array([0.1, 0.1, 0.0]))
+    assert _footprint_gap(a, sq) == pytest.approx(0.3 - 0.1 - 0.05 * np.sqrt(2))
+    assert _footprint_gap(sq, a) == pytest.approx(_footprint_gap(a, sq))

@@ -81,3 +81,26 @@ def test_set_down_is_either_rule():
     assert set_down(cell, _det((2.0, 2.0), 0.0), [])
     assert set_down(cell, _det((0.0, 0.0), 0.0), placed)
     assert not set_down(cell, _det((1.0, 1.0), 0.0), placed)
+
+
+def test_a_lost_part_fallen_onto_an_area_is_retaken_not_left_out():
+    """A detection over an area is a part set down, unless a part of its class was lost on
+    the way within its search gate and no part set down lies under it (a module dropped onto
+    its own area: seen as set down, nobody retook it and it held the next module's slot)."""
+    from takeapart.tasks.state import TrackedObject
+
+    cell = _cell_with_one_area((2.0, 2.0), (0.8, 0.45), 0.0)
+    placed = [Box("placed_a", pose((1.75, 2.0, 0.02)), np.array([0.22, 0.30, 0.035]))]
+
+    def lost(xy, gate, label="leaf_cell"):
+        return TrackedObject("leaf_cell_2", label, 2, "vacuum_gripper",
+                             pose((xy[0], xy[1], 0.02)), search_gate_m=gate)  # fmt: skip
+
+    fallen = _det((2.2, 1.95), 0.0)
+    assert set_down(cell, fallen, placed)  # nothing lost: a part set down
+    assert not set_down(cell, fallen, placed, [lost((2.25, 2.0), 0.6)])  # the lost part
+    assert set_down(cell, fallen, placed, [lost((2.25, 2.0), None)])  # found: the usual rule
+    assert set_down(cell, fallen, placed, [lost((3.0, 2.0), 0.6)])  # lost too far away
+    assert set_down(cell, fallen, placed, [lost((2.25, 2.0), 0.6, "busbar")])  # another class
+    # over the part set down there: that part seen again, whatever was lost
+    assert set_down(cell, _det((1.75, 2.0), 0.0), placed, [lost((2.0, 2.0), 0.6)])

@@ -208,3 +208,20 @@ def test_slot_reach_answers_by_ik_on_the_working_branch():
     far = dataclasses.replace(slots.free("leaf_cell")[0], center=np.array([3.0, 0.0, 0.0]))
     assert not reach(vac, far, LEAF[2])
     assert len(reach._cache) == 4
+
+
+def test_a_slot_under_a_part_still_to_take_is_not_given_to_another_part():
+    from takeapart.loop_slots import lies_on
+    from takeapart.tasks.placement import Slot
+    from takeapart.tasks.state import TrackedObject
+    from takeapart.world.transforms import pose
+
+    slot = Slot(1, np.array([0.29, -0.575, 0.0]), 0.0, np.array([0.30, 0.22]))
+    part = TrackedObject("leaf_cell_2", "leaf_cell", 2, "vacuum_gripper",
+                         pose((0.254, -0.543, 0.02)))  # fmt: skip
+    ext = {"leaf_cell_2": np.array([0.30, 0.22, 0.035])}
+    assert lies_on(slot, [part], ext)
+    assert not lies_on(slot, [], ext)
+    beside = TrackedObject("leaf_cell_2", "leaf_cell", 2, "vacuum_gripper",
+                           pose((0.29 + 0.15 + 0.16, -0.575, 0.02)))  # fmt: skip
+    assert not lies_on(slot, [beside], ext)  # 1 cm beyond the slot's side

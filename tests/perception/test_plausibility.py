@@ -16,6 +16,7 @@ from takeapart.perception.plausibility import (
     class_sizes,
     implausible,
     one_class_per_place,
+    one_part_per_place,
 )
 from takeapart.world.transforms import pose
 
@@ -98,3 +99,18 @@ def test_one_class_per_place_and_a_screw_on_a_module_stays():
     # the higher score wins whichever is the larger
     kept = one_class_per_place([replace(cable, score=0.2), replace(piece, score=0.9)])
     assert [d.label for d in kept] == ["service_plug"]
+
+
+def test_one_part_per_place_keeps_the_whole_part_not_its_piece():
+    """The measured case: the cable seen whole (0.293 m) and a 0.113 m piece of it with no
+    height, 8 cm along it; a second cable 10 cm away stays."""
+    sizes = class_sizes(PARTS)
+    whole = Detection("cable", pose((0.02, -0.19, 0.02)), 0.4, "a", extent=(0.293, 0.028, 0.021))
+    piece = Detection("cable", pose((0.10, -0.19, 0.0305)), 0.6, "a", extent=(0.113, 0.033, 0.0))
+    other = Detection("cable", pose((0.02, -0.09, 0.02)), 0.5, "a", extent=(0.29, 0.022, 0.021))
+    assert one_part_per_place([piece, whole, other], sizes) == [whole, other]
+    # two modules side by side seen as one long box and one of them alone: the one module kept
+    one = Detection("leaf_cell", pose((0.0, 0.0, 0.02)), 0.5, "a", extent=(0.30, 0.22, 0.035))
+    two = Detection("leaf_cell", pose((0.0, 0.12, 0.02)), 0.7, "a", extent=(0.30, 0.48, 0.035))
+    assert one_part_per_place([two, one], sizes) == [one]
+    assert one_part_per_place([one], sizes) == [one]

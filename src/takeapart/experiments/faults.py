@@ -14,7 +14,10 @@ Built here:
   the part: it falls straight down onto what lies under it (the pack's tray, mostly, or the
   table), at the first moment from then on when that is not another part and bears it flat
   (`_falls_clear`): a part dropped onto another would need an on-top rule in the precedence,
-  which the loop does not have;
+  which the loop does not have, and one that lands against another (a module fell 1 mm
+  beside a module set down already) is lifted out along it, which the monitor stops at the
+  margin it keeps (its held part then touches its neighbour in the loop's belief): the fall
+  keeps `DROP_CLEAR_M` from every other part;
 - `slip`: at the same kind of moment, the part shifts in the tool by 1 to 3 cm (a random
   direction in the tool's plane) and turns by up to 10 degrees: it is then set down off where
   the loop believes it;
@@ -48,6 +51,7 @@ SLIP_SHIFT_M = (0.01, 0.03)
 SLIP_YAW_RAD = np.radians(10.0)
 DROP_DELAY_S = (0.05, 0.6)
 DROP_SUPPORT_SHARE = 0.9  # of a dropped part's bottom face borne by what it falls onto
+DROP_CLEAR_M = 0.03  # and the footprint it lands on keeps this from every other part's
 OUTAGE_START_S = (5.0, 60.0)
 OUTAGE_LENGTH_S = (1.0, 10.0)
 
@@ -266,7 +270,41 @@ def _falls_clear(loop, robot: str) -> bool:
     _, _, bodies = sim.support_under(held[0])
     if not bodies or not all(sim.body_kind(b) == "static" for b in bodies):
         return False
-    return sim.support_share(held[0]) >= DROP_SUPPORT_SHARE
+    if sim.support_share(held[0]) < DROP_SUPPORT_SHARE:
+        return False
+    size = {c.id: np.asarray(c.size, float) for c in loop.cell.all_components}
+    mine = _corners(sim.body_pose(held[0]), size[held[0]])
+    return all(
+        _footprint_gap(mine, _corners(sim.body_pose(c), size[c])) >= DROP_CLEAR_M
+        for c in size if c != held[0] and sim.body_kind(c) == "component"
+    )  # fmt: skip
+
+
+def _corners(T: np.ndarray, size: np.ndarray) -> np.ndarray:
+    """The (4, 2) corners of a box's footprint, in order around it."""
+    h = np.asarray(size, float)[:2] / 2
+    local = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * h
+    return T[:2, 3] + local @ T[:2, :2].T
+
+
+def _footprint_gap(a: np.ndarray, b: np.ndarray) -> float:
+    """The distance between two convex footprints (corners in order; 0 when they overlap):
+    apart, it is the least distance of a corner of one to an edge of the other."""
+
+    def axes(p):
+        e = np.roll(p, -1, axis=0) - p
+        return np.column_stack([-e[:, 1], e[:, 0]])
+
+    if all(max(a @ n) >= min(b @ n) and max(b @ n) >= min(a @ n) for n in [*axes(a), *axes(b)]):
+        return 0.0  # no separating axis: they overlap
+
+    def to_edges(pts, poly):
+        p0, p1 = poly, np.roll(poly, -1, axis=0)
+        e = p1 - p0
+        t = np.clip(np.einsum("nij,ij->ni", pts[:, None] - p0, e) / np.sum(e * e, 1), 0, 1)
+        return np.min(np.linalg.norm(pts[:, None] - (p0 + t[..., None] * e), axis=2))
+
+    return float(min(to_edges(a, b), to_edges(b, a)))
 
 
 def _new_motions(ex, seen: set, status: str, suffix: str):

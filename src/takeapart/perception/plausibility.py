@@ -27,7 +27,12 @@ its classes and their sizes; not the simulator's truth):
   that are one part's faces (top faces within `SAME_FACE_M` in height, one centre on the
   other's footprint), the higher-scored is kept. A screw on a module stands above the
   module's top face and stays. Asked after the size test, which has taken out the classes
-  that the measured part cannot be.
+  that the measured part cannot be;
+- **one part per place** (`one_part_per_place`): of two detections of one class that are one
+  part's face (the same test), the one whose top face is nearer a size of its class is kept:
+  a rescan aimed at a module lost on the table's edge saw the cable beside the pack twice,
+  whole (0.293 m) and a 0.113 m piece of it, and the piece became a second cable, whose
+  box then stopped the real cable's lift for 40 s and whose grasp closed on nothing.
 """
 
 from __future__ import annotations
@@ -38,7 +43,7 @@ import numpy as np
 
 from takeapart.perception.detection import Detection
 
-__all__ = ["class_sizes", "implausible", "one_class_per_place"]
+__all__ = ["class_sizes", "implausible", "one_class_per_place", "one_part_per_place"]
 
 BELOW_SUPPORT_M = 0.05
 SIZE_FACTOR = 1.5
@@ -101,6 +106,38 @@ def one_class_per_place(dets: list[Detection]) -> list[Detection]:
         d = dets[i]
         if not any(
             dets[k].label != d.label
+            and abs(_top_height(dets[k]) - _top_height(d)) < SAME_FACE_M
+            and (_on_footprint(d.position, dets[k]) or _on_footprint(dets[k].position, d))
+            for k in kept
+        ):
+            kept.append(i)
+    return [dets[i] for i in sorted(kept)]
+
+
+def _size_misfit(d: Detection, known: list[np.ndarray]) -> float:
+    """How far `d`'s top face (its two larger sides, sorted) is from the nearest size of its
+    class (metres, summed); 0 for a detection with no extent (nothing to judge by)."""
+    if d.extent is None or not known:
+        return 0.0
+    seen = np.sort(np.asarray(d.extent, float)[:2])[::-1]
+    return float(min(np.abs(seen - np.sort(k[:2])[::-1]).sum() for k in known))
+
+
+def one_part_per_place(
+    dets: list[Detection], sizes: dict[str, list[np.ndarray]]
+) -> list[Detection]:
+    """`dets` less each detection that is a piece of another of its class seen again (module
+    docstring): the one nearer its class's size first, then the higher score; the order of
+    the rest kept."""
+    order = sorted(
+        range(len(dets)),
+        key=lambda i: (_size_misfit(dets[i], sizes.get(dets[i].label, [])), -dets[i].score),
+    )
+    kept: list[int] = []
+    for i in order:
+        d = dets[i]
+        if not any(
+            dets[k].label == d.label
             and abs(_top_height(dets[k]) - _top_height(d)) < SAME_FACE_M
             and (_on_footprint(d.position, dets[k]) or _on_footprint(dets[k].position, d))
             for k in kept
