@@ -273,3 +273,22 @@ def test_a_part_lost_on_the_way_is_matched_again_within_its_search_gate():
     # beyond the search gate it is another part (a new instance), and the lost one stays lost
     far = book.update([det(1.5, 0.0)])
     assert len(far.ids) == 2 and far.get(tid).search_gate_m == 0.6
+
+
+def test_a_piece_of_a_pending_module_seen_off_its_pose_is_that_module_not_a_new_one():
+    """The measured case: an arm in front of leaf_cell_1 (at (-0.26, 0.12), 0.30 x 0.22 m)
+    left a box of 0.18 x 0.16 m centred 5.4 cm off, outside the 5 cm gate: it became a second
+    module, whose box stopped the first one's pick. Now it is the first one seen in part."""
+    table = LookupTable.default()
+    whole = Detection("leaf_cell", pose(-0.26, 0.12, 0.03), extent=(0.30, 0.22, 0.035))
+    book = TaskBook.from_detections([whole], table)
+    piece = Detection("leaf_cell", pose(-0.24, 0.07, 0.03), extent=(0.18, 0.16, 0.035))
+    after = book.update([piece])
+    assert after.ids == ("leaf_cell_1",) and after.last_report.new == ()
+    o = after.get("leaf_cell_1")
+    assert o.misses == 0 and o.position[:2] == pytest.approx([-0.26, 0.12])  # its pose kept
+    # a module beside it (its centre off the footprint) is a new one
+    beside = Detection("leaf_cell", pose(-0.26 + 0.26, 0.12, 0.03), extent=(0.30, 0.22, 0.035))
+    assert book.update([beside]).ids == ("leaf_cell_1", "leaf_cell_2")
+    # matched by its pose to a detection near it, a module takes no piece as well
+    assert len(book.update([piece, det("leaf_cell", -0.30, 0.14, 0.03)]).ids) == 2

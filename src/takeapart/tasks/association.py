@@ -1,5 +1,6 @@
 """Association of detections with known instances: the Hungarian method on Euclidean
-distance within a gate (`scipy.optimize.linear_sum_assignment`), for the task book."""
+distance within a gate (`scipy.optimize.linear_sum_assignment`), and points on an instance's
+footprint (a piece of it seen), for the task book."""
 
 from __future__ import annotations
 
@@ -22,3 +23,24 @@ def associate(
     big = 1e6 * (1.0 + gate + float(C.max()))
     rows, cols = linear_sum_assignment(np.where(C <= gate, C, big))
     return [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if C[r, c] <= gate]
+
+
+def on_footprints(boxes: Sequence[tuple], points: np.ndarray) -> list[tuple[int, int]]:
+    """Pairs (box, point), each at most once, of points that lie on a box's footprint:
+    within half its extent's first two sides in its own frame (`boxes`: (T_world, extent);
+    one with no extent holds nothing). The nearest free point to each box's centre first."""
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    pairs: list[tuple[int, int]] = []
+    taken: set[int] = set()
+    for bi, (T, extent) in enumerate(boxes):
+        if extent is None or len(P) == 0:
+            continue
+        T = np.asarray(T, dtype=np.float64)
+        local = (P - T[:3, 3]) @ T[:3, :3]
+        inside = np.all(np.abs(local[:, :2]) <= np.asarray(extent, float)[:2] / 2, axis=1)
+        order = np.argsort(np.linalg.norm(local, axis=1))
+        free = [i for i in order if inside[i] and i not in taken]
+        if free:
+            taken.add(int(free[0]))
+            pairs.append((bi, int(free[0])))
+    return pairs

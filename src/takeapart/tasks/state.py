@@ -16,6 +16,9 @@ with the instances it knows, by pose:
   removed one, at the old source, is new);
 - an instance that was disturbed (a failed, interrupted or unconfirmed attempt may have moved
   it) and is not seen within the gate gets a second chance within `disturbed_gate_m` (0.3 m);
+- a detection whose centre lies on the footprint of a pending instance left unmatched is a
+  piece of it (an arm stood in front of a module: its partial box lay 5 cm off, and a second
+  task for the one module held the first's pick): that instance is seen, its pose kept;
 - a detection matched to nothing is a new instance with a fresh id (ids are never reused);
 - an instance that a scan misses is kept (its `misses` counts the scans in a row) and is
   matched again when it reappears: none is forgotten;
@@ -46,6 +49,7 @@ import numpy as np
 
 from takeapart.perception.detection import Detection
 from takeapart.tasks.association import associate as _associate
+from takeapart.tasks.association import on_footprints
 from takeapart.tasks.lookup import LookupTable
 from takeapart.tasks.objects import Skipped, Task, TaskState, position_order, split_detections
 
@@ -252,14 +256,8 @@ class TaskBook:
             )
         if not isinstance(robot, str) or not robot:
             raise TaskStateError(f"task {task_id!r}: robot must be a non-empty name")
-        new = o._to(
-            TaskState.IN_PROGRESS,
-            self.scan,
-            f"started by {robot}",
-            robot=robot,
-            T_world_dest=_ro(T_world_dest),
-            finished=False,
-        )
+        new = o._to(TaskState.IN_PROGRESS, self.scan, f"started by {robot}", robot=robot,
+                    T_world_dest=_ro(T_world_dest), finished=False)  # fmt: skip
         return self._replace_obj(new)
 
     def finish(self, task_id: str) -> TaskBook:
@@ -292,16 +290,8 @@ class TaskBook:
             T = np.array(o.T_world_obj, float)
             T[:3, 3] = np.asarray(lost_at, float)
             changes = {"T_world_obj": T, "search_gate_m": search_gate_m}
-        new = o._to(
-            TaskState.PENDING,
-            self.scan,
-            reason,
-            robot=None,
-            T_world_dest=None,
-            finished=False,
-            disturbed=True,
-            **changes,
-        )
+        new = o._to(TaskState.PENDING, self.scan, reason, robot=None, T_world_dest=None,
+                    finished=False, disturbed=True, **changes)  # fmt: skip
         return self._replace_obj(new)
 
     def interrupt(self, task_id: str, reason: str = "interrupted") -> TaskBook:
@@ -333,6 +323,7 @@ class TaskBook:
         seen_dst: set[str] = set()
         matched: list[tuple[str, float]] = []
         new_dets: dict[str, list[Detection]] = {}
+        pieces: set[str] = set()  # pending instances seen in part (their pose kept)
         objs_by_label: dict[str, list[TrackedObject]] = {}
         for o in self.objects:
             objs_by_label.setdefault(o.label, []).append(o)
@@ -385,6 +376,12 @@ class TaskBook:
                         used.add(di)
                         seen_src[o.id] = dets[di]
                         matched.append((o.id, float(np.linalg.norm(o.position - det_pos[di]))))
+            part = [o for o in objs_by_label.get(label, [])
+                    if o.state == TaskState.PENDING and o.id not in seen_src]  # fmt: skip
+            free = [di for di in range(len(dets)) if di not in used]
+            for oi, fi in on_footprints([(o.T_world_obj, o.extent) for o in part], det_pos[free]):
+                used.add(free[fi])
+                pieces.add(part[oi].id)
             rest = [dets[di] for di in range(len(dets)) if di not in used]
             if rest:
                 new_dets[label] = rest
@@ -410,7 +407,7 @@ class TaskBook:
                     extent=_extent(det, o.extent),
                     search_gate_m=None,
                 )
-            elif o.state == TaskState.IN_PROGRESS and o.id in seen_dst:
+            elif o.id in pieces or (o.state == TaskState.IN_PROGRESS and o.id in seen_dst):
                 o = replace(o, last_seen_scan=scan, misses=0)
             else:
                 o = replace(o, misses=o.misses + 1)
