@@ -41,9 +41,12 @@ def recording():
     sim = SimRuntime(cell)
     for r in cell.robots:
         sim.sim.set_joint_positions(r.name, r.observation)
+    # the replan's budget is wall time: 2 s found no path on a loaded 2-core machine (the
+    # fixture then had no near collision to show); 10 s finds it whatever the load
     ex = ReactiveExecutor(
-        cell, sim, make_planner(cell, "default", seed=1), count_planning_time=False
-    )
+        cell, sim, make_planner(cell, "default", seed=1, time_limit_s=10.0),
+        count_planning_time=False,
+    )  # fmt: skip
     ex.set_known_objects([c.as_box() for c in cell.components])
     ball = Box("ball", pose((0.0, 0.6, 0.6)), np.array([0.1, 0.1, 0.1]), (0.8, 0.1, 0.1, 1))
     sim.add_obstacle(
