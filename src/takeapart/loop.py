@@ -197,8 +197,8 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
         for o in res.outages:
             self.outages.append({"t": self.ex.t, "camera": o.camera, "reason": o.reason})
         # parts already set down are known and are not the pack's anymore:
-        lost = self.book.objects  # a lost part that fell onto an area is retaken from there
-        dets = [d for d in res.detections if not set_down(self.cell, d, self.placed_boxes, lost)]
+        tracked = self.book.objects  # a lost part that fell onto an area is retaken from there
+        dets = [d for d in res.detections if not set_down(self.cell, d, self.placed_boxes, tracked)]
         dets = self._plausible(dets)  # loop_views: none of what is no part of the pack
         dets = self._near_working_arms(dets)  # none on an arm at work or in its tool
         arms = [(r, self.ex.robots[r.name].controller.q) for r in self.cell.robots]
@@ -245,10 +245,10 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
 
     def _reaches_slot(self, robot: str, label: str, task_id: str | None = None) -> Callable:
         """A slot that `robot` reaches (for `task_id`: one no other part still to take lies on)."""
-        height, rest = self.slots.heights.get(label, 0.05), [o for o in self.book.objects if
-            task_id is not None and o.state == TaskState.PENDING and o.id != task_id]  # fmt: skip
-        return lambda slot: (self.slot_reach(robot, slot, height)
-                             and not lies_on(slot, rest, self.extents))  # fmt: skip
+        height = self.slots.heights.get(label, 0.05)
+        rest = [] if task_id is None else [
+            o for o in self.book.objects if o.state == TaskState.PENDING and o.id != task_id]
+        return lambda s: self.slot_reach(robot, s, height) and not lies_on(s, rest, self.extents)
 
     def _sets_down(self, robot: str, label: str) -> bool:
         """Whether `robot` reaches a free slot of `label`'s area (an area not planned yet,

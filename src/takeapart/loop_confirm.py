@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from takeapart.perception.placed_fit import DepthView, fit_placed_pose
+from takeapart.perception.placed_fit import DepthView, SeenHeights, fit_placed_pose
 from takeapart.perception.placement_check import (
     MIN_PIXELS,
     TopFaceEvidence,
@@ -95,11 +95,15 @@ class LoopConfirmation:
         above the slot): a part that slipped in the tool lies 1-3 cm off the pose it was let
         go of in, and the map then holds the sliver outside its box as an unknown obstacle,
         which held the next part's set-down beside it for good."""
-        fixed = [f for f in (c.capture() for c in self.runtime.cameras.values()) if f is not None]
+        def view(f) -> SeenHeights:
+            return SeenHeights(DepthView(f.depth, f.intrinsics, f.T_world_camera))
+
+        frames = [f for f in (c.capture() for c in self.runtime.cameras.values()) if f is not None]
+        fixed = [view(f) for f in frames] if confirmed else []  # one per frame, for every part
         for i in confirmed:
             b = placed[f"placed_{i}"]
-            frames = [f for f in (*fixed, self.release_frames.get(i)) if f is not None]
-            views = [DepthView(f.depth, f.intrinsics, f.T_world_camera) for f in frames]
+            wrist = self.release_frames.get(i)
+            views = fixed + ([] if wrist is None else [view(wrist)])
             fit = fit_placed_pose(views, b.T_world_box, b.size)
             if fit is None or fit.score < fit.believed_score + REFIT_GAIN:
                 continue

@@ -63,8 +63,7 @@ def _footprint_points(size: np.ndarray, grow: float, grid: float) -> np.ndarray:
     hx, hy = size[0] / 2 + grow, size[1] / 2 + grow
     xs = np.arange(-hx, hx + 1e-9, grid)
     ys = np.arange(-hy, hy + 1e-9, grid)
-    g = np.stack(np.meshgrid(xs, ys, indexing="ij"), -1).reshape(-1, 2)
-    return g
+    return np.stack(np.meshgrid(xs, ys, indexing="ij"), -1).reshape(-1, 2)
 
 
 def _ring_points(size: np.ndarray, grid: float) -> np.ndarray:
@@ -73,8 +72,9 @@ def _ring_points(size: np.ndarray, grid: float) -> np.ndarray:
     return outer[(np.abs(outer[:, 0]) > hx) | (np.abs(outer[:, 1]) > hy)]
 
 
-class _SeenHeights:
-    """The world height of what each pixel of a frame sees (NaN: no return)."""
+class SeenHeights:
+    """The world height of what each pixel of a frame sees (NaN: no return); made once per
+    frame and shared by the fits of every part that frame shows."""
 
     def __init__(self, view: DepthView):
         K = view.intrinsics
@@ -101,19 +101,20 @@ class _SeenHeights:
 
 
 def fit_placed_pose(
-    views: Sequence[DepthView],
+    views: Sequence[DepthView | SeenHeights],
     T_world_box: np.ndarray,
     size: np.ndarray,
     shift_m: float = 0.03,
     yaw_rad: float = np.radians(10.0),
 ) -> PlacedFit | None:
     """The pose near `T_world_box` (a part lying flat: its box's z axis vertical) whose top
-    face the depth views explain best (module docstring); None without a view or a pixel."""
+    face the depth views explain best (module docstring); None without a view or a pixel.
+    A view given as `SeenHeights` is used as it is (one frame, several parts)."""
     T0 = np.asarray(T_world_box, float)
     size = np.asarray(size, float)
     if not views or abs(T0[2, 2]) < 0.99:
         return None
-    seen = [_SeenHeights(v) for v in views]
+    seen = [v if isinstance(v, SeenHeights) else SeenHeights(v) for v in views]
     bottom = float(T0[2, 3]) - 0.5 * size[2]
     low = bottom + PRESENT_SHARE * size[2]
     high = bottom + size[2] + max(0.02, 0.5 * size[2])

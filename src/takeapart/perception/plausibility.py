@@ -97,21 +97,31 @@ def _on_footprint(p: np.ndarray, q: Detection) -> bool:
     return bool(np.all(np.abs(local[:2]) <= np.asarray(q.extent, float)[:2] / 2))
 
 
+def _one_face(a: Detection, b: Detection) -> bool:
+    """Whether two detections are one part's top face: within `SAME_FACE_M` in height, one
+    centre on the other's footprint."""
+    return abs(_top_height(a) - _top_height(b)) < SAME_FACE_M and (
+        _on_footprint(a.position, b) or _on_footprint(b.position, a)
+    )
+
+
+def _first_of_each_face(dets: list[Detection], order: list[int], same_class: bool) -> list:
+    """`dets` less each one that is one face with a detection before it in `order` (of its
+    own class, or of another, as `same_class` says); the order of the rest kept."""
+    kept: list[int] = []
+    for i in order:
+        d = dets[i]
+        if not any((dets[k].label == d.label) == same_class and _one_face(d, dets[k])
+                   for k in kept):  # fmt: skip
+            kept.append(i)
+    return [dets[i] for i in sorted(kept)]
+
+
 def one_class_per_place(dets: list[Detection]) -> list[Detection]:
     """`dets` less each detection that is another class's part seen again (module
     docstring), best score first; the order of the rest kept."""
     order = sorted(range(len(dets)), key=lambda i: -dets[i].score)
-    kept: list[int] = []
-    for i in order:
-        d = dets[i]
-        if not any(
-            dets[k].label != d.label
-            and abs(_top_height(dets[k]) - _top_height(d)) < SAME_FACE_M
-            and (_on_footprint(d.position, dets[k]) or _on_footprint(dets[k].position, d))
-            for k in kept
-        ):
-            kept.append(i)
-    return [dets[i] for i in sorted(kept)]
+    return _first_of_each_face(dets, order, same_class=False)
 
 
 def _size_misfit(d: Detection, known: list[np.ndarray]) -> float:
@@ -133,14 +143,4 @@ def one_part_per_place(
         range(len(dets)),
         key=lambda i: (_size_misfit(dets[i], sizes.get(dets[i].label, [])), -dets[i].score),
     )
-    kept: list[int] = []
-    for i in order:
-        d = dets[i]
-        if not any(
-            dets[k].label == d.label
-            and abs(_top_height(dets[k]) - _top_height(d)) < SAME_FACE_M
-            and (_on_footprint(d.position, dets[k]) or _on_footprint(dets[k].position, d))
-            for k in kept
-        ):
-            kept.append(i)
-    return [dets[i] for i in sorted(kept)]
+    return _first_of_each_face(dets, order, same_class=True)
