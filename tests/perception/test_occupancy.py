@@ -368,3 +368,28 @@ def test_excluded_bodies_distance_matches_geometry(seed, pad):
     both = bodies.merged(ExcludedBodies.from_shapes(spheres=[Sphere(np.zeros(3), 0.05)]))
     assert both.padding == max(pad, 0.04)
     assert np.all(both.surface_distance(p) <= d + 1e-12)
+
+
+def test_freeing_the_voxels_a_body_explains_removes_what_no_ray_reaches(depths):
+    """The obstacle's top, then a part held just above it: its filtered points become
+    model cells whose rays stop short of the obstacle's top voxels, which no later frame
+    reaches (the part hides them), so they stay. Freed, they are gone from the bookkeeping
+    and the octree alike, and nothing else is touched."""
+    m = OccupancyMap(resolution=H)
+    m.integrate_depth(depths["obstacle"], K, T_CAM)
+    top = OBSTACLE.T_world_box[:3, 3] + [0.0, 0.0, OBSTACLE.half_extents[2] - 0.005]
+    held = Box.aabb((0.04, -0.11, 1.08), (0.26, 0.11, 1.12))
+    exclude = ExcludedBodies.from_shapes(boxes=[held], padding=0.04)
+    m.integrate_depth(render([*BASE, held]), K, T_CAM, exclude=exclude)
+    under = m.occupied_centers()
+    under = under[box_distance(under, held) < 0.04]
+    assert under.shape[0] > 0 and m.is_occupied(top[None])[0]  # stale under the part
+    before = m.n_occupied
+    assert m.free(under) == under.shape[0]
+    assert m.n_occupied == before - under.shape[0]
+    assert not m.is_occupied(under).any()
+    tree = m.tree
+    assert not any(tree.isNodeOccupied(tree.search(c)) for c in under)
+    rest = m.occupied_centers()
+    assert rest.shape[0] == before - under.shape[0]
+    assert m.free(under) == 0  # already free

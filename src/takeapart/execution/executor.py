@@ -297,7 +297,11 @@ class ReactiveExecutor(Reactions):
         turn = float(np.degrees(np.arccos(np.clip(T_new[:3, 0] @ T_tcp_part[:3, 0], -1, 1))))
         self._held[robot] = (part, size, T_new)
         self._scenes_attach(robot, part, size, T_new)
-        self._note(robot, "held_refit", f"{part}: {moved * 100:.1f} cm, {turn:.0f} deg in the tool")
+        # the voxels the corrected box explains are the part: freed, as MoveIt frees its
+        # model cells (those the camera cannot see again, under the part, would stay)
+        n = self.wmap.forget(near)
+        self._note(robot, "held_refit", f"{part}: {moved * 100:.1f} cm, {turn:.0f} deg in the "
+                                        f"tool; {n} voxels it explains freed")  # fmt: skip
         self.scan()
         return True
 

@@ -236,6 +236,17 @@ class OccupancyMap:
         pos = np.minimum(pos, self._occ.shape[0] - 1)
         return ok & (self._occ[pos] == packed)
 
+    def free(self, points: np.ndarray) -> int:
+        """Set the voxels containing `points` (N,3) free, as MoveIt does with the model
+        cells: the caller knows them to be a body it filters. How many were occupied."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        gone = self._occ[sorted_isin(self._occ, np.sort(self._pack(self._voxel_index(p))))]
+        for c in self._centres(self._unpack(gone)):
+            self._tree.updateNode(c, self._free_update, True)
+        self._occ = self._occ[~sorted_isin(self._occ, gone)]
+        self._inner_dirty = True
+        return int(gone.size)
+
     def clear(self) -> None:
         """Forget everything."""
         self._tree.clear()

@@ -237,6 +237,15 @@ class WorkspaceMap:
             self.field.update_from_map(self.map)
         return stats
 
+    def forget(self, points: np.ndarray) -> int:
+        """Free the voxels at `points` (known now to be a filtered body: a held part whose
+        pose in the tool was corrected) and bring the field up to date."""
+        n = self.map.free(points)
+        if n:
+            self.version += 1
+            self.field.update_from_map(self.map)
+        return n
+
     def occupied_centers(self) -> np.ndarray:
         return self.map.occupied_centers()
 
