@@ -65,3 +65,79 @@ def test_no_voxels_or_something_else_gives_none():
     assert refit_held_pose(np.zeros((0, 3)), SIZE, believed, SLACK) is None
     far = np.array([[0.5, 0.0, 0.0]])  # an obstacle half a metre away: no slip explains it
     assert refit_held_pose(far, SIZE, believed, SLACK) is None
+
+
+def _executor_holding_a_slipped_module(shift, yaw):
+    """r2 (the cell's last robot) holds a leaf cell 0.25 m above where it lay, the map built
+    with the part where the loop believes it; then the part slips in the tool and two frames
+    come. The test's side reads the world's truth (it is the judge); the executor does not."""
+    from takeapart.execution.executor import ReactiveExecutor
+    from takeapart.execution.replanner import make_planner
+    from takeapart.grasping import GRASP_CLEARANCE_M
+    from takeapart.runtime.interfaces import JointCommand
+    from takeapart.sim.runtime import SimRuntime
+    from takeapart.world.cell import Cell
+    from takeapart.world.transforms import pose
+
+    cell = Cell.load()
+    rt = SimRuntime(cell)
+    for r in cell.robots:
+        rt.sim.set_joint_positions(r.name, r.observation)
+    robot = cell.robots[-1]
+    leaf = next(c for c in cell.components if c.label == "leaf_cell")
+    T_part = rt.sim.body_pose(leaf.id)
+    top = T_part[:3, 3] + [0, 0, leaf.size[2] / 2]
+    q = robot.ik.solve_nearest(pose(top, (np.pi, 0.0, 0.0)), robot.home)
+    rt.robots[robot.name].write(JointCommand(q))
+    rt.step()
+    ex = ReactiveExecutor(cell, rt, make_planner(cell, "default", seed=1),
+                          count_planning_time=False)  # fmt: skip
+    T_tcp = robot.kinematics.fk(q)
+    T_held = T_part.copy()
+    T_held[2, 3] += GRASP_CLEARANCE_M
+    assert ex.grasp(robot.name, leaf.id, np.asarray(leaf.size), np.linalg.inv(T_tcp) @ T_held)
+    up = robot.ik.solve_nearest(pose(top + [0, 0, 0.25], (np.pi, 0.0, 0.0)), q)
+    rt.robots[robot.name].write(JointCommand(up))
+    rt.step()
+    ex.step()
+    ex.scan()
+    assert rt.grippers[robot.name].slip(np.asarray(shift), yaw) == leaf.id
+    ex.scan()
+    ex.step()
+    ex.scan()
+    return ex, rt, robot, leaf
+
+
+@pytest.mark.parametrize("forget", [True, False])
+def test_the_refitted_part_leaves_none_of_its_voxels_in_the_map(forget):
+    """After a slip the voxels beside the believed box are the part (the evidence the refit
+    uses). Once the pose in the tool is corrected, the map must hold none of the part: its
+    surface voxels became model cells, whose rays stop short of them, and those under it no
+    ray reaches, so without freeing what the corrected box explains they stay (the slip
+    trial's `held:leaf_cell_1 - octomap at 0.009 m`, 59 failed starts)."""
+    ex, rt, robot, leaf = _executor_holding_a_slipped_module((0.03, 0.01), np.radians(10.0))
+    try:
+        if not forget:
+            ex.wmap.forget = lambda points: 0
+        T_true = rt.sim.body_pose(leaf.id)
+
+        def part_voxels():
+            occ = ex.wmap.occupied_centers()
+            local = (occ - T_true[:3, 3]) @ T_true[:3, :3]
+            return occ[np.all(np.abs(local) <= np.asarray(leaf.size) / 2 + 0.02, axis=1)]
+
+        assert part_voxels().shape[0] > 0  # what the believed box no longer filters
+        assert ex._refit_held(robot.name)
+        for _ in range(3):
+            ex.step()
+            ex.scan()
+        left = part_voxels()
+        if forget:
+            assert left.shape[0] == 0, left
+            arm = ex.robots[robot.name]
+            near = arm.exact.pairs_within(arm.controller.q, 0.01, include_static=True)
+            assert not [p for p in near if "/held:" in p.a], near  # a start the planner takes
+        else:
+            assert left.shape[0] > 0  # the regression this guards against
+    finally:
+        rt.close()
