@@ -207,11 +207,9 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
         for o in self.book.objects:
             self.first_seen.setdefault(o.id, (o.label, np.asarray(o.position, float).copy()))
         self.cell_ids = match_components(self.cell.components, self.first_seen)
-        for o in self.book.objects:  # the size of each instance, from its latest detection
-            near = [d for d in dets if d.label == o.label and d.extent is not None]
-            d = min(near, key=lambda d: np.linalg.norm(d.position - o.position), default=None)
-            if d is not None and np.linalg.norm(d.position - o.position) < 0.05:
-                self.extents[o.id] = np.asarray(d.extent, float)
+        for o in self.book.objects:  # the size of each instance: its latest whole view's
+            if o.extent is not None:
+                self.extents[o.id] = np.asarray(o.extent, float)
         boxes = [
             Box(f"seen_{o.id}", o.T_world_obj, self.extents.get(o.id, np.full(3, 0.05)))
             for o in self.book.objects

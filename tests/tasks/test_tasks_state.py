@@ -8,6 +8,7 @@ import pytest
 from takeapart.errors import UserError
 from takeapart.perception.detection import Detection
 from takeapart.tasks.allocation import RobotCapability
+from takeapart.tasks.association import smaller_view
 from takeapart.tasks.lookup import LookupTable
 from takeapart.tasks.objects import TaskState
 from takeapart.tasks.planner import plan_tasks
@@ -273,6 +274,47 @@ def test_a_part_lost_on_the_way_is_matched_again_within_its_search_gate():
     # beyond the search gate it is another part (a new instance), and the lost one stays lost
     far = book.update([det(1.5, 0.0)])
     assert len(far.ids) == 2 and far.get(tid).search_gate_m == 0.6
+
+
+def test_a_smaller_view_of_a_pending_module_inside_the_gate_keeps_its_pose_and_size():
+    """The measured case (occlusion trial 1776799330): a box over the busbar hid a third of
+    leaf_cell_1 (0.30 x 0.22 m at (-0.26, 0.12)); the scan saw 0.221 x 0.205 m centred 5 cm
+    off (4.5 cm here: inside the gate), and the module's pose and size were taken from it: the grasp then
+    held it 5 cm off where the loop believed. A view under 0.8 of a side seen before is a
+    piece: the pose and the extent are kept. A whole view moves it as before."""
+    table = LookupTable.default()
+    whole = Detection("leaf_cell", pose(-0.26, 0.12, 0.03), extent=(0.30, 0.22, 0.035))
+    book = TaskBook.from_detections([whole], table)
+    piece = Detection("leaf_cell", pose(-0.26, 0.165, 0.03), extent=(0.221, 0.205, 0.035))
+    after = book.update([piece])
+    o = after.get("leaf_cell_1")
+    assert after.ids == ("leaf_cell_1",) and after.last_report.new == ()
+    assert o.misses == 0 and o.last_seen_scan == after.scan
+    assert o.position[:2] == pytest.approx([-0.26, 0.12])
+    assert o.extent == pytest.approx((0.30, 0.22, 0.035))
+    moved = Detection("leaf_cell", pose(-0.25, 0.15, 0.03), extent=(0.295, 0.218, 0.035))
+    o = after.update([moved]).get("leaf_cell_1")
+    assert o.position[:2] == pytest.approx([-0.25, 0.15])
+    assert o.extent == pytest.approx((0.295, 0.218, 0.035))
+    # the sides are compared sorted: a module turned 90 deg is not a piece of itself
+    turned = Detection("leaf_cell", pose(-0.25, 0.13, 0.03), extent=(0.22, 0.30, 0.035))
+    assert after.update([turned]).get("leaf_cell_1").position[:2] == pytest.approx([-0.25, 0.13])
+
+
+@pytest.mark.parametrize(
+    "seen,known,piece",
+    [
+        ((0.221, 0.205, 0.035), (0.30, 0.22, 0.035), True),  # 0.221 < 0.24
+        ((0.30, 0.17, 0.035), (0.30, 0.22, 0.035), True),  # 0.17 < 0.176
+        ((0.25, 0.18, 0.035), (0.30, 0.22, 0.035), False),  # both at or over 0.8
+        ((0.22, 0.30, 0.035), (0.30, 0.22, 0.035), False),  # turned: sorted, the same
+        ((0.40, 0.30, 0.035), (0.30, 0.22, 0.035), False),  # larger
+        (None, (0.30, 0.22, 0.035), False),
+        ((0.1, 0.1, 0.1), None, False),
+    ],
+)
+def test_smaller_view_by_hand(seen, known, piece):
+    assert smaller_view(seen, known) is piece
 
 
 def test_a_piece_of_a_pending_module_seen_off_its_pose_is_that_module_not_a_new_one():

@@ -1,6 +1,7 @@
 """Association of detections with known instances: the Hungarian method on Euclidean
-distance within a gate (`scipy.optimize.linear_sum_assignment`), and points on an instance's
-footprint (a piece of it seen), for the task book."""
+distance within a gate (`scipy.optimize.linear_sum_assignment`), points on an instance's
+footprint, and views smaller than what was seen of it before (a piece of it seen), for the
+task book."""
 
 from __future__ import annotations
 
@@ -44,3 +45,20 @@ def on_footprints(boxes: Sequence[tuple], points: np.ndarray) -> list[tuple[int,
             taken.add(int(free[0]))
             pairs.append((bi, int(free[0])))
     return pairs
+
+
+PIECE_SHRINK = 0.8  # a top face side under this share of the one seen before is a piece
+
+
+def smaller_view(seen, known) -> bool:
+    """Whether a top face of `seen` (an extent: two sides, then the height) is a piece of the
+    one `known` from before: either side, each sorted, under `PIECE_SHRINK` of its side. An
+    occluding box over a module left 0.221 x 0.205 m of its 0.30 x 0.22 m, centred 5 cm off
+    and still inside the gate; the grasp then took the module 5 cm off where the loop believed
+    it to be in the tool. Depth fusion measures a side within about 1 cm. A view that is
+    larger, or unmeasured, is not a piece."""
+    if seen is None or known is None:
+        return False
+    a = np.sort(np.asarray(seen, dtype=np.float64).reshape(-1)[:2])
+    b = np.sort(np.asarray(known, dtype=np.float64).reshape(-1)[:2])
+    return bool(np.all(np.isfinite(a)) and np.any(a < PIECE_SHRINK * b))

@@ -18,7 +18,9 @@ with the instances it knows, by pose:
   it) and is not seen within the gate gets a second chance within `disturbed_gate_m` (0.3 m);
 - a detection whose centre lies on the footprint of a pending instance left unmatched is a
   piece of it (an arm stood in front of a module: its partial box lay 5 cm off, and a second
-  task for the one module held the first's pick): that instance is seen, its pose kept;
+  task for the one module held the first's pick): that instance is seen, its pose kept; so is
+  a detection matched to a pending instance whose top face is smaller than the one seen of it
+  before (`association.smaller_view`);
 - a detection matched to nothing is a new instance with a fresh id (ids are never reused);
 - an instance that a scan misses is kept (its `misses` counts the scans in a row) and is
   matched again when it reappears: none is forgotten;
@@ -49,7 +51,7 @@ import numpy as np
 
 from takeapart.perception.detection import Detection
 from takeapart.tasks.association import associate as _associate
-from takeapart.tasks.association import on_footprints
+from takeapart.tasks.association import on_footprints, smaller_view
 from takeapart.tasks.lookup import LookupTable
 from takeapart.tasks.objects import Skipped, Task, TaskState, position_order, split_detections
 
@@ -327,6 +329,7 @@ class TaskBook:
         objs_by_label: dict[str, list[TrackedObject]] = {}
         for o in self.objects:
             objs_by_label.setdefault(o.label, []).append(o)
+        pending = {o.id: o.extent for o in self.objects if o.state == TaskState.PENDING}
 
         for label, dets in by_class.items():
             anchors: list[tuple[str, str, np.ndarray]] = []
@@ -342,7 +345,9 @@ class TaskBook:
                 oid, kind, _ = anchors[ai]
                 used.add(di)
                 dist = float(np.linalg.norm(anchors[ai][2] - det_pos[di]))
-                if kind == "src":
+                if kind == "src" and smaller_view(dets[di].extent, pending.get(oid)):
+                    pieces.add(oid)  # a piece of a pending one seen near its pose: pose kept
+                elif kind == "src":
                     seen_src[oid] = dets[di]
                     matched.append((oid, dist))
                 else:
