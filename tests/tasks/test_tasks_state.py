@@ -279,9 +279,9 @@ def test_a_part_lost_on_the_way_is_matched_again_within_its_search_gate():
 def test_a_smaller_view_of_a_pending_module_inside_the_gate_keeps_its_pose_and_size():
     """The measured case (occlusion trial 1776799330): a box over the busbar hid a third of
     leaf_cell_1 (0.30 x 0.22 m at (-0.26, 0.12)); the scan saw 0.221 x 0.205 m centred 5 cm
-    off (4.5 cm here: inside the gate), and the module's pose and size were taken from it: the grasp then
-    held it 5 cm off where the loop believed. A view under 0.8 of a side seen before is a
-    piece: the pose and the extent are kept. A whole view moves it as before."""
+    off (4.5 cm here: inside the gate), and the module's pose and size were taken from it:
+    the grasp then held it 5 cm off where the loop believed. A view under 0.8 of a side seen
+    before is a piece: the pose and the extent are kept. A whole view moves it as before."""
     table = LookupTable.default()
     whole = Detection("leaf_cell", pose(-0.26, 0.12, 0.03), extent=(0.30, 0.22, 0.035))
     book = TaskBook.from_detections([whole], table)
