@@ -240,10 +240,11 @@ class OccupancyMap:
         """Set the voxels containing `points` (N,3) free, as MoveIt does with the model
         cells: the caller knows them to be a body it filters. How many were occupied."""
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        gone = self._occ[sorted_isin(self._occ, np.sort(self._pack(self._voxel_index(p))))]
+        hit = sorted_isin(self._occ, np.sort(self._pack(self._voxel_index(p))))
+        gone = self._occ[hit]
         for c in self._centres(self._unpack(gone)):
             self._tree.updateNode(c, self._free_update, True)
-        self._occ = self._occ[~sorted_isin(self._occ, gone)]
+        self._occ = self._occ[~hit]
         self._inner_dirty = True
         return int(gone.size)
 
