@@ -7,9 +7,17 @@
 #   3. takeapart learn --components 5: the shipped models, K = 5 as in the paper (BIC keeps
 #      falling up to the top of any range we tried: docs/demonstrations.md says why);
 #   4. the K = 5 models are stored with the full BIC table of step 2 (bic.chosen = 5, the
-#      fixed K; the table's minimum is still there to read) into src/takeapart/data/models/.
+#      fixed K; the table's minimum is still there to read) and the demonstrations' final
+#      joint configurations (the learned goal branch) into src/takeapart/data/models/.
 #
-# Deterministic: the same seeds give the same files byte for byte. A few minutes on one core.
+# Deterministic: the same seeds and the same code give the same files byte for byte. A few
+# minutes on one core. The shipped files are the models this script made at 4909885, later
+# renamed ur10e.<tool>.<stage> (c0f7963). Since afb2689 (demonstrations drawn in the pack
+# frame) it draws other demonstrations and writes them under the robot names r1 and r2. So the
+# shipped models are kept as they were, because every figure of the main job rests on them.
+# Their goal_configurations (the learned goal branch) come from 4909885's own demonstrations,
+# regenerated with the same seeds: the same sample counts and durations, and their training
+# gives the shipped parameters to 3e-13 (docs/demonstrations.md).
 #
 #   scripts/train_models.sh
 #   TAKEAPART="python my_cli.py" scripts/train_models.sh     # another way to call the CLI
@@ -53,7 +61,7 @@ for e in fixed.list():
     row = table.row(m.components)  # the same fit: time-based init, same data, same seed
     assert abs(row.log_likelihood - m.bic.row(m.components).log_likelihood) < 1e-6
     path = out.put(e.robot, e.stage, m.model,
-                   BicTable(table.rows, table.n_samples, m.components), m.training)
+                   BicTable(table.rows, table.n_samples, m.components), m.training, m.goal_q)
     print(f"{e.robot}/{e.stage}: K = {m.components} (BIC minimum at K = {table.best_k}) "
           f"-> {path}", file=sys.stderr)
 PY

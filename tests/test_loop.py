@@ -49,9 +49,10 @@ def test_case_study_three_completes_all_six_objects(tmp_path):
 
 
 def test_goal_policies_pick_a_valid_branch_of_the_pose():
-    """nearest: the branch nearest the start (the GMM-informed planner's goal); moveit (the
-    default planner's): every valid branch, in an order drawn from the seed; sampled: one
-    valid branch at random; all reproducible from the seed, all at the same TCP pose."""
+    """learned (the GMM-informed planner's goal): the branch its model's demonstrations ended
+    on, here the nearest; moveit (the default planner's): every valid branch, in an order
+    drawn from the seed; sampled: one valid branch at random; all reproducible from the seed,
+    all at the same TCP pose."""
     from takeapart.planning import goals
     from takeapart.planning.queries import pick_goal
 
@@ -64,12 +65,12 @@ def test_goal_policies_pick_a_valid_branch_of_the_pose():
             loop = DisassemblyLoop(cell, planner=planner, seed=seed, record=False,
                                    goal_ik=goal_ik)  # fmt: skip
             try:
-                want = {"gmm": "nearest", "default": "moveit"}[planner]
+                want = {"gmm": "learned", "default": "moveit"}[planner]
                 assert loop.goal_ik == (want if goal_ik == "auto" else goal_ik)
-                q = loop._goal_q("r2", T, r2.observation)
+                q = loop._goal_q("r2", T, r2.observation, "pick")
                 again = DisassemblyLoop(cell, planner=planner, seed=seed, record=False,
                                         goal_ik=goal_ik)  # fmt: skip
-                assert (again._goal_q("r2", T, r2.observation) == q).all()
+                assert (again._goal_q("r2", T, r2.observation, "pick") == q).all()
                 again.close()
                 Q = np.atleast_2d(q)
                 assert (loop.ex.robots["r2"].fast.distances_batch(Q).d_total > 0.02).all()

@@ -48,6 +48,7 @@ from takeapart.perception.detection import Detection
 from takeapart.perception.service import DetectionService
 from takeapart.perception.workspace import WorkspaceMap
 from takeapart.planning import goals
+from takeapart.planning.learned_goal import store_scorer
 from takeapart.recording import Recorder
 from takeapart.robots.tcp import tcp_path_length
 from takeapart.runtime.fast import FastPaths
@@ -63,7 +64,7 @@ LIFT_M = 0.15
 
 LOST_SEARCH_M = 0.6  # a part lost on the way is looked for this far from where it was lost
 
-GOAL_IK = ("auto", "moveit", "nearest", "sampled")
+GOAL_IK = ("auto", "moveit", "nearest", "sampled", "learned")
 GOAL_RETRIES = 3
 
 
@@ -78,13 +79,15 @@ def default_goal_ik(planner: str) -> str:
       re-offer the set (`execution.replanner`). Under the condition-number limit only the
       goal states on the start's branch can be reached, and only those are planned to
       (`planning.condition_limit.start_branch_goal_states`);
-    - "nearest" for the GMM-informed planner: the valid solution nearest the start (the
-      demonstrations' generator solves IK nearest the previous sample, so this is the branch
-      they end on; it is not learned by the TP-GMM);
+    - "learned" for the GMM-informed planner: the branch the model's demonstrations ended on
+      (`planning.learned_goal`; the nearest valid one where that one is not valid or the
+      model keeps no configurations);
+    - "nearest" (an option; the GMM's rule before the demonstrations carried their joint
+      configurations): the valid solution nearest the start;
     - "sampled" (a named option only): one uniformly drawn valid branch per attempt, the
       baseline's rule before issue 17 (a new draw when no plan reaches it, at most
       `GOAL_RETRIES` times)."""
-    return "moveit" if planner == "default" else "nearest"
+    return "moveit" if planner == "default" else "learned"
 
 
 @dataclass
@@ -267,14 +270,15 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
         if m.status != "done":
             raise RuntimeError(f"{label}: {m.reason}")
 
-    def _goal_q(self, robot: str, T_world_tcp: np.ndarray, q_ref: np.ndarray):
+    def _goal_q(self, robot: str, T_world_tcp: np.ndarray, q_ref: np.ndarray, stage: str):
         """The joint goal for a pose goal, by the loop's goal policy (`default_goal_ik`):
         the rules live in `planning.goals`; validity is checked in this robot's executor scene
         with the loop's 0.02 m margin. "moveit": the goal states (n, 6), drawn from the loop's
         goal rng; the other policies: one configuration (6,); None: no IK solution."""
         check = goals.SceneCheck(self.ex.robots[robot].fast)
+        score = store_scorer(self.cell, robot, stage) if self.goal_ik == "learned" else None
         return goals.goal_configuration(
-            self.goal_ik, self.cell.robot(robot), check, T_world_tcp, q_ref, self.goal_rng
+            self.goal_ik, self.cell.robot(robot), check, T_world_tcp, q_ref, self.goal_rng, score
         )
 
     def _move_to_pose(self, robot, T, q_ref, label, stage, rec, unreachable: str) -> None:
@@ -283,7 +287,7 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
         (a new request with a new goal state), at most `GOAL_RETRIES` times."""
         tries = GOAL_RETRIES if self.goal_ik == "sampled" else 1
         for k in range(tries):
-            q = self._goal_q(robot, T, q_ref)
+            q = self._goal_q(robot, T, q_ref, stage)
             if q is None:
                 raise RuntimeError(unreachable)
             try:
@@ -292,7 +296,7 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
             except RuntimeError as exc:
                 other = self._blocking_robot(robot, str(exc))  # loop_motion: it makes way
                 if other is not None and self._make_way(other, robot, q, f"for {robot}: {label}"):
-                    q = self._goal_q(robot, T, q_ref)
+                    q = self._goal_q(robot, T, q_ref, stage)
                     if q is not None:
                         self._move_to_goal(robot, q, label, stage, rec)
                         return

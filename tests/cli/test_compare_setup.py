@@ -46,7 +46,7 @@ def test_auto_names_each_planners_policy_in_the_table(tmp_path):
     assert r.rc == 0, r.err
     text = " ".join(r.out.split())
     assert "sampler uniform, goal policy moveit" in text
-    assert "sampler efficient, goal policy nearest" in text
+    assert "sampler efficient, goal policy learned" in text
     assert "order of the goal states" in text  # what the default planner's seed varies
 
 

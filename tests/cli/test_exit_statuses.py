@@ -88,6 +88,8 @@ USER_MISTAKES = [
     ("plan-inf-time", [*PLAN, "--time-limit", "inf"], "--time-limit"),
     ("plan-negative-time", [*PLAN, "--time-limit", "-2"], "--time-limit"),
     ("plan-zero-time", [*PLAN, "--time-limit", "0"], "--time-limit"),
+    ("plan-bad-goal-ik", [*PLAN, "--goal-ik", "auto"], "--goal-ik 'auto': expected one of "
+     "nearest|sampled|moveit|learned"),
     ("tasks-nan-noise", ["tasks", "--noise-mm", "nan"], "--noise-mm"),
     ("tasks-negative-noise", ["tasks", "--noise-mm", "-3"], "--noise-mm"),
     ("tasks-inf-noise", ["tasks", "--noise-mm", "inf"], "--noise-mm"),
@@ -202,6 +204,14 @@ def test_fallback_model_only_when_asked_and_results_say_so(places, tmp_path):
     d = json.loads(r.out)
     assert r.rc == 0 and d["fallback_model"] is False
     assert d["model_source"].endswith("ur10e.three_finger_gripper.pick.tpgmm.json")
+
+
+def test_plan_with_the_learned_goal_branch():
+    """`plan --goal-ik learned` plans to the branch of the shipped model's 40 demonstrations."""
+    r = takeapart(*PLAN, "--goal-ik", "learned", "--json")
+    d = json.loads(r.out)
+    assert r.rc == 0 and d["success"] and d["goal_policy"] == "learned"
+    assert d["stats"]["goal_demonstrations"] == 40
 
 
 def test_plan_found_0_and_plan_failed_1():

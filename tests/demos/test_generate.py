@@ -230,3 +230,22 @@ def test_demos_command_bad_input(tmp_path: Path, args: list[str], what: str) -> 
     assert isinstance(res.exception, UserError), res.output
     assert what in str(res.exception)
     assert not (tmp_path / "x.npz").exists()
+
+
+def test_demonstrations_carry_the_joint_configurations_they_were_made_of(cell, generated):
+    """A demonstration's joint configurations are the expert's: their forward kinematics is
+    its recorded TCP path (a round trip), and the arm keeps one branch all the way (the
+    learned goal branch reads the last one)."""
+    from takeapart.planning.learned_goal import branches_of
+    from takeapart.robots.singularity import SingularityMeasure
+    from takeapart.robots.tcp import tcp_positions
+
+    for (robot, _stage), res in generated.items():
+        r = cell.robot(robot)
+        for rec in res.records:
+            d = rec.demo
+            assert d.q is not None and d.q.shape == (d.n_samples, 6)
+            np.testing.assert_array_equal(d.q, rec.q)
+            np.testing.assert_allclose(tcp_positions(r, d.q, world=False), d.positions,
+                                       atol=1e-9)  # fmt: skip
+            assert len(set(branches_of(SingularityMeasure.of(r), d.q[::5]))) == 1

@@ -203,3 +203,58 @@ def test_bad_poses_are_refused(demos) -> None:
 def test_csv_writer_refuses_duplicate_names(tmp_path: Path, demos) -> None:
     with pytest.raises(UserError, match="unique"):
         save_csv(tmp_path / "d.csv", [demos[0], demos[0]])
+
+
+def _with_q(demos: list[Demonstration], seed: int = 9) -> list[Demonstration]:
+    from dataclasses import replace
+
+    rng = np.random.default_rng(seed)
+    return [replace(d, q=rng.uniform(-np.pi, np.pi, (d.n_samples, 6))) for d in demos]
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".csv"])
+def test_joint_configurations_round_trip_exactly(tmp_path: Path, demos, suffix) -> None:
+    withq = _with_q(demos)
+    back = load_demonstrations(save_demonstrations(tmp_path / f"d{suffix}", withq))
+    for x, y in zip(back, withq, strict=True):
+        np.testing.assert_array_equal(x.q, y.q)  # repr floats: exact in CSV too
+    plain = load_demonstrations(save_demonstrations(tmp_path / f"p{suffix}", demos))
+    assert all(d.q is None for d in plain)
+    if suffix == ".csv":
+        assert "\ndemo,t,x,y,z,qx,qy,qz,qw,q1,q2,q3,q4,q5,q6\n" in (tmp_path / "d.csv").read_text()
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".csv"])
+def test_a_file_holds_joint_configurations_for_all_or_none(tmp_path: Path, demos, suffix):
+    mixed = _with_q(demos)[:1] + demos[1:]
+    with pytest.raises(UserError, match=r"2 of 3 demonstrations carry no joint configurations"):
+        save_demonstrations(tmp_path / f"m{suffix}", mixed)
+    assert not (tmp_path / f"m{suffix}").exists()
+
+
+def test_bad_joint_configurations_are_refused(tmp_path: Path, demos) -> None:
+    d = demos[0]
+    from dataclasses import replace
+
+    with pytest.raises(DemoFormatError, match=r"q: expected shape \(15, 6\), got \(15, 5\)"):
+        replace(d, q=np.zeros((15, 5)))
+    with pytest.raises(DemoFormatError, match="q: contains NaN"):
+        replace(d, q=np.full((15, 6), np.nan))
+    path = save_csv(tmp_path / "d.csv", _with_q(demos))
+    text = path.read_text().replace(",q4,q5,q6\n", ",q4,q5,x6\n", 1)
+    (tmp_path / "bad.csv").write_text(text)
+    with pytest.raises(DemoFormatError, match=r"bad\.csv:\d+: sample header: joint columns "
+                       r"q1,q2,q3,q4,q5: expected all of q1,q2,q3,q4,q5,q6 or none"):
+        load_csv(tmp_path / "bad.csv")
+    lines = text.replace(",q4,q5,x6\n", ",q4,q5,q6\n", 1).splitlines()
+    lines[-1] = lines[-1].rsplit(",", 1)[0] + ",oops"  # the last sample's q6
+    (tmp_path / "bad2.csv").write_text("\n".join(lines) + "\n")
+    with pytest.raises(DemoFormatError, match=r"column 'q6'.*'oops' is not a number"):
+        load_csv(tmp_path / "bad2.csv")
+    buf = io.BytesIO(save_npz(tmp_path / "q.npz", _with_q(demos)).read_bytes())
+    with np.load(buf) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["q"] = arrays["q"][:, :4]
+    np.savez(tmp_path / "badq.npz", **arrays)
+    with pytest.raises(DemoFormatError, match=r"badq\.npz: q: expected \(40, 6\) floats"):
+        load_npz(tmp_path / "badq.npz")

@@ -117,3 +117,32 @@ def test_truncated_and_corrupt_files(store: ModelStore) -> None:
         load_model(path)
     with pytest.raises(ModelFileError, match=str(path.name)):
         store.list()
+
+
+def test_goal_configurations_round_trip_and_are_checked(tmp_path: Path, trained, train_demos):
+    """The demonstrations' final joint configurations go with the model, bit for bit, only
+    where they were given; a bad list names its field."""
+    from dataclasses import replace
+
+    from takeapart.learning.train import goal_configurations
+
+    model, table = trained
+    rng = np.random.default_rng(3)
+    withq = [replace(d, q=rng.uniform(-3, 3, (d.n_samples, 6))) for d in train_demos]
+    gq = goal_configurations(withq)
+    np.testing.assert_array_equal(gq, np.stack([d.q[-1] for d in withq]))
+    assert goal_configurations(train_demos) is None  # no configurations recorded
+    assert goal_configurations(withq[:3] + list(train_demos[3:])) is None  # not all
+    s = ModelStore(tmp_path / "m")
+    path = s.put("ur10e_1", "pick", model, table, None, gq)
+    np.testing.assert_array_equal(s.get("ur10e_1", "pick").goal_q, gq)
+    plain = s.put("ur10e_1", "place", model, table)
+    assert "goal_configurations" not in json.loads(plain.read_text())
+    assert s.get("ur10e_1", "place").goal_q is None
+    for bad, what in (([], "non-empty list"), ([[0.0] * 5], r"shape \(1, 5\)"),
+                      ([[0.0, 1.0, 2.0, 3.0, 4.0, "x"]], "not a regular array")):
+        d = json.loads(path.read_text())
+        d["goal_configurations"] = bad
+        path.write_text(json.dumps(d))
+        with pytest.raises(ModelFileError, match=f"goal_configurations: .*{what}"):
+            load_model(path)

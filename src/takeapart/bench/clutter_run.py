@@ -4,14 +4,16 @@ cluttered queries (`takeapart.bench.clutter`), plus our joint-interpolation vari
 Factors: the sampler, uniform (`default`) or Algorithm 1's GMM-informed region sampler
 (`gmm`: samples, edges and shortcuts in Q, `planning.q_constraint`), and the goal policy,
 MoveIt's goal states (`moveit`: every valid IK branch a goal-tree root, in a seeded random
-order) or the nearest valid branch (`nearest`, one goal state). The fifth cell is the
-`EfficientSampler` (joint-interpolation prior) with the nearest branch, `efficient_nearest`.
+order) or the learned branch (`learned`: the branch the model's demonstrations ended on,
+`planning.learned_goal`, one goal state; the nearest valid branch where that one is not
+valid). The fifth cell is the `EfficientSampler` (joint-interpolation prior) with the learned
+branch, `efficient_learned`.
 Every cell plans every query with the same seed and the same time limit (`TIME_LIMIT_S`
 for RRTConnect, `SIMPLIFY_S` for the simplification); the cells alternate per query so that
 all see the same machine load.
 
-Figures, for each cell c (`<c>` = `default_moveit`, `gmm_moveit`, `default_nearest`,
-`gmm_nearest`, `efficient_nearest`): `clutter_success_rate_<c>`,
+Figures, for each cell c (`<c>` = `default_moveit`, `gmm_moveit`, `default_learned`,
+`gmm_learned`, `efficient_learned`): `clutter_success_rate_<c>`,
 `clutter_plan_time_median_ms_<c>` (planning + simplification, all runs: a failure counts its
 time), `clutter_path_length_median_m_<c>` (TCP path, successful runs), each against the
 uniform sampler under the same goal policy. The headline names of the issue are the GMM and
@@ -34,9 +36,9 @@ QUICK_N = 50
 CELLS = {  # name: (planner, sampler, goal policy)
     "default_moveit": ("default", "efficient", "moveit"),
     "gmm_moveit": ("gmm", "region", "moveit"),
-    "default_nearest": ("default", "efficient", "nearest"),
-    "gmm_nearest": ("gmm", "region", "nearest"),
-    "efficient_nearest": ("gmm", "efficient", "nearest"),
+    "default_learned": ("default", "efficient", "learned"),
+    "gmm_learned": ("gmm", "region", "learned"),
+    "efficient_learned": ("gmm", "efficient", "learned"),
 }
 
 
@@ -133,10 +135,10 @@ def figures(quick: bool) -> list[Figure]:
             Figure(f"clutter_plan_time_median_ms_{c}", _med(rows, "query_s", False) * 1e3, "ms",
                    bname, _med(base, "query_s", False) * 1e3 if bname else None),
         ]  # fmt: skip
-    # the goal factor alone: nearest branch against MoveIt's goal states, uniform sampler
+    # the goal factor alone: the learned branch against MoveIt's goal states, uniform sampler
     out.append(Figure(
-        "clutter_path_length_median_m_goal_nearest_vs_moveit",
-        _med(R["default_nearest"], "path_length_m"), "m", "uniform sampler, MoveIt goal states",
+        "clutter_path_length_median_m_goal_learned_vs_moveit",
+        _med(R["default_learned"], "path_length_m"), "m", "uniform sampler, MoveIt goal states",
         _med(d, "path_length_m"), note="the goal policy's effect with the sampler fixed",
     ))  # fmt: skip
     for k in KINDS:

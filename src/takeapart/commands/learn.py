@@ -8,7 +8,9 @@ demonstrations by (robot, stage), trains a TP-GMM for each group with K chosen b
 [k-min, k-max] (or fixed by --components), prints the BIC table and saves each model into
 the model store at DIR (`takeapart.learning.store`). With --json stdout holds one JSON
 object: `models` (each `robot`, `stage`, `components`, `bic` (K -> value), `path`, plus
-`n_demos`, `n_samples`, `log_likelihood`) and `out`; progress goes to stderr.
+`n_demos`, `n_samples`, `log_likelihood`, `goal_configurations`: how many demonstrations'
+final joint configurations the model keeps, 0 where the files carry none) and `out`; progress
+goes to stderr.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from takeapart.errors import UserError
 from takeapart.fileio import to_json
 from takeapart.learning.demos import Demonstration, load_demonstrations
 from takeapart.learning.store import ModelStore
-from takeapart.learning.train import summarise, train_tpgmm
+from takeapart.learning.train import goal_configurations, summarise, train_tpgmm
 
 
 def learn(
@@ -77,12 +79,14 @@ def learn(
             ds, range(k_min, k_max + 1), rng=rng, components=components
         )
         summary = summarise(ds, seed=seed, sources=sources[(robot, stage)])
-        path = store.put(robot, stage, model, table, summary)
+        goal_q = goal_configurations(ds)  # None unless every demonstration carries q
+        path = store.put(robot, stage, model, table, summary, goal_q)
         tables.append(table)
         results.append({
             "robot": robot,
             "stage": stage,
             "components": model.n_components,
+            "goal_configurations": 0 if goal_q is None else int(len(goal_q)),
             "bic": {str(k): v for k, v in table.as_dict().items()},
             "path": str(path),
             "n_demos": summary.n_demos,

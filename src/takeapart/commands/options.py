@@ -24,9 +24,10 @@ GoalIk = Annotated[
     typer.Option(
         "--goal-ik",
         help="how a pose goal becomes joint goals: auto (moveit for the default planner, "
-        "nearest for gmm), moveit (every valid IK branch a goal state of one RRTConnect "
-        "query, as MoveIt), nearest (the valid branch nearest the start) or sampled (one "
-        "random valid branch per attempt) for both planners; cases 1, 2 and 3",
+        "learned for gmm), moveit (every valid IK branch a goal state of one RRTConnect "
+        "query, as MoveIt), nearest (the valid branch nearest the start), sampled (one "
+        "random valid branch per attempt) or learned (the branch the model's demonstrations "
+        "ended on) for both planners; cases 1, 2 and 3",
     ),
 ]
 

@@ -2,7 +2,8 @@
 
     takeapart plan --robot R --target ID --stage pick|place --planner gmm|default
                    [--sampler efficient|rejection|region] [--seed N] [--time-limit S]
-                   [--models DIR] [--config FILE] [--json]
+                   [--goal-ik nearest|sampled|moveit|learned] [--models DIR]
+                   [--config FILE] [--json]
 
 The query is the standard one of `takeapart.planning.queries`: for `pick` from the robot's
 observation configuration to the pre-grasp above the target, for `place` from the lifted
@@ -86,12 +87,21 @@ def plan(
     ] = None,
     config: Annotated[Path | None, typer.Option("--config", help="Cell YAML.")] = None,
     fallback_model: AllowFallbackModel = False,
+    goal_ik: Annotated[
+        str,
+        typer.Option(
+            "--goal-ik",
+            help="how the pose goal becomes joint goals: nearest (the valid IK branch nearest "
+            "the start), sampled (one random valid branch), moveit (every valid branch a goal "
+            "state, as MoveIt) or learned (the branch the model's demonstrations ended on)",
+        ),
+    ] = "nearest",
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """Plan one pick or place motion with the default or the GMM-informed RRTConnect."""
     from takeapart.learning.store import ModelStore
     from takeapart.planning.planner import plan_motion
-    from takeapart.planning.problem import ProblemError
+    from takeapart.planning.problem import GOAL_POLICIES, ProblemError
     from takeapart.planning.queries import (
         build_scenes,
         pick_goal,
@@ -102,6 +112,8 @@ def plan(
     from takeapart.world.cell import Cell
 
     check_number("--time-limit", time_limit, positive=True)
+    if goal_ik not in GOAL_POLICIES:
+        raise UserError(f"--goal-ik {goal_ik!r}: expected one of {'|'.join(GOAL_POLICIES)}")
     if models is not None and not models.is_dir():
         raise UserError(f"--models {models}: not a folder")
     cell = Cell.load(config)
@@ -129,6 +141,7 @@ def plan(
         res = plan_motion(
             cell, scenes, robot, q_start, stage=stage, T_goal=T_goal, planner=planner,
             sampler=sampler, seed=seed, time_limit_s=time_limit, store=store,
+            goal_policy=goal_ik,
         )  # fmt: skip
         out = res.to_dict()
         out["target"] = target

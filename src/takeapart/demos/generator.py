@@ -362,8 +362,11 @@ class DemoGenerator(DemoChecks):
         T_base_ee = self._T_base_world @ self._own_caps.geometry(Q)["tcp"]
         p_base_obst = (self._T_base_world @ np.append(p_obst, 1.0))[:3]
         frames = task_frames(T_base_ee[0], T_base_ee[-1], p_base_obst)
+        # the joint configurations go with the poses: the branch the arm kept (the path is
+        # tracked by IK nearest the previous sample, so the expert never flips its posture
+        # mid-motion) is what the planner's learned goal rule reads (`learned_goal`)
         demo = Demonstration(self.robot.name, stage, t, T_base_ee, frames[0], frames[1],
-                             frames[2], name)
+                             frames[2], name, Q)
         return GeneratedDemo(
             demo=demo,
             q=Q,

@@ -19,6 +19,7 @@ from takeapart.execution.executor import ReactiveExecutor
 from takeapart.execution.replanner import make_planner
 from takeapart.experiments.metrics import deviation_profile, tcp_path_length, tcp_positions
 from takeapart.planning import goals
+from takeapart.planning.learned_goal import store_scorer
 from takeapart.planning.queries import pick_goal
 from takeapart.sim.runtime import SimRuntime
 from takeapart.world.cell import Cell
@@ -55,8 +56,9 @@ def crossing_goals(ex: ReactiveExecutor, cell: Cell, policy: str, seed: int) -> 
     for name, cid in TARGETS.items():
         r = cell.robot(name)
         check = goals.SceneCheck(ex.robots[name].fast)
+        score = store_scorer(cell, name, "pick") if policy == "learned" else None
         q = goals.goal_configuration(
-            policy, r, check, pick_goal(cell.component(cid)), r.observation, rng
+            policy, r, check, pick_goal(cell.component(cid)), r.observation, rng, score
         )
         if q is None:
             raise RuntimeError(f"case 1: no IK for {name}'s target above {cid}")

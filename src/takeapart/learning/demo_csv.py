@@ -20,10 +20,12 @@ from takeapart.learning.demo_record import (
     FORMAT_VERSION,
     FRAME_COLUMNS,
     FRAME_NAMES,
+    JOINT_COLUMNS,
     SAMPLE_COLUMNS,
     DemoFormatError,
     Demonstration,
     _rename,
+    joint_columns_of,
 )
 
 
@@ -54,12 +56,15 @@ def save_csv(path: str | os.PathLike[str], demos: Sequence[Demonstration]) -> Pa
         for f in FRAME_NAMES:
             out.write("# ")
             w.writerow([name, d.robot, d.stage, f, *_pose_row(getattr(d, f"T_base_{f}"))])
-    w.writerow(SAMPLE_COLUMNS)
+    joints = joint_columns_of(path, demos)
+    w.writerow(SAMPLE_COLUMNS + (JOINT_COLUMNS if joints else ()))
     for d, name in zip(demos, names, strict=True):
         q = d.quaternions
         p = d.positions
         for j in range(d.n_samples):
-            w.writerow([name, _fmt(d.t[j]), *(_fmt(v) for v in p[j]), *(_fmt(v) for v in q[j])])
+            extra = [_fmt(v) for v in d.q[j]] if joints else []
+            w.writerow([name, _fmt(d.t[j]), *(_fmt(v) for v in p[j]), *(_fmt(v) for v in q[j]),
+                        *extra])  # fmt: skip
     return atomic_write_text(path, out.getvalue())
 
 
@@ -169,8 +174,17 @@ def load_csv(path: str | os.PathLike[str]) -> list[Demonstration]:
         raise DemoFormatError(src, "sample table", f"missing: expected a header "
                               f"'{','.join(SAMPLE_COLUMNS)}' and one row per sample")
     header_line = i + 1
-    sidx = _columns(src, header_line, rows[0], SAMPLE_COLUMNS, "sample")
+    header = [h.strip() for h in rows[0]]
+    given = [c for c in JOINT_COLUMNS if c in header]
+    if given and len(given) != len(JOINT_COLUMNS):
+        raise DemoFormatError(f"{src}:{header_line}", "sample header",
+                              f"joint columns {','.join(given)}: expected all of "
+                              f"{','.join(JOINT_COLUMNS)} or none")
+    joints = bool(given)
+    sidx = _columns(src, header_line, rows[0], SAMPLE_COLUMNS + (JOINT_COLUMNS if joints else ()),
+                    "sample")  # fmt: skip
     samples: dict[str, tuple[list[float], list[np.ndarray], int]] = {}
+    qs: dict[str, list[list[float]]] = {}
     width = max(sidx.values()) + 1
     for j, row in enumerate(rows[1:], start=header_line + 1):
         if not row or all(not c.strip() for c in row):
@@ -190,6 +204,8 @@ def load_csv(path: str | os.PathLike[str]) -> list[Demonstration]:
                                   f"{ts[-1]!r} s)")
         ts.append(tj)
         Ts.append(_pose_from(src, j, row, sidx))
+        if joints:
+            qs.setdefault(demo, []).append([_float(src, j, c, row[sidx[c]]) for c in JOINT_COLUMNS])
     demos = []
     for demo, (robot, stage, line_no) in meta.items():
         have = frames[demo]
@@ -203,7 +219,8 @@ def load_csv(path: str | os.PathLike[str]) -> list[Demonstration]:
         ts, Ts, first = samples[demo]
         try:
             demos.append(Demonstration(robot, stage, np.array(ts), np.stack(Ts), have["start"],
-                                       have["goal"], have["obstacle"], demo))
+                                       have["goal"], have["obstacle"], demo,
+                                       np.array(qs[demo]) if joints else None))
         except DemoFormatError as exc:
             at = line_no if exc.field in ("robot", "stage", "name") else first
             raise DemoFormatError(f"{src}:{at}", f"demo '{demo}': {exc.field}",

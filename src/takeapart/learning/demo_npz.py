@@ -22,6 +22,7 @@ from takeapart.learning.demo_record import (
     Demonstration,
     _rename,
     _rewrap,
+    joint_columns_of,
 )
 
 
@@ -44,6 +45,8 @@ def save_npz(path: str | os.PathLike[str], demos: Sequence[Demonstration]) -> Pa
     }
     for f in FRAME_NAMES:
         arrays[f"T_base_{f}"] = np.stack([getattr(d, f"T_base_{f}") for d in demos])
+    if joint_columns_of(path, demos):
+        arrays["q"] = np.concatenate([d.q for d in demos])
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     return atomic_write_bytes(path, buf.getvalue())
@@ -97,6 +100,9 @@ def load_npz(path: str | os.PathLike[str]) -> list[Demonstration]:
         raise DemoFormatError(src, "t", f"expected shape ({s},) (offsets[-1]), got {t.shape}")
     if T.shape != (s, 4, 4):
         raise DemoFormatError(src, "T_base_ee", f"expected shape ({s}, 4, 4), got {T.shape}")
+    q = data.get("q")
+    if q is not None and (q.shape != (s, 6) or not np.issubdtype(q.dtype, np.floating)):
+        raise DemoFormatError(src, "q", f"expected ({s}, 6) floats, got {q.dtype} {q.shape}")
     frames = {}
     for f in FRAME_NAMES:
         F = get(f"T_base_{f}")
@@ -112,6 +118,7 @@ def load_npz(path: str | os.PathLike[str]) -> list[Demonstration]:
             demos.append(Demonstration(
                 str(robots[i]), str(stages[i]), t[a:b], T[a:b],
                 frames["start"][i], frames["goal"][i], frames["obstacle"][i], name,
+                None if q is None else q[a:b],
             ))
         except DemoFormatError as exc:
             raise _rewrap(path, name, exc) from None

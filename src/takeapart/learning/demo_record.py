@@ -23,6 +23,9 @@ FRAME_COLUMNS: tuple[str, ...] = (
     "demo", "robot", "stage", "frame", "x", "y", "z", "qx", "qy", "qz", "qw",
 )
 SAMPLE_COLUMNS: tuple[str, ...] = ("demo", "t", "x", "y", "z", "qx", "qy", "qz", "qw")
+JOINTS = 6
+JOINT_COLUMNS: tuple[str, ...] = tuple(f"q{j + 1}" for j in range(JOINTS))
+"""Optional sample columns: the demonstrating arm's joint configuration (rad), all or none."""
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]*$")
 DEMO_NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.:-]*$")
 _POSE_TOL = 1e-6
@@ -73,6 +76,7 @@ class Demonstration:
     T_base_goal: np.ndarray
     T_base_obstacle: np.ndarray
     name: str = ""
+    q: np.ndarray | None = None  # (N, 6) joint configurations (rad), where recorded
 
     def __post_init__(self) -> None:
         src = f"demonstration '{self.name}'" if self.name else "demonstration"
@@ -112,6 +116,16 @@ class Demonstration:
             problem = _pose_problem(F)
             if problem:
                 fail(f"T_base_{f}", problem)
+        if self.q is not None:
+            try:
+                q = _frozen(self.q)
+            except (TypeError, ValueError) as exc:
+                raise DemoFormatError(src, "q", f"not numeric: {exc}") from exc
+            if q.shape != (t.shape[0], JOINTS):
+                fail("q", f"expected shape ({t.shape[0]}, {JOINTS}), got {q.shape}")
+            if not np.all(np.isfinite(q)):
+                fail("q", "contains NaN or infinite values")
+            object.__setattr__(self, "q", q)
         object.__setattr__(self, "t", t)
         object.__setattr__(self, "T_base_ee", T)
         for f, F in frames.items():
@@ -129,9 +143,10 @@ class Demonstration:
         T_base_obstacle: np.ndarray,
         quaternions: np.ndarray | None = None,
         name: str = "",
+        q: np.ndarray | None = None,
     ) -> Demonstration:
         """Build from positions (N, 3) and optional unit quaternions (N, 4), x y z w
-        (identity orientation when omitted)."""
+        (identity orientation when omitted), and optional joint configurations (N, 6)."""
         p = np.asarray(positions, dtype=np.float64)
         if p.ndim != 2 or p.shape[1] != 3:
             raise DemoFormatError(name or "demonstration", "positions",
@@ -142,7 +157,7 @@ class Demonstration:
             from scipy.spatial.transform import Rotation
 
             T[:, :3, :3] = Rotation.from_quat(np.asarray(quaternions, float)).as_matrix()
-        return cls(robot, stage, t, T, T_base_start, T_base_goal, T_base_obstacle, name)
+        return cls(robot, stage, t, T, T_base_start, T_base_goal, T_base_obstacle, name, q)
 
     @property
     def n_samples(self) -> int:
@@ -173,6 +188,18 @@ class Demonstration:
     def frames(self) -> np.ndarray:
         """The task frames (3, 4, 4) in the order start, goal, obstacle."""
         return np.stack([self.T_base_start, self.T_base_goal, self.T_base_obstacle])
+
+
+def joint_columns_of(path: str | Path, demos: list[Demonstration]) -> bool:
+    """Whether a file of `demos` carries joint configurations: all of them or none (a user
+    mistake otherwise: the file would lose some demonstrations' configurations)."""
+    have = [d.q is not None for d in demos]
+    if any(have) and not all(have):
+        names = [_rename(d, i) for i, d in enumerate(demos) if d.q is None]
+        raise UserError(f"{path}: {len(names)} of {len(demos)} demonstrations carry no joint "
+                        f"configurations (q), the others do (e.g. {names[0]}): a file holds "
+                        "them for all or for none")
+    return bool(have) and all(have)
 
 
 def _rename(d: Demonstration, i: int) -> str:

@@ -12,7 +12,13 @@ One demonstration (`Demonstration`, a frozen dataclass):
 * `t`  (N,) time stamps in seconds, strictly increasing, N >= 2,
 * `T_base_ee`  (N, 4, 4) end-effector poses in the robot's base frame (metres),
 * `T_base_start`, `T_base_goal`, `T_base_obstacle`  (4, 4) task frames in the same base frame,
-* `name`  an identifier (default 'demo<i>' on writing).
+* `name`  an identifier (default 'demo<i>' on writing),
+* `q`  optional (N, 6) joint configurations of the demonstrating arm at each sample (rad):
+  the branch the demonstrator's arm was on (elbow up or down, wrist flipped or not, shoulder
+  left or right), which a TCP path alone does not tell. The model keeps the final ones
+  (`takeapart.learning.train`) and the GMM-informed planner's "learned" goal policy chooses its
+  goal branch by them (`takeapart.planning.learned_goal`). A file carries them for every
+  demonstration or for none.
 
 Every pose is a homogeneous matrix whose rotation block is orthonormal with determinant +1
 (tolerance 1e-6) and whose last row is [0, 0, 0, 1].
@@ -23,6 +29,7 @@ NPZ (`.npz`, one file, many demonstrations; read with allow_pickle=False)
   `offsets`  (M + 1,) int64: the samples of demonstration i are rows offsets[i]:offsets[i+1]
   `t`  (S,) float64 seconds       `T_base_ee`  (S, 4, 4) float64
   `T_base_start`, `T_base_goal`, `T_base_obstacle`  (M, 4, 4) float64
+  `q`  optional (S, 6) float64 joint configurations, rad (rows as `t`)
 
 CSV (`.csv`, one file, many demonstrations, UTF-8): comment lines starting with '#' carry the
 format line and the task frames, then a plain table with one row per sample:
@@ -40,8 +47,9 @@ Quaternions are unit, scalar last (x, y, z, w: ROS and scipy's convention); a no
 than 1e-3 from 1 is an error (a typo, not round-off), otherwise they are normalised. Each
 demonstration has exactly one row per frame (start, goal, obstacle) in the frame block and
 its samples in the table (in any order between demonstrations, in increasing time within
-one). Columns may come in any order; extra sample columns are ignored. Positions are metres,
-times seconds. Pandas reads the sample table with `comment='#'`.
+one). Columns may come in any order; extra sample columns are ignored, except the joint
+columns `q1`..`q6` (rad): all six or none, and when they are there every sample row has them.
+Positions are metres, times seconds. Pandas reads the sample table with `comment='#'`.
 
 Orientation is recorded (and kept) but the current TP-GMM models [t, x, y, z] only.
 Every reading error is a `DemoFormatError` (a `UserError`) that names the file, the line or
@@ -67,6 +75,7 @@ from takeapart.learning.demo_record import (
     FORMAT_VERSION,
     FRAME_COLUMNS,
     FRAME_NAMES,
+    JOINT_COLUMNS,
     NAME_PATTERN,
     SAMPLE_COLUMNS,
     STAGES,
@@ -81,6 +90,7 @@ __all__ = [
     "FORMAT_VERSION",
     "FRAME_COLUMNS",
     "FRAME_NAMES",
+    "JOINT_COLUMNS",
     "NAME_PATTERN",
     "SAMPLE_COLUMNS",
     "STAGES",

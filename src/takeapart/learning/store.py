@@ -38,7 +38,10 @@ parameters and therefore identical reproductions.
               "rows": [{"k", "bic", "log_likelihood", "n_parameters", "n_iter",
                         "converged"}, ...]},
       "training": {"n_demos", "n_samples", "duration_s_mean", "duration_s_min",
-                   "duration_s_max", "init", "reg_covar", "time", "seed", "sources"}
+                   "duration_s_max", "init", "reg_covar", "time", "seed", "sources"},
+      "goal_configurations": [n][6]          optional: each demonstration's final joint
+                                             configuration (rad), where the demonstrations
+                                             carried them (the learned goal branch)
     }
 
 Loading checks everything a reproduction relies on; a missing, truncated, corrupt,
@@ -107,6 +110,7 @@ class StoredModel:
     bic: BicTable
     training: TrainingSummary | None = None
     path: Path | None = None
+    goal_q: np.ndarray | None = None  # (n_demos, 6) the demonstrations' final configurations
 
     @property
     def components(self) -> int:
@@ -160,6 +164,7 @@ def model_to_dict(stored: StoredModel) -> dict[str, Any]:
             ],
         },
         "training": None if stored.training is None else stored.training.to_dict(),
+        **({} if stored.goal_q is None else {"goal_configurations": stored.goal_q.tolist()}),
     }
 
 
@@ -244,8 +249,16 @@ def model_from_dict(d: Any, src: Path) -> StoredModel:
             training = TrainingSummary.from_dict(t)
         except TypeError as exc:
             raise ModelFileError(src, "training", f"unexpected fields: {exc}") from None
+    goal_q = None
+    if "goal_configurations" in d:
+        g = d["goal_configurations"]
+        n = len(g) if isinstance(g, list) else -1
+        if n < 1:
+            raise ModelFileError(src, "goal_configurations",
+                                 f"expected a non-empty list of joint configurations, got {g!r}")
+        goal_q = _array(src, d, "goal_configurations", (n, 6))
     model = TPGMM(weights, means, covs, frames, dims)
-    return StoredModel(robot, stage, model, bic, training, src)
+    return StoredModel(robot, stage, model, bic, training, src, goal_q)
 
 
 def _bic_from(src: Path, b: Any, k: int) -> BicTable:
@@ -316,10 +329,14 @@ class ModelStore:
         model: TPGMM,
         bic: BicTable,
         training: TrainingSummary | None = None,
+        goal_q: np.ndarray | None = None,
     ) -> Path:
-        """Save a model under (robot, stage), replacing any earlier one; returns its path."""
+        """Save a model under (robot, stage), replacing any earlier one (with the
+        demonstrations' final joint configurations `goal_q` (n, 6), where they carried
+        them); returns its path."""
         path = self.path_for(robot, stage)
-        return save_model(path, StoredModel(robot, stage, model, bic, training))
+        gq = None if goal_q is None else np.asarray(goal_q, dtype=float).reshape(-1, 6)
+        return save_model(path, StoredModel(robot, stage, model, bic, training, None, gq))
 
     def get(self, robot: str, stage: str) -> StoredModel:
         """The model for (robot, stage); a clear `UserError` when there is none or the file

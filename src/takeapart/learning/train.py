@@ -84,6 +84,15 @@ def tpgmm_dataset(demos: Sequence[Demonstration]) -> np.ndarray:
     return np.concatenate(parts, axis=0)
 
 
+def goal_configurations(demos: Sequence[Demonstration]) -> np.ndarray | None:
+    """Each demonstration's final joint configuration (n, 6), the branch its arm ended on,
+    where every demonstration carries joint configurations; None otherwise. Stored with the
+    model for the planner's learned goal branch (`takeapart.planning.learned_goal`)."""
+    if not demos or any(d.q is None for d in demos):
+        return None
+    return np.stack([np.asarray(d.q[-1], dtype=float) for d in demos])
+
+
 def summarise(
     demos: Sequence[Demonstration],
     *,

@@ -36,6 +36,9 @@ Policies:
   goal rng, and hands them to every plan and replan of the motion
   (`PlanRequest.goal_states`); under the condition-number limit only those on the start's
   branch are planned to (`condition_limit.start_branch_goal_states`);
+- `learned_valid`: the valid candidate on the branch (wrist, elbow, shoulder) that most of
+  the model's demonstrations ended on (`learned_goal`), ties to the nearer one: the posture
+  the demonstrator kept (planning problem policy "learned");
 - `nearest_goal`: the nearest candidate, unchecked;
 - the loop's "nearest" policy (the GMM-informed planner's goal in the closed loop): the valid
   candidate nearest the reference, as `nearest_valid`; the nearest candidate unchecked when
@@ -138,6 +141,18 @@ def sampled_valid(b: Branches, rng: np.random.Generator) -> int | None:
     return int(idx[int(rng.integers(len(idx)))])
 
 
+def learned_valid(b: Branches, scores: np.ndarray) -> int | None:
+    """Index of the valid candidate with the highest score (`learned_goal.scorer` of the
+    valid candidates, in their order), ties to the nearer one; None when none is valid."""
+    idx = np.flatnonzero(b.valid)
+    if len(idx) == 0:
+        return None
+    s = np.asarray(scores, dtype=float).reshape(-1)
+    if s.shape != idx.shape:
+        raise ValueError(f"learned_valid: {len(idx)} valid candidates, {len(s)} scores")
+    return int(idx[int(np.argmax(s))])  # argmax: the first of equal maxima, the nearest
+
+
 MOVEIT_MAX_GOAL_SAMPLES = 10
 """MoveIt's `max_goal_samples` default (ompl_interface's planning context)."""
 
@@ -182,7 +197,7 @@ def sampled_goal(
     return b.q[i]
 
 
-POLICIES = ("moveit", "nearest", "sampled")
+POLICIES = ("moveit", "nearest", "sampled", "learned")
 
 
 def goal_configuration(
@@ -192,20 +207,26 @@ def goal_configuration(
     T_world_tcp: np.ndarray,
     q_ref: np.ndarray,
     rng: np.random.Generator,
+    branch_score=None,
 ) -> np.ndarray | None:
-    """The loop's joint goal for a pose goal by `policy`: "nearest" | "sampled" give one
-    configuration (6,); "moveit" the goal states (n, 6) in their drawn order (the nearest
-    candidate alone when none is valid: the planner then checks it and says why). None when
-    the pose has no IK solution."""
+    """The loop's joint goal for a pose goal by `policy`: "nearest" | "sampled" | "learned"
+    (by `branch_score`, `learned_goal.scorer`) give one configuration (6,); "moveit" the goal
+    states (n, 6) in their drawn order (the nearest candidate alone when none is valid: the
+    planner then checks it and says why). None when the pose has no IK solution."""
     if policy == "moveit":
         b = branches(robot, check, T_world_tcp, q_ref)
         if len(b) == 0:
             return None
         idx = moveit_goal_states(b, rng)
         return b.q[idx] if len(idx) else b.q[:1]
-    if policy == "nearest":
+    if policy in ("nearest", "learned"):
         b = branches(robot, check, T_world_tcp, q_ref)
-        i = nearest_valid(b)
+        if policy == "nearest":
+            i = nearest_valid(b)
+        else:
+            if branch_score is None:
+                raise ValueError("the learned goal policy needs a branch_score")
+            i = learned_valid(b, branch_score(b.q[b.valid])) if b.valid.any() else None
         if i is None:
             return b.q[0] if len(b) else None
         return b.q[i]

@@ -50,6 +50,7 @@ from takeapart.world.cell import Cell, CellRobot
 class ModelChoice:
     model: TPGMM
     source: str  # a path, or "synthetic-corridor (...)"
+    goal_q: np.ndarray | None = None  # the demonstrations' final configurations (learned_goal)
 
 
 def to_base(robot: CellRobot, T_world: np.ndarray) -> np.ndarray:
@@ -283,4 +284,4 @@ def _load(root: str, robot: str, stage: str, mtime: int | None) -> ModelChoice:
     """A store's model, cached per file version (the file's modification time is part of
     the key, so a retrained model is picked up)."""
     stored = ModelStore(Path(root)).get(robot, stage)
-    return ModelChoice(stored.model, str(stored.path))
+    return ModelChoice(stored.model, str(stored.path), stored.goal_q)

@@ -43,6 +43,7 @@ from takeapart.planning.condition_limit import (
     start_branch_solutions,
 )
 from takeapart.planning.guidance import choose_model, query_frames, region_for
+from takeapart.planning.learned_goal import scorer
 from takeapart.planning.metrics import PathMetrics, fraction_in_region, path_metrics
 from takeapart.planning.ompl_planner import RRTConnectQuery
 from takeapart.planning.problem import (
@@ -220,15 +221,19 @@ def plan_motion(
     time_parameterise_path: bool = True,
     goal_policy: str = "nearest",
     max_condition: float | None = None,
+    goal_q: np.ndarray | None = None,
 ) -> PlanResult:
     """Plan robot `robot` from `q_start` to the TCP pose `T_goal` (or the configuration
     `q_goal`) in `scenes` (the exact and the fast scene of that robot, kept in step by the
     caller). `planner` 'default' (uniform sampler) or 'gmm' (`sampler` 'efficient' or
     'rejection'; the region Q from `region`, else from `model`, else from the store's model
     for (robot, stage) with the synthetic stand-in as fallback). `goal_policy` turns a pose
-    goal into joint goals (`problem.GOAL_POLICIES`: "nearest", "sampled", or "moveit":
+    goal into joint goals (`problem.GOAL_POLICIES`: "nearest", "sampled", "moveit":
     MoveIt's goal states, several goal-tree roots, the first connection wins; the result's
-    problem then holds the goal state the accepted path ends at). `q_goal` (n, 6): goal
+    problem then holds the goal state the accepted path ends at; or "learned", for either
+    planner: the branch the model's demonstrations ended on, `learned_goal`, from `goal_q`
+    (their final configurations (n, 6)) or else the store's model of (robot, stage); the
+    nearest valid branch where there are none). `q_goal` (n, 6): goal
     states drawn by the caller (the closed loop's "moveit" policy), planned to the same way.
     With `max_condition`, goal states on another branch than the start's are left out
     (`condition_limit.start_branch_goal_states`). Never raises for a bad query: the result
@@ -255,13 +260,22 @@ def plan_motion(
             problem=problem, stats={"checks": vars(validity.stats).copy()}, **kw,
         )  # fmt: skip
 
+    model_source = None
+    branch_score = None
+    if goal_policy == "learned" and T_goal is not None:
+        # the goal branch the demonstrations took: their final configurations come with the
+        # store's model (a model or region handed in has none unless `goal_q` is given)
+        if goal_q is None and model is None and region is None:
+            choice = choose_model(cell, robot, stage, store)
+            model, model_source, goal_q = choice.model, choice.source, choice.goal_q
+        branch_score = scorer(r, goal_q)
     try:
         problem = make_problem(
             r, validity, q_start, stage=stage, T_world_goal=T_goal, q_goal=q_goal,
-            exact=scenes.exact, goal_policy=goal_policy, rng=rng,
+            exact=scenes.exact, goal_policy=goal_policy, rng=rng, branch_score=branch_score,
         )  # fmt: skip
     except ProblemError as exc:
-        return failed(f"{exc.reason}: {exc.message}")
+        return failed(f"{exc.reason}: {exc.message}", model_source=model_source)
     limit_stats = None
     moved_goal = False
     if max_condition is not None:
@@ -296,7 +310,6 @@ def plan_motion(
                        "goal_states_other_branch": dropped}  # fmt: skip
 
     # -- guidance and sampler ---------------------------------------------------------------
-    model_source = None
     tg = time.perf_counter()
     if planner == "default":
 
@@ -308,7 +321,7 @@ def plan_motion(
             if model is None:
                 choice = choose_model(cell, robot, stage, store)
                 model, model_source = choice.model, choice.source
-            else:
+            elif model_source is None:
                 model_source = "given model"
             frames = query_frames(
                 cell, robot, problem.T_world_start, problem.T_world_goal, _others(scenes)
@@ -355,6 +368,8 @@ def plan_motion(
         "goal_policy": problem.goal_policy,
         "goal_states": int(len(problem.goal_states)),
         "goal_roots": query.goal_roots(),
+        "goal_demonstrations": None if branch_score is None else
+        (0 if goal_q is None else int(len(goal_q))),
         "q_constrained": sampler == "region" and planner == "gmm",
         "q_relaxed": q_relaxed,
         "condition_limit": limit_stats,

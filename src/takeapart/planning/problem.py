@@ -17,6 +17,7 @@ an impossible goal returns at once instead of running the planner to its time li
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,10 +29,12 @@ from takeapart.planning.validity import FastValidity
 from takeapart.world.cell import CellRobot
 
 STAGES = ("pick", "place")
-GOAL_POLICIES = ("nearest", "sampled", "moveit")
+GOAL_POLICIES = ("nearest", "sampled", "moveit", "learned")
 """How a pose goal becomes joint goals: the valid branch nearest the start (the default),
-one uniformly drawn valid branch (one goal state per attempt), or MoveIt's goal states
-(every valid branch in a random order, added to RRTConnect's goal tree while it runs)."""
+one uniformly drawn valid branch (one goal state per attempt), MoveIt's goal states
+(every valid branch in a random order, added to RRTConnect's goal tree while it runs), or
+the branch the model's demonstrations ended on (`planning.learned_goal`; the rule is handed
+in as `branch_score`)."""
 
 
 class ProblemError(Exception):
@@ -111,14 +114,21 @@ def select_goal(
     exact: PlanningScene | None = None,
     policy: str = "nearest",
     rng: np.random.Generator | None = None,
+    branch_score: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> GoalChoice:
     """The goal configuration by `policy` ("nearest": `goals.nearest_valid`; "sampled": one
-    uniform valid branch, `goals.sampled_valid`), or a `ProblemError`."""
+    uniform valid branch, `goals.sampled_valid`; "learned": the valid branch of the highest
+    `branch_score`, `goals.learned_valid`), or a `ProblemError`."""
     b = _branches(robot, validity, T_world_goal, q_start, exact)
     if policy == "sampled":
         if rng is None:
             raise ValueError("the sampled goal policy needs an rng")
         rank = goals.sampled_valid(b, rng)
+    elif policy == "learned":
+        if branch_score is None:
+            raise ValueError("the learned goal policy needs the query's branch_score")
+        valid = b.q[b.valid]
+        rank = goals.learned_valid(b, branch_score(valid)) if len(valid) else None
     else:
         rank = goals.nearest_valid(b)
     if rank is None:
@@ -178,10 +188,12 @@ def make_problem(
     exact: PlanningScene | None = None,
     goal_policy: str = "nearest",
     rng: np.random.Generator | None = None,
+    branch_score: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> PlanningProblem:
     """Build and check a query (start valid, goal reachable and valid) or raise
     `ProblemError`. Exactly one of `T_world_goal` and `q_goal` is given. A pose goal becomes
-    joint goals by `goal_policy` (`GOAL_POLICIES`; "moveit" and "sampled" draw from `rng`).
+    joint goals by `goal_policy` (`GOAL_POLICIES`; "moveit" and "sampled" draw from `rng`;
+    "learned" ranks the valid branches by `branch_score`, `learned_goal.scorer`).
     `q_goal` (n, 6) is a set of goal states already drawn (the closed loop's MoveIt-like
     policy): the valid ones become the problem's `q_goals` (policy "states")."""
     if goal_policy not in GOAL_POLICIES:
@@ -200,7 +212,8 @@ def make_problem(
                 raise ValueError("the moveit goal policy needs an rng")
             choice, q_goals = select_goal_states(robot, validity, T_world_goal, q_start, rng, exact)
         else:
-            choice = select_goal(robot, validity, T_world_goal, q_start, exact, goal_policy, rng)
+            choice = select_goal(robot, validity, T_world_goal, q_start, exact, goal_policy, rng,
+                                 branch_score)  # fmt: skip
         qg = choice.q_goal
         T_goal = np.asarray(T_world_goal, dtype=float)
     elif np.ndim(q_goal) == 2:
