@@ -40,11 +40,12 @@ def failing_trial(case: int, planner: str, seed: int, index: int, **kw) -> dict:
 def stress_trial(
     cells: str, seed: int, index: int, workdir: str, planner: str = "gmm",
     goal_ik: str = "auto", count_planning_time: bool = True, schedule: str = "paper",
+    depth_noise: str = "off",
 ) -> dict:
     """`stress --trial-function fake_trial:stress_trial`: the real trial's cell and report
     line (`experiments.stress`), with the run replaced by figures from the seed. Every third
     trial (by index) fails one object, and trial 4 touches something. The line says which
-    schedule the trial was given."""
+    schedule and which depth noise the trial was given."""
     from pathlib import Path
 
     from takeapart.experiments import stress
@@ -60,7 +61,8 @@ def stress_trial(
     res = {"completed": ["a_1", "b_1"], "failed": failed, "collisions": int(index == 4),
            "makespan_s": float(rng.uniform(100, 200))}
     atomic_write_json(Path(workdir) / stress.RESULTS_FILE, res)
-    return {**stress.cell_record(res, seed, path), "index": index, "schedule": schedule}
+    return {**stress.cell_record(res, seed, path), "index": index, "schedule": schedule,
+            "depth_noise": depth_noise}
 
 
 def dispatch_trial(case: int, planner: str, seed: int, index: int, **kw) -> dict:

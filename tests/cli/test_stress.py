@@ -85,9 +85,30 @@ def test_the_schedule_reaches_every_trial(tmp_path: Path) -> None:
     assert [t["schedule"] for t in runs["concurrent"]] == ["concurrent", "concurrent"]
 
 
+def test_the_depth_noise_reaches_every_trial_and_the_report(tmp_path: Path) -> None:
+    """`--depth-noise d435` goes to each trial and into stress.json and the manifest; without
+    it neither the trials' kwargs nor the manifest change, so sweeps begun before the option
+    resume (a manifest that differs refuses)."""
+    out = tmp_path / "noisy"
+    r = stress(tmp_path, "--trials", "2", "--out", str(out), "--json", "--depth-noise", "d435")
+    assert r.rc == 0, r.err
+    assert json.loads(r.out)["depth_noise"] == "d435"
+    assert json.loads((out / "stress.json").read_text())["depth_noise"] == "d435"
+    trials = [json.loads(p.read_text()) for p in sorted((out / "trials").iterdir())]
+    assert [t["depth_noise"] for t in trials] == ["d435", "d435"]
+    assert json.loads((out / "sweep.json").read_text())["depth_noise"] == "d435"
+    plain = tmp_path / "plain"
+    r = stress(tmp_path, "--trials", "1", "--out", str(plain), "--json")
+    assert r.rc == 0 and json.loads(r.out)["depth_noise"] == "off"
+    assert "depth_noise" not in json.loads((plain / "sweep.json").read_text())
+    r = stress(tmp_path, "--trials", "1", "--out", str(plain), "--resume", "--depth-noise", "d435")
+    assert r.rc == 2 and "another sweep (depth_noise: None there, 'd435' now)" in r.err
+
+
 @pytest.mark.parametrize(
     ("args", "needle"),
     [
+        (["--depth-noise", "kinect"], "--depth-noise: expected off or d435, got 'kinect'"),
         (["--schedule", "greedy"], "--schedule: expected"),
         (["--cells", "square"], "--cells: expected default or random, got 'square'"),
         (["--trials", "0"], "--trials: expected a positive number"),

@@ -1,10 +1,12 @@
 """`takeapart stress --cells default|random --trials N [--faults LIST] [--seed S] [--jobs J]
-[--schedule paper|concurrent|table] [--backend local|ray] [--resume] [--out DIR] [--json]`:
+[--schedule paper|concurrent|table] [--depth-noise off|d435] [--backend local|ray] [--resume]
+[--out DIR] [--json]`:
 N whole jobs (N per fault with --faults: `takeapart.experiments.faults`; the report then has
 a `faults` block), each a `takeapart run` in a process of its own
 (`takeapart.experiments.stress`), on the built-in cell with trial seeds derived from --seed,
 or on N random cells (trial i's cell from its seed), under the paper's schedule unless
---schedule says otherwise.
+--schedule says otherwise, with exact depth unless --depth-noise names a sensor model (each
+trial's cameras then draw their noise from its seed; stress.json says which, `depth_noise`).
 
 Per cell it reports what was done, what failed and why, contacts and makespan; the totals are
 `trials`, `seed`, `ok_rate`, `contacts` and `reasons` (keys in DESIGN.md). Every cell that
@@ -27,11 +29,13 @@ from takeapart.commands.options import (
     Address,
     AllowFallbackModel,
     Backend,
+    DepthNoiseOption,
     GoalIk,
     Reproducible,
     Resume,
     Schedule,
     allow_fallback,
+    check_depth_noise,
     check_goal_ik,
     check_number,
     check_schedule,
@@ -79,6 +83,7 @@ def register(app: typer.Typer) -> None:
                          "planned state keeps"),
         ] = 1e4,
         schedule: Schedule = "paper",
+        depth_noise: DepthNoiseOption = "off",
         json_out: Annotated[bool, typer.Option("--json")] = False,
     ) -> None:
         """Many whole jobs on the built-in cell or on random cells: done, failed, contacts.
@@ -88,6 +93,7 @@ def register(app: typer.Typer) -> None:
 
         check_goal_ik(goal_ik)
         check_schedule(schedule)
+        check_depth_noise(depth_noise)
         if cells not in st.CELLS:
             raise UserError(f"--cells: expected {' or '.join(st.CELLS)}, got '{cells}'")
         if planner not in ("gmm", "default"):
@@ -130,6 +136,7 @@ def register(app: typer.Typer) -> None:
         specs = st.trial_specs(
             cells, trials, seed, folder, planner, goal_ik, not reproducible, env, function,
             faults=fault_names, max_condition=max_condition, schedule=schedule,
+            depth_noise=depth_noise,
         )
         manifest = {
             "sweep": "stress", "cells": cells, "trials": trials, "seed": seed,
@@ -137,6 +144,8 @@ def register(app: typer.Typer) -> None:
             "allow_fallback_model": fallback_model, "models": env.get("TAKEAPART_MODELS"),
             "trial_function": function, "faults": fault_names, "max_condition": max_condition,
             "schedule": schedule,
+            # only when on: a sweep begun before the option resumes with the manifest it wrote
+            **({"depth_noise": depth_noise} if depth_noise != "off" else {}),
         }  # fmt: skip
         finished = prepare_sweep(out, manifest, [s.key for s in specs], resume)
         from rich.console import Console
@@ -165,7 +174,8 @@ def register(app: typer.Typer) -> None:
             err.print(f"stress: stopped after {count['done']} of {len(specs)} trials{kept}",
                       soft_wrap=True)  # fmt: skip
             raise
-        res.update({"planner": planner, "jobs": jobs, "backend": backend, "schedule": schedule})
+        res.update({"planner": planner, "jobs": jobs, "backend": backend, "schedule": schedule,
+                    "depth_noise": depth_noise})  # fmt: skip
         atomic_write_json(folder / "stress.json", res)
         if json_out:
             sys.stdout.write(to_json(res) + "\n")

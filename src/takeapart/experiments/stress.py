@@ -97,14 +97,15 @@ def cell_record(res: dict, seed: int, cell: Path) -> dict:
 def run_stress_trial(
     cells: str, seed: int, index: int, workdir: str, planner: str = "gmm",
     goal_ik: str = "auto", count_planning_time: bool = True, fault: str | None = None,
-    max_condition: float = 1e4, schedule: str = "paper",
+    max_condition: float = 1e4, schedule: str = "paper", depth_noise: str = "off",
 ) -> dict:  # fmt: skip
     """One stress trial: its cell, the whole job on it (`run_case3`) with its fault armed
-    (`experiments.faults`), its report line; the run's results.json is written beside the
-    cell."""
+    (`experiments.faults`) and its cameras' depth noise (`sim.depth_noise.MODELS`, drawn from
+    the trial's seed), its report line; the run's results.json is written beside the cell."""
     from takeapart.execution.records import GiveUp
     from takeapart.experiments.case3 import run_case3
     from takeapart.experiments.faults import install, plan_fault
+    from takeapart.sim.depth_noise import make
     from takeapart.world.cell import Cell
 
     path = prepare_cell(cells, seed, Path(workdir))
@@ -118,8 +119,9 @@ def run_stress_trial(
     setup = (lambda loop: install(loop, plan)) if plan is not None else None
     res, _, _ = run_case3(cell, planner, seed, count_planning_time, goal_ik=goal_ik, setup=setup,
                           give_up=GiveUp(max_condition=max_condition),
-                          schedule=schedule)  # fmt: skip
+                          schedule=schedule, depth_noise=make(depth_noise))  # fmt: skip
     res["models"] = models
+    res["depth_noise"] = depth_noise
     line = cell_record(res, seed, path)
     if plan is not None:
         res["fault"] = plan.as_dict()
@@ -135,6 +137,7 @@ def trial_specs(
     cells: str, trials: int, seed: int, out: Path, planner: str, goal_ik: str,
     count_planning_time: bool, env: dict[str, str], function: str = TRIAL_FUNCTION,
     faults: list[str] | None = None, max_condition: float = 1e4, schedule: str = "paper",
+    depth_noise: str = "off",
 ) -> list[TrialSpec]:  # fmt: skip
     """The trials: `trials` of them, or with `faults` `trials` per fault, trial i of every
     fault on the same seed (and cell), so that the faults compare on the same jobs."""
@@ -152,6 +155,8 @@ def trial_specs(
                 kwargs["max_condition"] = max_condition
             if schedule != "paper":  # the kwargs of earlier sweeps stay as they were (--resume)
                 kwargs["schedule"] = schedule
+            if depth_noise != "off":
+                kwargs["depth_noise"] = depth_noise
             specs.append(TrialSpec(key, function, kwargs, {"seed": s, "index": i}, dict(env)))
     return specs
 
