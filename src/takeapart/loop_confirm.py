@@ -20,7 +20,9 @@ from takeapart.perception.placed_fit import DepthView, SeenHeights, fit_placed_p
 from takeapart.perception.placement_check import (
     MIN_PIXELS,
     TopFaceEvidence,
+    face_height,
     face_pixels,
+    resolves,
     top_face_evidence,
 )
 from takeapart.perception.viewpoints import axis_hit
@@ -127,7 +129,8 @@ class LoopConfirmation:
         verdicts: dict[str, tuple] = {}
         for i, b in boxes.items():
             verdicts[i] = ("unknown", None)
-            for frames in (fixed, [self.release_frames.get(i)]):
+            deciding = [f for f in fixed if self._resolves(f.T_world_camera, b)]
+            for frames in (deciding, [self.release_frames.get(i)]):
                 frames = [f for f in frames if f is not None]
                 if not frames:
                     continue
@@ -139,9 +142,20 @@ class LoopConfirmation:
                     break
         return verdicts
 
+    def _resolves(self, T_world_camera: np.ndarray, box: Box) -> bool:
+        """Whether a fixed camera's depth noise at the box's range leaves it able to decide
+        the box's top face (`placement_check.resolves`, with the RMS the loop is told of the
+        sensor, `WorkspaceMap.depth_sigma`; always without a sensor model)."""
+        sigma = getattr(self.ex.wmap, "depth_sigma", None)
+        if sigma is None:
+            return True
+        dist = float(np.linalg.norm(np.asarray(box.T_world_box)[:3, 3] - T_world_camera[:3, 3]))
+        return resolves(face_height(box.T_world_box, box.size), float(sigma(dist)))
+
     def _fixed_cameras_see(self, box: Box) -> bool:
         """Whether a fixed camera sees the place of the box's top face on at least
-        `LOOK_BELOW_PIXELS` pixels, within its field of view and depth range
+        `LOOK_BELOW_PIXELS` pixels, within its field of view and depth range, with depth
+        noise there small enough to decide it (`_resolves`)
         (`placement_check.face_pixels`; an arm above it hides it for the moment, but the
         camera sees that place). Not from the depth: an arm in front of a place beyond the
         range returns depth, and the place then went unconfirmed once the arm had moved away
@@ -151,7 +165,7 @@ class LoopConfirmation:
             if f is None:
                 return True  # an outage: the camera is there; the confirmation waits for it
             n = face_pixels(f.intrinsics, f.T_world_camera, box.T_world_box, box.size)
-            if n >= LOOK_BELOW_PIXELS:
+            if n >= LOOK_BELOW_PIXELS and self._resolves(f.T_world_camera, box):
                 return True
         return False
 

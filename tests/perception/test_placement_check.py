@@ -124,3 +124,42 @@ def test_face_pixels_counts_the_distinct_pixels_of_the_face_points_by_hand():
     assert face_pixels(K, T_CAM, T, busbar) < LOOK_BELOW_PIXELS
     module = np.array([0.22, 0.30, 0.035])
     assert face_pixels(K, T_CAM, pose((0.0, 0.0, 0.0175)), module) >= LOOK_BELOW_PIXELS
+
+
+def test_resolves_worked_by_hand():
+    """present share (Phi(u) - Phi(-l)) / Phi(u), u = max(2 cm, h/2) / sigma, l = 0.6 h /
+    sigma, against 0.8. An 8 mm busbar 2.6 m from a D435 (sigma = 2.6^2 x 0.08 / (424 x
+    0.05) = 25.5 mm): u = 0.784, l = 0.188, (0.7835 - 0.4254) / 0.7835 = 0.457, not decided;
+    a 60 mm plug: u = 1.176, l = 1.411, (0.8802 - 0.0791) / 0.8802 = 0.910, decided; at
+    2 mm of noise the busbar gives (1 - 0.0082) / 1 = 0.992; exact depth always decides."""
+    from takeapart.perception.placement_check import face_height, present_share, resolves
+    from takeapart.sim.depth_noise import DepthNoise
+
+    sigma = float(DepthNoise.d435().depth_rms_m(2.6))
+    assert sigma == pytest.approx(0.02551, abs=1e-4)
+    assert present_share(0.008, sigma) == pytest.approx(0.457, abs=0.002)
+    assert not resolves(0.008, sigma)
+    assert present_share(0.060, sigma) == pytest.approx(0.910, abs=0.002)
+    assert resolves(0.060, sigma)
+    assert present_share(0.008, 0.002) == pytest.approx(0.992, abs=0.001)
+    assert resolves(0.008, 0.0) and present_share(0.008, 0.0) == 1.0
+    # the height is the box's extent along the axis nearest the vertical
+    assert face_height(pose((0, 0, 0), (np.pi / 2, 0, 0)), np.array([0.2, 0.1, 0.04])) == 0.1
+
+
+@pytest.mark.parametrize(("height", "sigma"), [(0.008, 0.025), (0.04, 0.02), (0.04, 0.008)])
+def test_the_present_share_under_noise_is_the_one_resolves_assumes(height, sigma):
+    """Monte Carlo: a part there under Gaussian depth noise of RMS sigma (the camera looks
+    straight down, so a depth error is a height error) has the present share among the pixels
+    with evidence that `present_share` gives."""
+    from takeapart.perception.placement_check import present_share
+
+    size = np.array([0.30, 0.20, height])
+    T = pose((0.0, 0.0, height / 2))
+    there = _depth_of_scene([((-0.15, 0.15, -0.1, 0.1), height)])
+    rng = np.random.default_rng(5)
+    shares = []
+    for _ in range(40):
+        ev = top_face_evidence(there + rng.normal(0, sigma, there.shape), K, T_CAM, T, size)
+        shares.append(ev.present / ev.with_evidence)
+    assert np.mean(shares) == pytest.approx(present_share(height, sigma), abs=0.02)

@@ -22,10 +22,21 @@ the release, the size its detection measured):
 
 The same test tells a part that slipped in the gripper (set down off its slot: part of the
 top face absent) from one that landed where planned.
+
+A noisy camera decides only where it can (`resolves`). Under Gaussian depth noise of RMS sigma
+(the camera's at the face's range), a pixel of a face that is there lands above the present
+band with probability 1 - Phi(u) (no evidence), u = max(2 cm, h / 2) / sigma, and in the band
+with probability Phi(u) - Phi(-l), where l = (1 - PRESENT_SHARE) h / sigma. So the expected
+present share among the pixels with evidence is (Phi(u) - Phi(-l)) / Phi(u)
+(`present_share`). Where that is below ``RESOLVE_PRESENT``, a part that is there reads as
+absent too often. An 8 mm busbar 2.6 m from a D435 (sigma 25 mm) gives 0.46, and a 35 mm
+module 0.75. Such a camera gives no verdict on that part, and a nearer one decides: the
+placing robot's wrist camera, from above the slot.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,6 +47,7 @@ GRID_M = 0.01
 MIN_SHARE = 0.6
 MIN_PIXELS = 8
 PRESENT_SHARE = 0.4  # below this share of the height above the expected bottom: absent
+RESOLVE_PRESENT = 0.8  # a camera decides where a face pixel is present this likely (`resolves`)
 
 
 @dataclass(frozen=True)
@@ -56,6 +68,34 @@ class TopFaceEvidence:
         if self.with_evidence < min_pixels:
             return "unknown"
         return "present" if self.present >= min_share * self.with_evidence else "absent"
+
+
+def face_height(T_world_box: np.ndarray, size: np.ndarray) -> float:
+    """The box's extent along the axis nearest the world's vertical (its top face's height
+    above its bottom)."""
+    T = np.asarray(T_world_box, float)
+    return float(np.asarray(size, float)[int(np.argmax(np.abs(T[2, :3])))])
+
+
+def _phi(z: float) -> float:
+    return 0.5 * (1.0 + math.erf(z / math.sqrt(2.0)))
+
+
+def present_share(height_m: float, sigma_m: float) -> float:
+    """The expected share of present pixels among those with evidence, for a top face
+    `height_m` above its floor that is there, seen with Gaussian depth noise of RMS `sigma_m`
+    (module docstring); 1 for an exact camera."""
+    if sigma_m <= 0.0:
+        return 1.0
+    h, s = float(height_m), float(sigma_m)
+    u = _phi(max(0.02, 0.5 * h) / s)
+    return (u - _phi(-(1.0 - PRESENT_SHARE) * h / s)) / u
+
+
+def resolves(height_m: float, sigma_m: float) -> bool:
+    """Whether a camera whose depth RMS at the face is `sigma_m` decides a top face `height_m`
+    above its floor: `present_share` at least `RESOLVE_PRESENT`. An exact camera always does."""
+    return present_share(height_m, sigma_m) >= RESOLVE_PRESENT
 
 
 def top_face_points(T_world_box: np.ndarray, size: np.ndarray, grid: float = GRID_M):
@@ -88,8 +128,7 @@ def top_face_evidence(
     expected top face of a box; see the module docstring."""
     T_box = np.asarray(T_world_box, float)
     size = np.asarray(size, float)
-    up = int(np.argmax(np.abs(T_box[2, :3])))
-    height = float(size[up])
+    height = face_height(T_box, size)
     bottom = float(T_box[2, 3]) - 0.5 * height
     low = bottom + PRESENT_SHARE * height
     high = bottom + height + max(0.02, 0.5 * height)
