@@ -22,7 +22,7 @@ import numpy as np
 
 from takeapart.execution.executor import PlannerFn, PlanRequest
 from takeapart.execution.trajectory import JointTrajectory
-from takeapart.learning.store import ModelStore, packaged_store
+from takeapart.learning.store import ModelStore
 from takeapart.planning.planner import plan_motion
 from takeapart.planning.queries import QueryScenes
 from takeapart.planning.scene import PlanningScene
@@ -47,7 +47,9 @@ def make_planner(
     joint-interpolation variant, or "region", the paper's Algorithm 1); the default planner's
     is uniform whatever it says."""
     rng = np.random.default_rng(seed)
-    store = store if store is not None else packaged_store()
+    # store None: the search path (`store.model_stores()`: the folders of --models, then the
+    # packaged models), as `check_models` looked them up before the run; the packaged store
+    # alone here left a run's --models unused by its planner
 
     def plan(req: PlanRequest, fast: SphereScene, exact: PlanningScene):
         # keep new paths `map_margin` clear of what the map holds (things that move), as far

@@ -70,9 +70,7 @@ def scorer(robot: CellRobot, goal_q: np.ndarray | None) -> Callable[[np.ndarray]
 
 def store_scorer(cell, robot: str, stage: str, store=None) -> Callable[[np.ndarray], np.ndarray]:
     """`scorer` for `robot` of `cell` with the final configurations of its model of `stage`
-    (`guidance.choose_model`: `store`, else the packaged models, as the loop's planner)."""
-    from takeapart.learning.store import packaged_store
+    (`guidance.choose_model`: `store`, else the search path, as the loop's planner)."""
     from takeapart.planning.guidance import choose_model
 
-    choice = choose_model(cell, robot, stage, store if store is not None else packaged_store())
-    return scorer(cell.robot(robot), choice.goal_q)
+    return scorer(cell.robot(robot), choose_model(cell, robot, stage, store).goal_q)
