@@ -155,7 +155,7 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
             skip_same_frame=fast.map,
             give_up=give_up,
         )
-        self.service = service if service is not None else DetectionService()
+        self.service = service if service is not None else DetectionService.for_sensor(depth_sigma)
         tools = {r.tool.name for r in cell.robots}
         self.table = table if table is not None else LookupTable.default(known_tools=tools)
         self.policy = schedule_policy(schedule, self.table)  # an unknown schedule raises

@@ -99,3 +99,38 @@ def test_orientation_error_symmetries():
     assert orientation_error_deg(turned, T, size) == pytest.approx(10.0, abs=1e-6)
     # a square face: yaw does not count, only the normal
     assert orientation_error_deg(turned, T, (0.1, 0.1, 0.05)) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_a_tall_box_under_d435_noise_is_located_once_the_band_knows_the_sensor():
+    """A 70 x 50 x 60 mm box (the service plug's size) seen obliquely from 0.9 m, under the
+    D435 noise model: with the 4 mm inlier band of exact depth the top face's refit keeps too
+    few points and the centre drifts; with the band widened to 2.5 RMS at the mask's depth
+    (the sensor's data sheet, `FusionConfig.depth_sigma`) it stays within a few mm. Without
+    noise, a sensor model of zero RMS changes nothing, to the bit."""
+    from takeapart.sim.depth_noise import DepthNoise
+
+    K = CameraIntrinsics.d435(640, 480)
+    T_cam = look_at_optical((0.3, -0.2, 0.85), (0.0, 0.0, 0.03), (0.0, 0.0, 1.0))
+    T_box = np.eye(4)
+    T_box[:3, :3] = _rotz(0.3)
+    T_box[:3, 3] = (0.0, 0.0, 0.03)
+    size = np.array([0.07, 0.05, 0.06])
+    floor = Box.aabb((-1, -1, -0.01), (1, 1, 0.0))
+    depth = raycast_depth(K, T_cam, boxes=[Box(T_box, size / 2), floor])
+    only = raycast_depth(K, T_cam, boxes=[Box(T_box, size / 2)])
+    mask = (only > 0) & (np.abs(only - depth) < 1e-9)
+    model = DepthNoise.d435()
+    exact = fuse_mask(mask, depth, K, T_cam)
+    zero = fuse_mask(mask, depth, K, T_cam, FusionConfig(depth_sigma=lambda z: 0.0))
+    np.testing.assert_array_equal(exact.T_world_obj, zero.T_world_obj)
+    rng = np.random.default_rng(2)
+    err = {"4 mm": [], "sensor": []}
+    for _ in range(12):
+        noisy = model.apply(depth, rng, None, K)
+        for name, cfg in (("4 mm", FusionConfig()),
+                          ("sensor", FusionConfig(depth_sigma=model.depth_rms_m))):
+            f = fuse_mask(mask, noisy, K, T_cam, cfg)
+            err[name].append(np.inf if f is None else
+                             1e3 * np.linalg.norm(f.centroid - T_box[:3, 3]))  # fmt: skip
+    assert np.median(err["sensor"]) < 5.0
+    assert np.median(err["sensor"]) < np.median(err["4 mm"])

@@ -38,7 +38,7 @@ from takeapart.perception.dataset import (
     load_split,
 )
 from takeapart.perception.detector import YoloSegDetector
-from takeapart.perception.fusion import fuse_mask, orientation_error_deg
+from takeapart.perception.fusion import FusionConfig, fuse_mask, orientation_error_deg
 from takeapart.perception.metrics import (
     GroundTruth,
     Prediction,
@@ -239,6 +239,8 @@ class _NoisyLocalisation:
 
     def __init__(self, model: DepthNoise, seed: int):
         self.model = model
+        # the fusion told the sensor's data-sheet RMS, as the loop's (`FusionConfig`)
+        self.fusion = FusionConfig(depth_sigma=model.depth_rms_m)
         self.rng = np.random.default_rng([seed, 29])
         self.cen: dict[bool, list[float]] = {True: [], False: []}
         self.ori: dict[bool, list[float]] = {True: [], False: []}
@@ -252,7 +254,7 @@ class _NoisyLocalisation:
 
     def add(self, mask: np.ndarray, inst: dict, Tg: np.ndarray, truth_mask: bool) -> None:
         g = self._g
-        f = fuse_mask(mask, self._depth, g.intrinsics, g.T_world_camera)
+        f = fuse_mask(mask, self._depth, g.intrinsics, g.T_world_camera, self.fusion)
         if f is None:
             self.lost[truth_mask] += 1
             return

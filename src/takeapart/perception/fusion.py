@@ -26,6 +26,12 @@ when required, its 6-DoF pose". Here:
    The extent along x and y is the 1st-99th percentile range of the inliers; the face's centre
    is the middle of that range (the mean would lean towards the camera, where perspective
    samples the face more densely).
+   With a sensor model (``depth_sigma``: the depth RMS at a range, from the sensor's data
+   sheet, as the map's self filter is told), the inlier band is at least ``noise_sigmas``
+   times the RMS at the mask's median depth. A D435 at 0.9 m has an RMS of 3 mm, so a 4 mm
+   band is 1.3 RMS and cuts into the face itself. On the 20 evaluation images' true masks
+   under D435 noise, the service plug's centre was 8.0 mm off at the median with the 4 mm
+   band, against 2.9 mm with the band widened (2.1 mm on exact depth).
 5. **Height**: what the object stands on is seen in a ring of pixels around the mask; the
    median distance, below the top face, of the ring points that lie below it is the object's
    height. The object's centre is the face centre moved half the height down the normal.
@@ -37,7 +43,8 @@ robot's base frame: ``pose_in(robot.T_world_base)``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -53,6 +60,9 @@ class FusionConfig:
     edge_threshold: float = 0.008  # metres between 4-neighbours
     min_points: int = 12
     plane_inlier_m: float = 0.004
+    # the sensor's depth RMS (m) at a depth (m), or None (exact depth); see step 3
+    depth_sigma: Callable[[float], float] | None = None
+    noise_sigmas: float = 2.5
     ring_px: int = 7  # width of the ring around the mask that shows the support
     ring_gap_px: int = 2  # pixels skipped between the mask and the ring
     max_points: int = 6000  # subsampled above this (PCA needs no more)
@@ -124,6 +134,9 @@ def fuse_mask(
             break
     if pts is None or len(pts) < cfg.min_points:
         return None
+    if cfg.depth_sigma is not None:  # the inlier band no narrower than the sensor's noise
+        band = cfg.noise_sigmas * float(cfg.depth_sigma(float(np.median(z[mm]))))
+        cfg = replace(cfg, plane_inlier_m=max(cfg.plane_inlier_m, band))
     cam = T[:3, 3]
     normals = _pixel_normals(pts, uv, z.shape)
     pts_all, step = pts, 1

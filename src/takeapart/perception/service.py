@@ -142,6 +142,12 @@ class DetectionService:
         self.merge_distance = float(merge_distance)
         self.min_mask_px = int(min_mask_px)
 
+    @classmethod
+    def for_sensor(cls, depth_sigma) -> DetectionService:
+        """The service for cameras of a known depth noise (`FusionConfig.depth_sigma`: the
+        RMS at a depth; None: exact depth, the defaults)."""
+        return cls(fusion=FusionConfig(depth_sigma=depth_sigma))
+
     @property
     def detector(self):
         if self._detector is None:
