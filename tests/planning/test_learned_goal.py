@@ -129,3 +129,40 @@ def test_the_shipped_models_carry_their_demonstrations_branches() -> None:
             m = packaged_store().get(key, stage)
             assert m.goal_q is not None and m.goal_q.shape == (m.training.n_demos, 6)
             assert len(demonstrated_branches(meas, m.goal_q)) >= 1
+
+
+def test_an_unreachable_learned_branch_falls_back_to_moveit_s_goal_states(query, monkeypatch):
+    """Where RRTConnect finds no path to the learned branch within its share of the time
+    (`LEARNED_SHARE`), every valid branch becomes a goal-tree root (MoveIt's goal states) for
+    the rest: here the search to a single goal state is made to fail, and the query ends on
+    a valid branch, the stats saying so; a learned branch that is reached needs no fallback."""
+    from takeapart.planning import ompl_planner, planner
+    from takeapart.planning.ompl_planner import SolveResult
+
+    cell, r, scenes, q0, T, b = query
+    kw = dict(stage="pick", T_goal=T, planner="default", seed=1, goal_policy="learned",
+              time_parameterise_path=False, exact_check=False, time_limit_s=2.0)  # fmt: skip
+    res = plan_motion(cell, scenes, "r1", q0, **kw)
+    assert res.success and res.stats["goal_fell_back"] is False
+    limits = []
+    real = ompl_planner.RRTConnectQuery.solve
+
+    def solve(self, limit):
+        limits.append((len(self.goal_roots_in), limit))
+        if len(self.goal_roots_in) == 1:  # the learned branch alone: no path
+            return SolveResult(False, "Timeout", np.zeros((0, 6)), limit)
+        return real(self, limit)
+
+    def init(self, validity, q_start, q_goal, *a, **k):
+        self.goal_roots_in = np.atleast_2d(q_goal)
+        init.real(self, validity, q_start, q_goal, *a, **k)
+
+    init.real = ompl_planner.RRTConnectQuery.__init__
+    monkeypatch.setattr(ompl_planner.RRTConnectQuery, "__init__", init)
+    monkeypatch.setattr(ompl_planner.RRTConnectQuery, "solve", solve)
+    res = plan_motion(cell, scenes, "r1", q0, **kw)
+    assert res.success and res.stats["goal_fell_back"] is True
+    assert res.problem.goal_policy == "moveit"
+    assert len(limits) == 2 and limits[0] == (1, pytest.approx(2.0 * planner.LEARNED_SHARE))
+    assert limits[1][0] == int(b.valid.sum())
+    assert any(np.allclose(res.problem.q_goal, q) for q in b.q[b.valid])

@@ -69,6 +69,9 @@ from takeapart.robots.singularity import SingularityMeasure
 from takeapart.world.cell import Cell
 
 PLANNERS = ("gmm", "default")
+LEARNED_SHARE = 0.5
+"""The learned goal branch's share of a query's time limit where other branches are valid:
+when it finds no path, MoveIt's goal states (every valid branch) get the rest."""
 SAMPLER_MODES = ("efficient", "rejection", "region")
 ALGORITHM1_SAMPLER = "region"
 """Algorithm 1 as the paper has it: samples in Q, edges and shortcuts kept in Q
@@ -233,7 +236,9 @@ def plan_motion(
     problem then holds the goal state the accepted path ends at; or "learned", for either
     planner: the branch the model's demonstrations ended on, `learned_goal`, from `goal_q`
     (their final configurations (n, 6)) or else the store's model of (robot, stage); the
-    nearest valid branch where there are none). `q_goal` (n, 6): goal
+    nearest valid branch where there are none; with other valid branches and no
+    `max_condition`, MoveIt's goal states once it has found no path in `LEARNED_SHARE` of
+    the time, `stats["goal_fell_back"]`). `q_goal` (n, 6): goal
     states drawn by the caller (the closed loop's "moveit" policy), planned to the same way.
     With `max_condition`, goal states on another branch than the start's are left out
     (`condition_limit.start_branch_goal_states`). Never raises for a bad query: the result
@@ -349,17 +354,28 @@ def plan_motion(
         constraint = RegionConstraint(r, region, problem.q_start, problem.q_goal)
         constrained = plan_validity = ConstrainedValidity(validity, constraint)
     guidance_s = time.perf_counter() - tg
-    budget = time_limit_s * (Q_CONSTRAINED_SHARE if constrained is not None else 1.0)
+    # the learned branch gets LEARNED_SHARE of the time where other branches are valid; then
+    # MoveIt's goal states (every valid branch a goal-tree root) get the rest
+    fallback = (goal_policy == "learned" and T_goal is not None and max_condition is None
+                and problem.goal is not None and problem.goal.n_valid >= 2)  # fmt: skip
+    first_limit = time_limit_s * (LEARNED_SHARE if fallback else 1.0)
+    budget = first_limit * (Q_CONSTRAINED_SHARE if constrained is not None else 1.0)
     query = RRTConnectQuery(plan_validity, problem.q_start, problem.goal_states, make, ompl_seed)
     solved = query.solve(budget)
-    q_relaxed = False
+    q_relaxed = goal_fell_back = False
     if constrained is not None and not solved.solved:
         # no path in Q' within its share: search again without the constraint ("as far as
         # validity allows"), the same sampler, the rest of the time limit
         q_relaxed = True
         constrained = None
         query = RRTConnectQuery(validity, problem.q_start, problem.goal_states, make, ompl_seed)
-        solved = query.solve(max(time_limit_s - budget, 1e-3))
+        solved = query.solve(max(first_limit - budget, 1e-3))
+    if fallback and not solved.solved:
+        goal_fell_back = True
+        problem = make_problem(r, validity, q_start, stage=stage, T_world_goal=T_goal,
+                               exact=scenes.exact, goal_policy="moveit", rng=rng)  # fmt: skip
+        query = RRTConnectQuery(validity, problem.q_start, problem.goal_states, make, ompl_seed)
+        solved = query.solve(max(time_limit_s - (time.perf_counter() - t0), 1e-3))
     planning_s = time.perf_counter() - t0
     planning_cpu_s = time.process_time() - c0
     stats = {
@@ -372,6 +388,7 @@ def plan_motion(
         (0 if goal_q is None else int(len(goal_q))),
         "q_constrained": sampler == "region" and planner == "gmm",
         "q_relaxed": q_relaxed,
+        "goal_fell_back": goal_fell_back,
         "condition_limit": limit_stats,
     }
     if not solved.solved:
