@@ -14,6 +14,19 @@ def _rotz(a: float) -> np.ndarray:
     return pose((0, 0, 0), (0, 0, a))[:3, :3]
 
 
+def _box_on_floor(K, T_cam, yaw: float, centre, size) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(its pose, the depth image, its exact mask) of a box turned by `yaw` on a floor at
+    z = 0, ray cast from `T_cam`."""
+    T_box = np.eye(4)
+    T_box[:3, :3] = _rotz(yaw)
+    T_box[:3, 3] = centre
+    box = Box(T_box, np.asarray(size) / 2)
+    floor = Box.aabb((-1, -1, -0.01), (1, 1, 0.0))
+    depth = raycast_depth(K, T_cam, boxes=[box, floor])
+    only_box = raycast_depth(K, T_cam, boxes=[box])
+    return T_box, depth, (only_box > 0) & (np.abs(only_box - depth) < 1e-9)
+
+
 @pytest.fixture(scope="module")
 def render():
     from takeapart.world.cell import Cell
@@ -51,15 +64,8 @@ def test_leaf_cells_located_on_a_render(render):
 def test_analytic_box_with_holes_and_flying_pixels():
     K = CameraIntrinsics.d435(320, 240)
     T_cam = look_at_optical((0.15, -0.1, 0.8), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0))
-    T_box = np.eye(4)
-    T_box[:3, :3] = _rotz(0.5)
-    T_box[:3, 3] = (0.02, 0.03, 0.05)
     size = np.array([0.20, 0.08, 0.10])
-    box = Box(T_box, size / 2)
-    floor = Box.aabb((-1, -1, -0.01), (1, 1, 0.0))
-    depth = raycast_depth(K, T_cam, boxes=[box, floor])
-    only_box = raycast_depth(K, T_cam, boxes=[box])
-    mask = (only_box > 0) & (np.abs(only_box - depth) < 1e-9)
+    T_box, depth, mask = _box_on_floor(K, T_cam, 0.5, (0.02, 0.03, 0.05), size)
     depth = depth.copy()
     rng = np.random.default_rng(0)
     holes = rng.random(depth.shape) < 0.05
@@ -111,14 +117,8 @@ def test_a_tall_box_under_d435_noise_is_located_once_the_band_knows_the_sensor()
 
     K = CameraIntrinsics.d435(640, 480)
     T_cam = look_at_optical((0.3, -0.2, 0.85), (0.0, 0.0, 0.03), (0.0, 0.0, 1.0))
-    T_box = np.eye(4)
-    T_box[:3, :3] = _rotz(0.3)
-    T_box[:3, 3] = (0.0, 0.0, 0.03)
     size = np.array([0.07, 0.05, 0.06])
-    floor = Box.aabb((-1, -1, -0.01), (1, 1, 0.0))
-    depth = raycast_depth(K, T_cam, boxes=[Box(T_box, size / 2), floor])
-    only = raycast_depth(K, T_cam, boxes=[Box(T_box, size / 2)])
-    mask = (only > 0) & (np.abs(only - depth) < 1e-9)
+    T_box, depth, mask = _box_on_floor(K, T_cam, 0.3, (0.0, 0.0, 0.03), size)
     model = DepthNoise.d435()
     exact = fuse_mask(mask, depth, K, T_cam)
     zero = fuse_mask(mask, depth, K, T_cam, FusionConfig(depth_sigma=lambda z: 0.0))

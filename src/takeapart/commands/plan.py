@@ -175,13 +175,15 @@ def _print(out: dict) -> None:
     t.add_row("duration", _fmt(out["duration_s"], " s"))
     t.add_row("min clearance", _fmt(out["min_clearance_m"], " m"))
     if out.get("goal_policy"):
-        goal = out.get("goal") or {}
+        parts = [out["goal_policy"]]
+        goal = out.get("goal")
+        if goal:
+            parts.append(f"IK branch {goal['chosen_rank'] + 1} of {goal['ik_branches']} by "
+                         f"nearness ({goal['valid_branches']} valid)")  # fmt: skip
         demos = (out.get("stats") or {}).get("goal_demonstrations")
-        what = f"{out['goal_policy']}" + (
-            f", IK branch {goal['chosen_rank'] + 1} of {goal['ik_branches']} by nearness "
-            f"({goal['valid_branches']} valid)" if "chosen_rank" in goal else "") + (
-            f", {demos} demonstrations' branches" if demos is not None else "")  # fmt: skip
-        t.add_row("goal policy", what)
+        if demos is not None:
+            parts.append(f"{demos} demonstrations' branches")
+        t.add_row("goal policy", ", ".join(parts))
     if out.get("in_q_raw") is not None:
         share = f"{out['in_q_raw']:.2f} / {out['in_q_simplified']:.2f}"
         t.add_row("TCP in Q (raw / simplified)", share)

@@ -49,6 +49,7 @@ Policies:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -207,7 +208,7 @@ def goal_configuration(
     T_world_tcp: np.ndarray,
     q_ref: np.ndarray,
     rng: np.random.Generator,
-    branch_score=None,
+    branch_score: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> np.ndarray | None:
     """The loop's joint goal for a pose goal by `policy`: "nearest" | "sampled" | "learned"
     (by `branch_score`, `learned_goal.scorer`) give one configuration (6,); "moveit" the goal
@@ -226,7 +227,7 @@ def goal_configuration(
         else:
             if branch_score is None:
                 raise ValueError("the learned goal policy needs a branch_score")
-            i = learned_valid(b, branch_score(b.q[b.valid])) if b.valid.any() else None
+            i = learned_valid(b, branch_score(b.q[b.valid]))
         if i is None:
             return b.q[0] if len(b) else None
         return b.q[i]

@@ -31,12 +31,16 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from takeapart.planning.condition_limit import branch_signs
 from takeapart.robots.singularity import SingularityMeasure
-from takeapart.world.cell import CellRobot
+from takeapart.world.cell import Cell, CellRobot
+
+if TYPE_CHECKING:
+    from takeapart.learning.store import ModelStore
 
 Branch = tuple[int, int, int]  # (wrist, elbow, shoulder) signs
 
@@ -68,7 +72,9 @@ def scorer(robot: CellRobot, goal_q: np.ndarray | None) -> Callable[[np.ndarray]
     return score
 
 
-def store_scorer(cell, robot: str, stage: str, store=None) -> Callable[[np.ndarray], np.ndarray]:
+def store_scorer(
+    cell: Cell, robot: str, stage: str, store: ModelStore | None = None
+) -> Callable[[np.ndarray], np.ndarray]:
     """`scorer` for `robot` of `cell` with the final configurations of its model of `stage`
     (`guidance.choose_model`: `store`, else the search path, as the loop's planner)."""
     from takeapart.planning.guidance import choose_model

@@ -356,8 +356,8 @@ def plan_motion(
     guidance_s = time.perf_counter() - tg
     # the learned branch gets LEARNED_SHARE of the time where other branches are valid; then
     # MoveIt's goal states (every valid branch a goal-tree root) get the rest
-    fallback = (goal_policy == "learned" and T_goal is not None and max_condition is None
-                and problem.goal is not None and problem.goal.n_valid >= 2)  # fmt: skip
+    fallback = (problem.goal_policy == "learned" and max_condition is None
+                and problem.goal.n_valid >= 2)  # fmt: skip
     first_limit = time_limit_s * (LEARNED_SHARE if fallback else 1.0)
     budget = first_limit * (Q_CONSTRAINED_SHARE if constrained is not None else 1.0)
     query = RRTConnectQuery(plan_validity, problem.q_start, problem.goal_states, make, ompl_seed)

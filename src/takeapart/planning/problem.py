@@ -127,8 +127,7 @@ def select_goal(
     elif policy == "learned":
         if branch_score is None:
             raise ValueError("the learned goal policy needs the query's branch_score")
-        valid = b.q[b.valid]
-        rank = goals.learned_valid(b, branch_score(valid)) if len(valid) else None
+        rank = goals.learned_valid(b, branch_score(b.q[b.valid]))
     else:
         rank = goals.nearest_valid(b)
     if rank is None:
