@@ -3,10 +3,11 @@ path, the fallbacks work."""
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from takeapart.planning.timing import (
     CONTROLLER_RATE_HZ,
-    TimingError,
     densify_joint,
     time_parameterise,
 )
@@ -62,8 +63,32 @@ def test_fallbacks_when_the_spline_leaves_the_path():
     tr = time_parameterise(path, V, A, check=on_polyline)
     assert tr.geometry in ("spline-densified", "polyline-stops")
     _check_limits(tr)
-    with pytest.raises(TimingError):
-        time_parameterise(path, V, A, check=lambda q: False)
+    # a check that refuses every sample (a state re-check stricter than the planner's edge
+    # certificate) still gets the polyline, whose samples lie on the certified segments
+    stops = time_parameterise(path, V, A, check=lambda q: False)
+    assert stops.geometry == "polyline-stops"
+    _check_limits(stops)
+    on_first = np.abs(stops.q[:, 1]) < 1e-9
+    on_second = np.abs(stops.q[:, 0] - 1.5) < 1e-9
+    assert np.all(on_first | on_second)
+    assert np.all(stops.q[:, 2:] == 0.0)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(2, 7))
+def test_polyline_samples_stay_on_the_segments(seed, n):
+    """The last-resort geometry: every controller sample on the polyline (to 1e-7 rad), as
+    the planner certified it, whatever the corners."""
+    rng = np.random.default_rng(seed)
+    path = np.cumsum(rng.normal(0.0, 0.6, (n, 6)), axis=0)
+    tr = time_parameterise(path, V, A, check=lambda q: False)
+    assert tr.geometry == "polyline-stops"
+    _check_limits(tr)
+    for x in tr.q:
+        rel = x - path[:-1]
+        d = np.diff(path, axis=0)
+        u = np.clip(np.sum(rel * d, axis=1) / np.sum(d * d, axis=1), 0.0, 1.0)
+        assert np.min(np.linalg.norm(rel - u[:, None] * d, axis=1)) < 1e-7
 
 
 def test_densify_joint():

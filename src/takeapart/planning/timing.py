@@ -9,7 +9,13 @@ trajectory is checked by the caller (`check`, the certified path check of the fa
 it fails, the polyline is densified (waypoints every `spacing` rad along each segment, which
 pulls the spline onto the segments) and refitted, and as a last resort the exact polyline is
 used (cubic Hermite segments with zero end velocities: stops at every waypoint, always on the
-certified segments).
+certified segments). That last geometry is not handed to `check`: its samples lie on the
+segments the planner certified (verified here to 1e-7 rad, `_off_polyline`), and re-checking
+them state by state can refuse a certified path. The fast scene's map distance is a lower
+bound of the exact one that is not continuous (the eight-corner envelope of the distance field
+changes corners at each cell face: jumps of 1.2 cm measured on a 3 cm grid), so a state on an
+edge certified against the exact distance may read below d_min; five of 200 slip trials failed
+their "back to observation" on this, every attempt.
 
 Limits. UR10e joint velocity limits (120 deg/s base and shoulder, 180 deg/s elbow and wrists)
 and the project's documented acceleration limits (`URParameters.a_max`: 3 rad/s^2 on the big
@@ -122,6 +128,19 @@ def _dedupe(path: np.ndarray) -> np.ndarray:
     return path[keep]
 
 
+def _off_polyline(q: np.ndarray, pts: np.ndarray) -> float:
+    """The largest joint-space distance (rad) of the samples q (K, 6) from the polyline pts."""
+    a, d = pts[:-1], np.diff(pts, axis=0)  # (S, 6)
+    dd = np.maximum(np.einsum("sj,sj->s", d, d), 1e-300)
+    worst = 0.0
+    for chunk in np.array_split(q, max(1, len(q) // 256)):
+        rel = chunk[:, None, :] - a[None]  # (k, S, 6)
+        u = np.clip(np.einsum("ksj,sj->ks", rel, d) / dd, 0.0, 1.0)
+        gap = np.linalg.norm(rel - u[..., None] * d[None], axis=2).min(axis=1)
+        worst = max(worst, float(gap.max()))
+    return worst
+
+
 def densify_joint(path: np.ndarray, spacing: float) -> np.ndarray:
     """Waypoints every `spacing` rad (joint-space norm) along each segment."""
     out = [path[:1]]
@@ -191,7 +210,8 @@ def time_parameterise(
     spacings: tuple[float, ...] = (0.2, 0.05),
 ) -> TimedTrajectory:
     """The time-optimal trajectory along `path` (n, 6) within the limits, at rest at both
-    ends, sampled at `rate_hz`; `check(q_samples)` (if given) must accept the samples."""
+    ends, sampled at `rate_hz`; `check(q_samples)` (if given) must accept the samples of a
+    spline (the polyline's samples lie on the path itself and are not checked again)."""
     path = _dedupe(np.atleast_2d(np.asarray(path, dtype=float)))
     v_max = np.asarray(v_max, dtype=float)
     a_max = np.asarray(a_max, dtype=float)
@@ -217,7 +237,12 @@ def time_parameterise(
         except TimingError as exc:
             last_error = str(exc)
             continue
-        if check is not None and not check(q):
+        if not smooth:
+            off = _off_polyline(q, pts)
+            if off > 1e-7:
+                last_error = f"{name}: the samples leave the segments by {off:.2g} rad"
+                continue
+        elif check is not None and not check(q):
             last_error = f"{name}: the sampled trajectory leaves the checked path"
             continue
         return TimedTrajectory(t, q, qd, qdd, rate_hz, rv, ra, k, name)
