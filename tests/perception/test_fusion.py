@@ -83,6 +83,24 @@ def test_analytic_box_with_holes_and_flying_pixels():
     assert f.T_world_obj[:3, 2] @ np.array([0, 0, 1.0]) > 0.99  # top-face normal, up
 
 
+@pytest.mark.parametrize("tilt_deg", [0.0, 35.0, 50.0])
+def test_view_cos_is_the_incidence_on_the_top_face(tilt_deg):
+    """A 20 x 12 cm top face seen from 0.8 m, straight down and tilted: `view_cos` is the
+    cosine between the face normal and the ray to the camera at the face centre."""
+    K = CameraIntrinsics.d435(320, 240)
+    t = np.radians(tilt_deg)
+    centre = np.array([0.0, 0.0, 0.02])
+    eye = centre + 0.8 * np.array([np.sin(t), 0.0, np.cos(t)])
+    T_cam = look_at_optical(eye, centre, (0.0, 1.0, 0.0) if tilt_deg == 0 else (0.0, 0.0, 1.0))
+    _, depth, mask = _box_on_floor(K, T_cam, 0.3, centre, (0.20, 0.12, 0.04))
+    f = fuse_mask(mask, depth, K, T_cam, FusionConfig(plane_inlier_m=0.004))
+    assert f is not None and f.T_world_obj[2, 2] > 0.99  # the top face was fitted
+    ray = eye - f.face_center
+    expected = abs(ray[2]) / np.linalg.norm(ray)
+    assert f.view_cos == pytest.approx(expected, abs=0.01)
+    assert f.view_cos == pytest.approx(np.cos(t), abs=0.05)
+
+
 def test_too_few_points_gives_none():
     K = CameraIntrinsics.d435(64, 48)
     depth = np.zeros((48, 64))

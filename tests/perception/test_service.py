@@ -112,12 +112,12 @@ def test_shipped_model_finds_the_leaf_cells(frames):
             assert err < 0.02
 
 
-def _det(label, xy, yaw, extent, camera):
+def _det(label, xy, yaw, extent, camera, score=0.9):
     from takeapart.perception.detection import Detection
     from takeapart.world.transforms import pose
 
     T = pose((xy[0], xy[1], 0.02), (0.0, 0.0, yaw))
-    return Detection(label=label, T_world_obj=T, score=0.9, camera=camera, extent=extent)
+    return Detection(label=label, T_world_obj=T, score=score, camera=camera, extent=extent)
 
 
 def test_two_views_of_one_long_part_merge_and_two_parts_side_by_side_do_not():
@@ -146,3 +146,39 @@ def test_two_views_of_one_long_part_merge_and_two_parts_side_by_side_do_not():
     m1 = _det("leaf_cell", (0.0, 0.0), 0.0, (0.36, 0.29, 0.035), "a")
     m2 = _det("leaf_cell", (0.26, 0.0), 0.0, (0.36, 0.29, 0.035), "b")
     assert len(svc._merge([(m1, None), (m2, None)])[0]) == 2
+
+
+def _fused(det, view_cos):
+    from takeapart.perception.fusion import FusedObject
+
+    T = np.asarray(det.T_world_obj, dtype=float)
+    return FusedObject(T_world_obj=T, surface_centroid=T[:3, 3], face_center=T[:3, 3],
+                       extent=det.extent, n_points=500, elongated=False, view_cos=view_cos)
+
+
+def test_a_grazing_view_does_not_outvote_a_square_one():
+    """The service plug under D435 noise (trial 28 of the noisy stress run): one wrist camera
+    saw it edge-on and fused 131 x 82 mm 27 mm off, the other squarely (76 x 59 mm, within
+    2 mm). The square view gives the centre, the extent and the axes, whatever the scores."""
+    svc = DetectionService.__new__(DetectionService)
+    svc.merge_distance = 0.04
+    edge_on = _det("service_plug", (0.023, 0.017), 0.4, (0.131, 0.082, 0.042), "r1", 0.97)
+    square = _det("service_plug", (0.0, 0.0), 0.0, (0.076, 0.059, 0.060), "r2", 0.95)
+    found = [(edge_on, _fused(edge_on, 0.07)), (square, _fused(square, 0.98))]
+    merged, fused = svc._merge(found)
+    assert len(merged) == 1 and merged[0].camera == "r1+r2"
+    assert np.allclose(merged[0].position, square.position, atol=1e-12)
+    assert np.allclose(merged[0].extent, square.extent)
+    assert np.allclose(np.asarray(merged[0].T_world_obj)[:3, :3],
+                       np.asarray(square.T_world_obj)[:3, :3])
+    assert fused[0].view_cos == 0.98
+    # a grazing view that agrees with the square one still counts (the score-weighted mean)
+    agreeing = _det("service_plug", (0.01, 0.0), 0.0, (0.080, 0.060, 0.060), "r1")
+    merged, _ = svc._merge([(agreeing, _fused(agreeing, 0.1)), (square, _fused(square, 0.98))])
+    assert np.allclose(merged[0].position[:2], [0.01 * 0.9 / (0.9 + 0.95), 0.0], atol=1e-12)
+    # with no square view the longest-footprint rule stands: the grazing views decide alone
+    a = _det("service_plug", (0.0, 0.0), 0.0, (0.131, 0.082, 0.042), "r1")
+    b = _det("service_plug", (0.02, 0.0), 0.0, (0.076, 0.059, 0.060), "r2")
+    merged, _ = svc._merge([(a, _fused(a, 0.1)), (b, _fused(b, 0.2))])
+    assert np.allclose(merged[0].position, a.position, atol=1e-12)
+

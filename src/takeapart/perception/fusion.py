@@ -78,6 +78,10 @@ class FusedObject:
     extent: tuple[float, float, float]  # length (x), width (y), height (z; 0 = unknown)
     n_points: int
     elongated: bool  # the normal came from the viewing direction, not from the face
+    # |cos| of the angle between the face normal and the ray to the camera at the face centre:
+    # near 0, the camera saw the face edge-on (or the plane fit took the noise spread along
+    # the rays for the face), and its footprint is not to be trusted (`service._whole_views`)
+    view_cos: float | None = None
 
     @property
     def centroid(self) -> np.ndarray:
@@ -192,6 +196,7 @@ def fuse_mask(
         extent=(length, width, float(height)),
         n_points=int(len(pts)),
         elongated=elongated,
+        view_cos=float(abs(n @ (cam - face)) / max(float(np.linalg.norm(cam - face)), 1e-12)),
     )
 
 

@@ -240,47 +240,75 @@ class DetectionService:
                 ):
                     group.append(j)
             used[group] = True
-            whole = [group[k] for k in _whole_views([found[k][0] for k in group])]
+            views = [found[k][0] for k in group]
+            cosines = [None if found[k][1] is None else found[k][1].view_cos for k in group]
+            whole = [group[k] for k in _whole_views(views, cosines)]
             w = np.array([found[k][0].score for k in whole])
             centre = (np.stack([found[k][0].position for k in whole]) * w[:, None]).sum(0) / w.sum()
-            T = np.array(di.T_world_obj, dtype=float, copy=True)
+            # axes, extent and fusion details of the best whole view (the group's best-scored
+            # view where it is whole, as before)
+            best = i if i in whole else max(whole, key=lambda k: found[k][0].score)
+            db, fb = found[best]
+            T = np.array(db.T_world_obj, dtype=float, copy=True)
             T[:3, 3] = centre
             cams = sorted({found[k][0].camera for k in group})
-            fused_out[len(out)] = fi
+            fused_out[len(out)] = fb
             out.append(
                 Detection(
                     label=di.label,
                     T_world_obj=T,
                     score=float(w.max()),
                     camera="+".join(cams),
-                    extent=di.extent,
+                    extent=db.extent,
                 )
             )
         return out, fused_out
 
 
 PARTIAL_VIEW_M = 0.03  # a view whose footprint side is this much shorter is cut off
+GRAZING_COS = 0.3  # a face seen at more than 72.5 deg from its normal: footprint not trusted
 
 
-def _whole_views(group: Sequence[Detection]) -> list[int]:
+def _whole_views(group: Sequence[Detection], view_cos: Sequence[float | None] | None = None
+                 ) -> list[int]:  # fmt: skip
     """The indices (into `group`) of the views that give the merged centre: those whose
     footprint is not cut off, each side within `PARTIAL_VIEW_M` of the group's longest. A
     partial view's centroid lies off the part's centre: five modules turned 90 deg, one
     camera saw a module's near third (0.29 x 0.10 m, centroid 7 cm off), and the mean moved
-    the module 2.8 cm towards its neighbour, whose lift then stopped 8 mm from that box."""
+    the module 2.8 cm towards its neighbour, whose lift then stopped 8 mm from that box.
+
+    The longest footprint is taken over the views that saw the face squarely (`view_cos` >=
+    `GRAZING_COS`) where there are any, and a grazing view counts only if its footprint agrees
+    with theirs within `PARTIAL_VIEW_M` either way. Why: under D435 noise a wrist camera that
+    saw the service plug edge-on (cos 0.07) fused it as 131 x 82 mm, 27 mm off (the plug is
+    70 x 50), and by the longest-footprint rule alone the other camera's view (cos 0.98,
+    76 x 59 mm, within 2 mm) counted as cut off and was dropped; the loop then placed and
+    checked a plug that was not there."""
     sides = [
         None if d.extent is None else np.sort(np.asarray(d.extent, float)[:2])[::-1]
         for d in group
     ]
-    known = [s for s in sides if s is not None]
+    cos = list(view_cos) if view_cos is not None else [None] * len(group)
+    square = [k for k in range(len(group)) if cos[k] is None or cos[k] >= GRAZING_COS]
+    ref = square or list(range(len(group)))
+    known = [sides[k] for k in ref if sides[k] is not None]
     if not known:
         return list(range(len(group)))
     top = np.max(np.stack(known), axis=0)
-    whole = [k for k, s in enumerate(sides) if s is None or np.all(s >= top - PARTIAL_VIEW_M)]
+
+    def agrees(k: int) -> bool:
+        s = sides[k]
+        if s is None:
+            return True
+        if not np.all(s >= top - PARTIAL_VIEW_M):
+            return False
+        return k in ref or bool(np.all(s <= top + PARTIAL_VIEW_M))
+
+    whole = [k for k in range(len(group)) if agrees(k)]
     if whole:
         return whole
     # each view cut off along another side: the one that saw the most of the part
-    return [max(range(len(group)), key=lambda k: -1.0 if sides[k] is None else np.prod(sides[k]))]
+    return [max(ref, key=lambda k: -1.0 if sides[k] is None else np.prod(sides[k]))]
 
 
 def _on_each_other(a: Detection, b: Detection) -> bool:
