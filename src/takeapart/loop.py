@@ -373,11 +373,11 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
             self._lift(robot, T_grasp, (LIFT_M, APPROACH_M), rec, region)
             setting_down = True  # from here on the part is let go of away from its source
             sl, T_above, slot_region = self._set_down(robot, task_id, obj.label, sl, T_grasp,
-                                                      size, rec)  # fmt: skip
+                                                      size, rec, T_tcp_part)  # fmt: skip
             if self.ex.held(robot) is None:
                 raise RuntimeError(f"part lost: the gripper no longer holds {task_id}")
             # the part set down: where the tool held it at the release, its measured size
-            placed = Box(f"placed_{task_id}", self._tcp(robot) @ T_tcp_part, size)
+            placed = Box(f"placed_{task_id}", self._tcp(robot) @ self.ex.held(robot)[2], size)
             self.ex.open_gripper(robot)
             self._straight(robot, T_above, rec, slot_region)
             self._look_at_placed(robot, task_id, placed, rec)  # where no fixed camera sees it

@@ -185,15 +185,30 @@ class LoopMotions:
             T_grasp[2, 3] += FINGER_STANDOFF_M
         return [lifted(T_grasp, APPROACH_M), T_grasp]
 
-    def _set_down(self, robot, task_id, label, sl, T_grasp, size, rec):
+    def _held_corrected(self, robot: str, T_tcp: np.ndarray, T_tcp_part0: np.ndarray) -> np.ndarray:
+        """The TCP pose that puts the held part where `T_tcp` would have put it at its grasp
+        pose `T_tcp_part0`: `T_tcp` itself while the part has not moved in the tool; after a
+        refit of a slip (`ReactiveExecutor._refit_held`: an in-plane shift and a turn about the
+        tool's z axis) the tool goes that much the other way, and the part lands in its slot
+        rather than 1-3 cm towards its neighbour (a slipped module's descent was held 5 mm
+        from the next one's, and the task failed with its area full)."""
+        held = self.ex.held(robot)
+        if held is None or np.array_equal(held[2], T_tcp_part0):
+            return T_tcp
+        return T_tcp @ T_tcp_part0 @ np.linalg.inv(held[2])
+
+    def _set_down(self, robot, task_id, label, sl, T_grasp, size, rec, T_tcp_part):
         """Carry the held part above its slot and set it down there, turned to the slot's yaw
-        (or the slot's yaw + pi, whichever needs less wrist turn) about the tool's z axis.
-        A set-down that the monitor stops (something stands in the slot) backs off above the
-        slot, keeps that slot from every part, and tries once more in a slot replanned
-        against the map; returns (the slot, the pose above it, its lift-off region)."""
+        (or the slot's yaw + pi, whichever needs less wrist turn) about the tool's z axis,
+        where it sits in the tool now (`_held_corrected`, again after the carry, during which
+        a slip may have been found). A set-down that the monitor stops (something stands in
+        the slot) backs off above the slot, keeps that slot from every part, and tries once
+        more in a slot replanned against the map; returns (the slot, the pose above it, its
+        lift-off region)."""
         for k in range(SLOT_TRIES):
             slot = sl.center
-            T_above, T_place = self._slot_poses(T_grasp, sl, size)
+            T_above, T_place = (self._held_corrected(robot, T, T_tcp_part)
+                                for T in self._slot_poses(T_grasp, sl, size))  # fmt: skip
             # the slot's work volume, reserved before the arm goes there (`loop_schedule`)
             self._reserve_place(robot, task_id, [T_above, T_place], rec)
             q_now = self.ex.robots[robot].controller.q
@@ -203,6 +218,8 @@ class LoopMotions:
             # stops it); the lift-off in the whole column (the part just let go of is in it)
             hs = 0.5 * np.max(size[:2]) + 0.04
             slot_region = (slot - [hs, hs, 0.05], slot + [hs, hs, APPROACH_M + 0.25])
+            T_place = self._held_corrected(robot, self._slot_poses(T_grasp, sl, size)[1],
+                                           T_tcp_part)  # fmt: skip
             try:
                 self._straight(robot, T_place, rec, (slot - [hs, hs, 0.05], slot + [hs, hs, 0.01]))
                 return sl, T_above, slot_region

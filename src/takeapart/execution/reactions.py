@@ -59,6 +59,11 @@ class Reactions:
         if rt.state == "stopping":
             if not ctl.moving:
                 rec.replans += 1
+                if rt.held_stop and self._refit_held(rt.name):
+                    # the held part had shifted in the tool: corrected, replanned with it
+                    rt.held_stop = False
+                    rt.state, rt.busy_until = "waiting", self.t + self.give_up.retry_wait_s
+                    return
                 if rec.replans - rec.yield_replans > self.give_up.max_replans:
                     # past the quick replans: something stays in the way (an obstacle parked
                     # on the route); wait for it to clear, replanning at a bounded rate, for
@@ -95,6 +100,11 @@ class Reactions:
             return
         if decision.kind == CONTACT and not (rec.escape and decision.d_min >= last_d - 1e-4):
             rec.contacts_predicted += 1
+            # the held part against voxels right on it (within half a voxel diagonal: the
+            # surface of a part that stuck out of its box), not something a few cm away
+            touch = self.wmap.map.resolution * np.sqrt(3.0) / 2.0
+            rt.held_stop = any("/held:" in p.a and p.b == "octomap" and p.distance <= touch
+                               for p in decision.pairs)  # fmt: skip
             self._publish(rt, decision)
             ctl.halt()
             # a given straight motion holds (see below) instead of replanning

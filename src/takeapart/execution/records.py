@@ -108,6 +108,9 @@ class ArmState:
     yield_to: str = ""  # the robot this one yields to, while yielding
     last_moving_t: float = 0.0  # when its controller last moved
     way_wait_since: float | None = None  # waiting to start for another arm's way, since
+    # the last stop's predicted contact was the held part against the map: the part may have
+    # shifted in the tool (`ReactiveExecutor._refit_held` is tried before the replan)
+    held_stop: bool = False
 
 
 @dataclass
