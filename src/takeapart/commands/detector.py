@@ -142,6 +142,12 @@ def evaluate(
         typer.Option("--depth-noise", help="off, or d435: the 3-D localisation again on the "
                      "depth with a RealSense D435's noise on, reported beside (noisy_*)"),
     ] = "off",
+    screw_pass: Annotated[
+        bool,
+        typer.Option("--screw-pass/--no-screw-pass", help="the second pass over each detected "
+                     "module that finds its screws from colour and depth (on the noisy depth "
+                     "with --depth-noise)"),
+    ] = True,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """mAP (box, mask), 3-D localisation error and CPU inference time on a test split."""
@@ -161,6 +167,7 @@ def evaluate(
         repeats=repeats,
         progress=lambda msg: print(msg, file=sys.stderr, flush=True),
         depth_noise=make(depth_noise),
+        screw_pass=screw_pass,
     )
     _emit(report, as_json, format_report(report))
 

@@ -46,6 +46,7 @@ from takeapart.perception.metrics import (
     mask_iou,
     mask_to_box,
 )
+from takeapart.perception.screw_pass import find_screws
 from takeapart.sim.depth_noise import DepthNoise
 
 __all__ = ["evaluate_detector", "generate_test_images", "format_report", "time_inference"]
@@ -109,10 +110,13 @@ def evaluate_detector(
     repeats: int = 10,
     progress: Callable[[str], None] | None = None,
     depth_noise: DepthNoise | None = None,
+    screw_pass: bool = True,
 ) -> dict:
     """The figures of the module docstring. With `depth_noise` the 3-D localisation is run a
     second time on each image's depth with that noise on (drawn from `seed`), from the same
-    masks, and reported beside the exact depth's under `noisy_*`."""
+    masks, and reported beside the exact depth's under `noisy_*`. With `screw_pass` the
+    predictions include `screw_pass.find_screws` over the detected modules (on the noisy
+    depth where there is one: what the loop's cameras would give it)."""
     say = progress or (lambda _msg: None)
     det = YoloSegDetector(model, imgsz=imgsz)
     if data is not None:
@@ -136,7 +140,13 @@ def evaluate_detector(
     matched = missed = 0
     noisy = _NoisyLocalisation(depth_noise, seed) if depth_noise is not None else None
     for g in images:
+        if noisy is not None:
+            noisy.frame(g)
         preds = det.detect(g.rgb)
+        if screw_pass:
+            seen = noisy.depth if noisy is not None else g.depth
+            preds = preds + find_screws(preds, seen, g.intrinsics, CLASS_ID["screw"],
+                                        rgb=g.rgb)  # fmt: skip
         gms = g.instance_masks()
         insts = g.meta["instances"]
         gts = [
@@ -149,8 +159,6 @@ def evaluate_detector(
         # 3-D localisation
         K, T = g.intrinsics, g.T_world_camera
         ious = mask_iou([p.mask for p in preds], gms) if preds and gms else None
-        if noisy is not None:
-            noisy.frame(g)
         for j, inst in enumerate(insts):
             Tg = np.asarray(inst["T_world_obj"], dtype=float)
             fg = fuse_mask(gms[j], g.depth, K, T)
@@ -196,6 +204,7 @@ def evaluate_detector(
         "imgsz": det.imgsz,
         **source,
         "images": len(images),
+        "screw_pass": screw_pass,
         "instances": int(sum(len(g.meta["instances"]) for g in images)),
         "box_map50": box["map50"],
         "box_map50_95": box["map50_95"],
@@ -251,6 +260,11 @@ class _NoisyLocalisation:
     def frame(self, g: GroundTruthImage) -> None:
         self._g = g
         self._depth = self.model.apply(g.depth, self.rng, g.rgb, g.intrinsics)
+
+    @property
+    def depth(self) -> np.ndarray:
+        assert self._depth is not None
+        return self._depth
 
     def add(self, mask: np.ndarray, inst: dict, Tg: np.ndarray, truth_mask: bool) -> None:
         g = self._g

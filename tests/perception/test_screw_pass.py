@@ -1,0 +1,123 @@
+"""The second pass that finds screws on the detected modules (`perception.screw_pass`): every
+screw of the default pack, turned by 0, 90, 180 and 270 deg, from the wrist cameras'
+observation poses, with the shipped detector finding the modules; exact depth and D435 noise.
+The simulator's poses are the judge here, never an input of the pass."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from takeapart.config.schema import CellSpec
+from takeapart.perception.camera import depth_to_points
+from takeapart.perception.screw_pass import ScrewPassConfig, find_screws
+from takeapart.world.cell import Cell
+
+
+def _pack_with_screws(yaw_deg: float) -> Cell:
+    spec = Cell.load().spec.model_dump()
+    spec["pack"]["pose"] = {"xyz": [0.0, 0.0, 0.0], "yaw": float(np.radians(yaw_deg))}
+    for c in spec["pack"]["components"]:
+        c["enabled"] = True
+    return Cell(CellSpec.model_validate(spec))
+
+
+@pytest.fixture(scope="module")
+def detector():
+    from takeapart.perception.detector import YoloSegDetector
+
+    return YoloSegDetector()
+
+
+def _views(cell: Cell):
+    from takeapart.world.sim import SimulatedCell
+
+    with SimulatedCell(cell) as sim:
+        for r in cell.robots:
+            sim.set_joint_positions(r.name, r.observation)
+        truth = np.array([sim.body_pose(c.id)[:3, 3] for c in cell.components
+                          if c.label == "screw"])  # fmt: skip
+        views = []
+        for r in cell.robots:
+            T = sim.robot_camera_pose(r.name)
+            views.append((sim.render(T, r.camera.intrinsics, "cam"), r.camera.intrinsics, T))
+    return truth, views
+
+
+@pytest.mark.parametrize("noise", ["off", "d435"])
+@pytest.mark.parametrize("yaw_deg", [0, 90, 180, 270])
+def test_every_screw_on_every_module_and_nothing_else(detector, yaw_deg, noise):
+    from takeapart.sim.depth_noise import make
+
+    model = make(noise)
+    rng = np.random.default_rng(yaw_deg)
+    truth, views = _views(_pack_with_screws(yaw_deg))
+    assert len(truth) == 6
+    hit = np.zeros(len(truth), dtype=bool)
+    for frame, K, T in views:
+        rgb, depth = np.asarray(frame.rgb), np.asarray(frame.depth)
+        if model is not None:
+            depth = model.apply(depth, rng, rgb, K)
+        hosts = detector.detect(rgb)
+        screws = find_screws(hosts, depth, K, class_id=4, rgb=rgb)
+        for s in screws:
+            assert s.label == "screw" and s.box[2] > s.box[0] and 0.5 <= s.score <= 0.99
+            p = depth_to_points(np.asarray(frame.depth), K, mask=s.mask, T=np.asarray(T))
+            d = np.linalg.norm(truth - p.mean(axis=0), axis=1)
+            assert d.min() < 0.008, (yaw_deg, noise, d.min())  # a screw, not a false blob
+            hit[int(d.argmin())] = True
+    assert hit.all(), (yaw_deg, noise, np.flatnonzero(~hit))
+
+
+def test_no_screw_on_a_pack_without_screws(detector):
+    """The built-in cell has its screws switched off: the pass finds none (no phantom task)."""
+    cell = Cell.load()
+    _, views = _views(cell)
+    for frame, K, _ in views:
+        rgb = np.asarray(frame.rgb)
+        assert find_screws(detector.detect(rgb), np.asarray(frame.depth), K, 4, rgb=rgb) == []
+
+
+def _face_scene():
+    from takeapart.runtime.intrinsics import CameraIntrinsics
+
+    K = CameraIntrinsics(640, 480, 615.0, 615.0, 319.5, 239.5, 0.1, 3.0)
+    z = np.full((480, 640), 0.6)
+    u, v = np.meshgrid(np.arange(640), np.arange(480))
+    x, y = (u - K.cx) * 0.6 / K.fx, (v - K.cy) * 0.6 / K.fy
+    face = (np.abs(x) < 0.15) & (np.abs(y) < 0.10)
+    z[~face] = 0.7  # the floor 10 cm below
+    rgb = np.full((480, 640, 3), 60, np.uint8)
+    rgb[face] = 185
+    mark = (np.abs(x + 0.08) < 0.006) & (np.abs(y) < 0.006)
+    bump = (np.abs(x - 0.08) < 0.006) & (np.abs(y) < 0.006)
+    rgb[mark | bump] = 140
+    z[bump] = 0.592
+    return K, z, rgb, face, mark, bump
+
+
+@pytest.mark.parametrize("colour", [True, False])
+def test_a_flat_mark_is_not_a_screw_and_a_bump_is(colour):
+    """Analytic: a 0.3 x 0.2 m face 0.6 m under a camera looking straight down, with a dark
+    12 mm square printed on it (level with the face: no screw) and another standing 8 mm
+    proud (a screw). With colour both are candidates and depth rejects the mark; depth alone
+    never sees the mark."""
+    from takeapart.perception.detector import InstanceMask
+
+    K, z, rgb, face, mark, bump = _face_scene()
+    host = InstanceMask("leaf_cell", 2, 0.9, np.array([0, 0, 640, 480], float), face)
+    screws = find_screws([host], z, K, class_id=4, rgb=rgb if colour else None)
+    assert len(screws) == 1
+    s = screws[0]
+    assert (s.mask & bump).sum() >= 0.9 * bump.sum() and not (s.mask & mark).any()
+    assert s.score == pytest.approx(0.95, abs=0.02)  # 8 mm proud
+    # the host's class and score gate the pass; a taller bump (the tray wall) is no screw
+    weak = InstanceMask("leaf_cell", 2, 0.3, host.box, face)
+    other = InstanceMask("busbar", 1, 0.9, host.box, face)
+    assert find_screws([weak, other], z, K, 4, rgb=rgb if colour else None) == []
+    z_tall = z.copy()
+    z_tall[bump] = 0.6 - 0.03
+    assert find_screws([host], z_tall, K, 4, rgb=rgb if colour else None) == []
+    # the footprint bound holds: with a bound under the 12 mm head, no screw
+    big = ScrewPassConfig(footprint_max_m=0.01)
+    assert find_screws([host], z, K, 4, big, rgb=rgb if colour else None) == []
