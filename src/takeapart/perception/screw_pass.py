@@ -224,7 +224,9 @@ def find_screws(
             # the screw's flanks: the pixels around it that stand out in shade or height
             grown = ndimage.binary_dilation(mask, iterations=cfg.flank_px)
             with_flanks, _ = ndimage.label(mask | (grown & flank & ~taken))
+            head = mask
             mask = with_flanks == with_flanks[mask][0]  # the part connected to the head
+            mask = ndimage.binary_opening(mask) | head  # without the stray pixels (noise)
             taken |= mask
             score = float(min(0.99, 0.55 + 50.0 * height))
             ys, xs = np.nonzero(mask)
