@@ -218,10 +218,20 @@ class LoopMotions:
             # stops it); the lift-off in the whole column (the part just let go of is in it)
             hs = 0.5 * np.max(size[:2]) + 0.04
             slot_region = (slot - [hs, hs, 0.05], slot + [hs, hs, APPROACH_M + 0.25])
-            T_place = self._held_corrected(robot, self._slot_poses(T_grasp, sl, size)[1],
-                                           T_tcp_part)  # fmt: skip
+            T_plain = self._slot_poses(T_grasp, sl, size)[1]
+            T_place = self._held_corrected(robot, T_plain, T_tcp_part)
+            surface = (slot - [hs, hs, 0.05], slot + [hs, hs, 0.01])
             try:
-                self._straight(robot, T_place, rec, (slot - [hs, hs, 0.05], slot + [hs, hs, 0.01]))
+                try:
+                    self._straight(robot, T_place, rec, surface)
+                except OutOfReach:
+                    if T_place is T_plain:
+                        raise
+                    # the correction found during the carry turns the wrist beyond what a
+                    # straight descent from above the slot reaches: set it down uncorrected,
+                    # as before the slip was found (slip trial 85 failed here)
+                    self._event(robot, "held_correction_skipped", f"{task_id}: out of reach")
+                    self._straight(robot, T_plain, rec, surface)
                 return sl, T_above, slot_region
             except RuntimeError as exc:
                 if k == SLOT_TRIES - 1 or isinstance(exc, OutOfReach):
