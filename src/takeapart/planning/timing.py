@@ -231,8 +231,12 @@ def time_parameterise(
             geom = ta.SimplePath(ss, pts, np.zeros_like(pts))
         grid = int(np.clip(20 * (len(pts) - 1) + 1, 101, 801))
         try:
+            # the last resort gets twice the retimes: stopping at every waypoint, toppra's
+            # acceleration overshoots by 1-4 % on about 1 in 300 random polylines for more
+            # than four rounds (all met within six)
+            retimes = max_retimes if smooth else 2 * max_retimes
             t, q, qd, qdd, rv, ra, k = _sample(
-                geom, float(ss[-1]), v_max, a_max, rate_hz, max_retimes, grid
+                geom, float(ss[-1]), v_max, a_max, rate_hz, retimes, grid
             )
         except TimingError as exc:
             last_error = str(exc)
