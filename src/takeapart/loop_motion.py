@@ -197,6 +197,20 @@ class LoopMotions:
             return T_tcp
         return T_tcp @ T_tcp_part0 @ np.linalg.inv(held[2])
 
+    def _descend(self, robot, task_id, T_plain, T_tcp_part, rec, surface) -> None:
+        """The straight set-down to `T_plain` corrected for where the part sits in the tool
+        now (`_held_corrected`). Where a correction found during the carry turns the wrist
+        beyond what a straight descent from above the slot reaches, the part is set down
+        uncorrected, as before the slip was found (slip trial 85 failed there)."""
+        T_place = self._held_corrected(robot, T_plain, T_tcp_part)
+        try:
+            self._straight(robot, T_place, rec, surface)
+        except OutOfReach:
+            if T_place is T_plain:
+                raise
+            self._event(robot, "held_correction_skipped", f"{task_id}: out of reach")
+            self._straight(robot, T_plain, rec, surface)
+
     def _set_down(self, robot, task_id, label, sl, T_grasp, size, rec, T_tcp_part):
         """Carry the held part above its slot and set it down there, turned to the slot's yaw
         (or the slot's yaw + pi, whichever needs less wrist turn) about the tool's z axis,
@@ -207,8 +221,8 @@ class LoopMotions:
         lift-off region)."""
         for k in range(SLOT_TRIES):
             slot = sl.center
-            T_above, T_place = (self._held_corrected(robot, T, T_tcp_part)
-                                for T in self._slot_poses(T_grasp, sl, size))  # fmt: skip
+            poses = self._slot_poses(T_grasp, sl, size)
+            T_above, T_place = (self._held_corrected(robot, T, T_tcp_part) for T in poses)
             # the slot's work volume, reserved before the arm goes there (`loop_schedule`)
             self._reserve_place(robot, task_id, [T_above, T_place], rec)
             q_now = self.ex.robots[robot].controller.q
@@ -218,20 +232,10 @@ class LoopMotions:
             # stops it); the lift-off in the whole column (the part just let go of is in it)
             hs = 0.5 * np.max(size[:2]) + 0.04
             slot_region = (slot - [hs, hs, 0.05], slot + [hs, hs, APPROACH_M + 0.25])
-            T_plain = self._slot_poses(T_grasp, sl, size)[1]
-            T_place = self._held_corrected(robot, T_plain, T_tcp_part)
+            T_plain = poses[1]  # corrected again in `_descend`: the carry may have found a slip
             surface = (slot - [hs, hs, 0.05], slot + [hs, hs, 0.01])
             try:
-                try:
-                    self._straight(robot, T_place, rec, surface)
-                except OutOfReach:
-                    if T_place is T_plain:
-                        raise
-                    # the correction found during the carry turns the wrist beyond what a
-                    # straight descent from above the slot reaches: set it down uncorrected,
-                    # as before the slip was found (slip trial 85 failed here)
-                    self._event(robot, "held_correction_skipped", f"{task_id}: out of reach")
-                    self._straight(robot, T_plain, rec, surface)
+                self._descend(robot, task_id, T_plain, T_tcp_part, rec, surface)
                 return sl, T_above, slot_region
             except RuntimeError as exc:
                 if k == SLOT_TRIES - 1 or isinstance(exc, OutOfReach):

@@ -8,8 +8,8 @@ to 0.05 (measured for this module). A screw head is 12 mm across, about 7 px at 
 cameras' 1 m (fx 615 px); the model was trained at 320 px, where it is 4. Training at the resolution
 screws need was not possible here (no GPU was lent, and two CPU cores). But a screw stands 8 mm
 proud of its module's top face, which the depth camera resolves, and its head shows as a
-patch of another shade on the face. So, for each detected module (crop to its footprint), the
-pass
+patch of another shade on the face. So, for each detected module (crop to its footprint),
+this second pass
 
 1. fits the top-face plane to the module's own pixels (PCA, then the inliers within
    max(2 mm, 3 MAD) of it, three rounds: robust to the screws and to flying pixels);
@@ -50,6 +50,7 @@ import numpy as np
 
 from takeapart.perception.camera import depth_to_points
 from takeapart.perception.detector import InstanceMask
+from takeapart.perception.metrics import mask_to_box
 from takeapart.runtime.intrinsics import CameraIntrinsics
 
 __all__ = ["ScrewPassConfig", "find_screws"]
@@ -111,7 +112,7 @@ def _contrast_blobs(rgb: np.ndarray, own: np.ndarray, foot: np.ndarray,
     inner = ndimage.binary_erosion(whole, iterations=cfg.rim_px, border_value=1)
     if not inner.any():
         return np.zeros(own.shape, dtype=bool), np.zeros(own.shape)
-    face = np.where(inner, L, np.median(L[own]) if own.any() else 0.0)
+    face = np.where(inner, L, np.median(L[own]))
     # the median over `shade_px`, on every third pixel (nine times fewer, and the shade
     # changes over a module, not over a head), brought back by bilinear interpolation
     k = 3
@@ -135,7 +136,8 @@ def find_screws(
     """Screw detections on the detected modules among `hosts` (the module docstring), in the
     image's pixel coordinates; one per screw even where two modules' footprints overlap.
     With `rgb` the candidates are the blobs that stand out of the face's shade
-    (`_contrast_blobs`) and depth confirms each (its median height over the face); without,
+    (`_contrast_blobs`) and depth confirms each (its height over the face, step 4 of the module
+    docstring); without,
     the candidates are depth's own (exact depth only: at the wrist cameras' 1 m the D435's
     3.8 mm RMS puts a flat face's 99.9th percentile at 7-10 mm even after the median filter)."""
     from scipy import ndimage
@@ -195,19 +197,18 @@ def find_screws(
         labels, count = ndimage.label(cand)
         if count == 0:
             continue
-        P = np.full(z.shape + (3,), np.nan)
-        P[uv[:, 1], uv[:, 0]] = pts
+        seen = np.zeros(z.shape, dtype=bool)  # the pixels with a depth return
+        seen[uv[:, 1], uv[:, 0]] = True
         for k, sl in enumerate(ndimage.find_objects(labels), start=1):
             blob = labels[sl] == k
             if blob.sum() < cfg.min_pixels:
                 continue
-            q = P[sl][blob]
-            q = q[np.isfinite(q[:, 0])]
-            if len(q) < cfg.min_pixels:
+            zb = z[sl][blob & seen[sl]]
+            if len(zb) < cfg.min_pixels:
                 continue
             # its extent on the face: the blob's pixel extent at its depth (robust to noise)
             ys, xs = np.nonzero(blob)
-            size = (max(np.ptp(xs), np.ptp(ys)) + 1) * float(np.median(q[:, 2])) / K.fx
+            size = (max(np.ptp(xs), np.ptp(ys)) + 1) * float(np.median(zb)) / K.fx
             if not cfg.footprint_min_m <= size <= cfg.footprint_max_m:
                 continue
             mask = np.zeros(z.shape, dtype=bool)
@@ -215,24 +216,20 @@ def find_screws(
             # its height: the 90th percentile of the (filtered) heights over the blob and its
             # flanks, as a head of the face's own shade shows only by its shaded side and
             # shadow, and those lie level with the face
-            near = ndimage.binary_dilation(mask, iterations=cfg.flank_px) & foot
-            hb = h[near]
+            grown = ndimage.binary_dilation(mask, iterations=cfg.flank_px)
+            hb = h[grown & foot]
             hb = hb[hb > -0.5]
             height = float(np.percentile(hb, 90)) if len(hb) else -1.0
             if not h_min <= height <= cfg.height_max_m:
                 continue  # level with the face (a mark, a shadow) or far above it
             # the screw's flanks: the pixels around it that stand out in shade or height
-            grown = ndimage.binary_dilation(mask, iterations=cfg.flank_px)
             with_flanks, _ = ndimage.label(mask | (grown & flank & ~taken))
             head = mask
             mask = with_flanks == with_flanks[mask][0]  # the part connected to the head
             mask = ndimage.binary_opening(mask) | head  # without the stray pixels (noise)
             taken |= mask
             score = float(min(0.99, 0.55 + 50.0 * height))
-            ys, xs = np.nonzero(mask)
-            box = np.array([x0 + xs.min(), y0 + ys.min(), x0 + xs.max() + 1, y0 + ys.max() + 1],
-                           dtype=float)  # fmt: skip
             out = np.zeros(z_full.shape, dtype=bool)
             out[win] = mask
-            found.append(InstanceMask(cfg.label, class_id, score, box, out))
+            found.append(InstanceMask(cfg.label, class_id, score, mask_to_box(out), out))
     return found
