@@ -15,12 +15,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from PIL import Image
 
 from takeapart.perception.dataset import rasterize_polygon
 from takeapart.perception.detector import (
     LetterboxInfo,
     YoloSegDetector,
+    _resize_taps,
     box_iou,
     default_model_path,
     letterbox,
@@ -52,12 +55,34 @@ def test_letterbox_and_its_inverse():
     assert info2.new_unpad == (64, 20) and info2.pad == (0, 22)
 
 
+def test_letterbox_padded_to_the_stride_only():
+    img = np.zeros((480, 640, 3), np.uint8)
+    out, info = letterbox(img, 320, stride=32)
+    assert out.shape == (256, 320, 3)  # 240 rows of image, 8 of grey above and below
+    assert info.new_unpad == (320, 240) and info.pad == (0, 8)
+    out, info = letterbox(img, 640, stride=32)
+    assert out.shape == (480, 640, 3) and info.pad == (0, 0)
+    boxes = np.array([[10.0, 20.0, 300.0, 400.0]])
+    np.testing.assert_allclose(info.to_original(info.to_input(boxes)), boxes)
+    _, info2 = letterbox(np.zeros((100, 321, 3), np.uint8), 64, stride=32)
+    assert info2.input_shape == (32, 64) and info2.pad == (0, 6)
+
+
 def test_resize_bilinear_halves_by_averaging():
     rng = np.random.default_rng(0)
     img = rng.integers(0, 256, (6, 8, 3)).astype(np.uint8)
     out = resize_bilinear(img, (4, 3))
     blocks = img.reshape(3, 2, 4, 2, 3).astype(float).mean(axis=(1, 3))
     np.testing.assert_array_equal(out, np.floor(blocks + 0.5).astype(np.uint8))
+
+
+@settings(max_examples=40, deadline=None)
+@given(h=st.integers(1, 40), w=st.integers(1, 40), seed=st.integers(0, 2**32 - 1))
+def test_halving_fast_path_is_the_taps_exactly(h, w, seed):
+    """The 2x2-sum path that `resize_bilinear` takes for an exact half gives the very bytes
+    of the general two-pass taps (so the loop's detections do not change by a bit)."""
+    img = np.random.default_rng(seed).integers(0, 256, (2 * h, 2 * w, 3)).astype(np.uint8)
+    np.testing.assert_array_equal(resize_bilinear(img, (w, h)), _resize_taps(img, (w, h)))
 
 
 def test_nms_hand_case():
@@ -162,8 +187,12 @@ def test_reference_matches_the_shipped_model(reference):
 
 
 @needs_reference
-def test_onnx_decoder_agrees_with_ultralytics(reference):
-    det = YoloSegDetector(imgsz=reference["imgsz"], conf=reference["conf"], iou=reference["iou"])
+@pytest.mark.parametrize("rect", [False, True], ids=["square", "rect"])
+def test_onnx_decoder_agrees_with_ultralytics(reference, rect):
+    """Square: ultralytics' own letterbox for these references. Rect (padded to the stride
+    only, 320 x 256 here): the same network on a fifth fewer pixels, held to the same bounds."""
+    det = YoloSegDetector(imgsz=reference["imgsz"], conf=reference["conf"], iou=reference["iou"],
+                          rect=rect)  # fmt: skip
     total = 0
     for item in reference["images"]:
         with Image.open(FIXTURES / item["file"]) as im:

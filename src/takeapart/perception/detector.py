@@ -8,10 +8,14 @@ predictions on shipped images (tests/perception/test_detector.py):
 
 1. **Letterbox** (ultralytics' `LetterBox(auto=False)`): scale by ``r = min(S/h, S/w)``,
    resize bilinearly (OpenCV's INTER_LINEAR sampling: half-pixel centres, no antialiasing),
-   pad to S x S with grey 114, centred (``round(d - 0.1)`` on the top/left side).
-2. **Network**: input (1, 3, S, S) float32 RGB in [0, 1]; outputs ``output0`` (1, 4 + nc + 32,
+   pad to S x S with grey 114, centred (``round(d - 0.1)`` on the top/left side). With
+   ``rect=True`` (ultralytics' ``auto=True``, what its predictor does for a model of dynamic
+   shape) the padding only reaches the next multiple of the stride, 32: a 640 x 480 frame
+   goes in as 640 x 480 at S = 640 and 320 x 256 at S = 320, a quarter (a fifth) fewer pixels
+   than the square.
+2. **Network**: input (1, 3, H, W) float32 RGB in [0, 1]; outputs ``output0`` (1, 4 + nc + 32,
    A) with boxes (cx, cy, w, h in input pixels), per-class scores (already sigmoid) and 32 mask
-   coefficients per anchor, and ``output1`` (1, 32, S/4, S/4) mask prototypes.
+   coefficients per anchor, and ``output1`` (1, 32, H/4, W/4) mask prototypes.
 3. **Decoding**: keep anchors whose best class score exceeds ``conf``; boxes to x1y1x2y2;
    **NMS per class** (greedy, IoU > ``iou`` suppressed; boxes offset by class as ultralytics
    does); at most ``max_det``.
@@ -53,15 +57,26 @@ __all__ = [
     "nms",
     "box_iou",
     "default_model_path",
+    "shipped_model_path",
 ]
 
 DEFAULT_MODEL = "yolov8n_seg.onnx"
+SHIPPED = {"float32": DEFAULT_MODEL, "int8": "yolov8n_seg.int8.onnx"}  # precision -> file
 PAD_VALUE = 114
+STRIDE = 32  # YOLOv8's largest feature stride: any input side must be a multiple of it
 
 
 def default_model_path() -> Path:
     """The ONNX model shipped in the package (src/takeapart/data/detector/)."""
     return Path(str(resources.files("takeapart") / "data" / "detector" / DEFAULT_MODEL))
+
+
+def shipped_model_path(precision: str = "float32") -> Path:
+    """The shipped model of that precision: "float32" (the default) or "int8" (its copy made
+    by `takeapart detector quantize`, docs/perception.md)."""
+    if precision not in SHIPPED:
+        raise UserError(f"--precision {precision!r}: expected one of {', '.join(SHIPPED)}")
+    return default_model_path().with_name(SHIPPED[precision])
 
 
 @dataclass(frozen=True)
@@ -135,6 +150,19 @@ def resize_bilinear(img: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     w1, h1 = size
     if (w1, h1) == (w0, h0):
         return img.copy()
+    if (w0, h0) == (2 * w1, 2 * h1):
+        # exactly half: every tap is 0.5 (source 2i + 0.5), so the two passes give the 2 x 2
+        # block's mean exactly; floor(sum / 4 + 0.5) in integers is the same number, faster
+        a = img.astype(np.uint16)
+        s = a[0::2, 0::2] + a[0::2, 1::2] + a[1::2, 0::2] + a[1::2, 1::2] + 2
+        return (s >> 2).astype(np.uint8)
+    return _resize_taps(img, (w1, h1))
+
+
+def _resize_taps(img: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """`resize_bilinear` by its taps, for any sizes."""
+    h0, w0 = img.shape[:2]
+    w1, h1 = size
     x0, x1, fx = _linear_taps(w1, w0, w0 / w1)
     y0, y1, fy = _linear_taps(h1, h0, h0 / h1)
     a = img.astype(np.float32)
@@ -146,15 +174,18 @@ def resize_bilinear(img: np.ndarray, size: tuple[int, int]) -> np.ndarray:
 
 
 def letterbox(
-    img: np.ndarray, new_shape: int | tuple[int, int]
+    img: np.ndarray, new_shape: int | tuple[int, int], stride: int | None = None
 ) -> tuple[np.ndarray, LetterboxInfo]:
     """Ultralytics' LetterBox(auto=False, center=True): resize keeping the aspect ratio, then
-    pad to ``new_shape`` (h, w) with grey 114."""
+    pad to ``new_shape`` (h, w) with grey 114. With ``stride`` (its ``auto=True``) the pad
+    only reaches the next multiple of ``stride`` on each axis."""
     if isinstance(new_shape, int):
         new_shape = (new_shape, new_shape)
     h, w = img.shape[:2]
     r = min(new_shape[0] / h, new_shape[1] / w)
     new_unpad = (max(round(w * r), 1), max(round(h * r), 1))
+    if stride is not None:
+        new_shape = (-(-new_unpad[1] // stride) * stride, -(-new_unpad[0] // stride) * stride)
     dw = (new_shape[1] - new_unpad[0]) / 2
     dh = (new_shape[0] - new_unpad[1]) / 2
     resized = resize_bilinear(img, new_unpad)
@@ -217,6 +248,9 @@ class YoloSegDetector:
 
     ``detect(rgb)`` takes an (H,W,3) uint8 RGB image and returns `InstanceMask`s at its
     resolution. ``imgsz`` (a multiple of 32) defaults to the size the model was trained at.
+    ``rect`` pads the letterbox only to the stride (module docstring, step 1); it needs a
+    model of dynamic shape. ``precision`` is what the model's metadata says of its weights
+    ("float32" unless `takeapart.perception.quantize` wrote it).
     """
 
     def __init__(
@@ -228,6 +262,7 @@ class YoloSegDetector:
         max_det: int = 300,
         threads: int | None = None,
         class_names: Sequence[str] | None = None,
+        rect: bool = False,
     ):
         import onnxruntime as ort
 
@@ -257,7 +292,14 @@ class YoloSegDetector:
             imgsz = self.fixed_size or self.trained_imgsz
         if self.fixed_size is not None and imgsz != self.fixed_size:
             raise UserError(f"{path}: the model's input is fixed at {self.fixed_size} px")
-        if imgsz % 32:
+        if rect and self.fixed_size is not None:
+            raise UserError(
+                f"{path}: the model's input is fixed at {self.fixed_size} px square, so it "
+                "cannot take the stride-padded (rect) letterbox"
+            )
+        self.rect = bool(rect)
+        self.precision = meta.get("precision", "float32")
+        if imgsz % STRIDE:
             raise UserError(f"detector input size {imgsz}: expected a multiple of 32")
         self.imgsz = int(imgsz)
         if class_names is not None:
@@ -280,7 +322,7 @@ class YoloSegDetector:
         img = np.asarray(rgb)
         if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
             raise ValueError(f"expected an (H,W,3) uint8 RGB image, got {img.shape} {img.dtype}")
-        boxed, info = letterbox(img, imgsz or self.imgsz)
+        boxed, info = letterbox(img, imgsz or self.imgsz, STRIDE if self.rect else None)
         x = np.ascontiguousarray(boxed.transpose(2, 0, 1)[None], dtype=np.float32)
         x /= 255.0
         return x, info
