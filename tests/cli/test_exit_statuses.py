@@ -120,6 +120,18 @@ USER_MISTAKES = [
     ("run-bad-depth-noise", ["run", "--depth-noise", "kinect"],
      "--depth-noise: expected off or d435, got 'kinect'"),
     ("detector-bad-depth-noise", ["detector", "eval", "--depth-noise", "on"], "--depth-noise"),
+    ("eval-bad-precision", ["detector", "eval", "--precision", "fp16"],
+     "--precision 'fp16': expected one of float32, int8"),
+    ("eval-model-and-precision", ["detector", "eval", "--precision", "int8", "--model",
+                                  "{tmp}/m.onnx"], "not both"),  # fmt: skip
+    ("quantize-no-out", ["detector", "quantize"], "--out"),
+    ("quantize-out-not-onnx", ["detector", "quantize", "--out", "{tmp}/m.txt"], "m.txt"),
+    ("quantize-out-no-folder", ["detector", "quantize", "--out", "{tmp}/none/m.onnx"],
+     "no folder"),
+    ("quantize-zero-calib", ["detector", "quantize", "--out", "{tmp}/m.onnx", "--calib-count",
+                             "0"], "--calib-count 0"),  # fmt: skip
+    ("quantize-no-model", ["detector", "quantize", "--out", "{tmp}/m.onnx", "--model",
+                           "{tmp}/none.onnx"], "none.onnx: no such file"),  # fmt: skip
     ("plan-no-model", [*PLAN, "--models", "{empty}"], "--allow-fallback-model"),
     ("plan-model-truncated", [*PLAN, "--models", "{truncate}"], "not valid JSON"),
     ("plan-model-nan", [*PLAN, "--models", "{nan}"], "means: contains NaN"),

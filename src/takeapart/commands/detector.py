@@ -6,11 +6,15 @@
                                [--seed N] [--batch B] [--json]          (needs the [train] extra)
     takeapart detector export  --weights best.pt --out model.onnx [--imgsz 320] [--opset 17]
                                [--static]                               (needs the [train] extra)
-    takeapart detector eval    [--data DIR] [--model FILE] [--imgsz N] [--json]
+    takeapart detector quantize --out model.int8.onnx [--model FILE] [--calib-count N]
+                               [--calib-seed N] [--json]                (needs the [quant] extra)
+    takeapart detector eval    [--data DIR] [--model FILE | --precision float32|int8]
+                               [--imgsz N] [--rect] [--json]
 
 The data set, training and export are in `takeapart.perception.dataset` and
-`takeapart.perception.training`; the evaluation in `takeapart.perception.evaluate`. With
---json stdout holds one JSON object and nothing else; progress goes to stderr.
+`takeapart.perception.training`; the int8 copy in `takeapart.perception.quantize`; the
+evaluation in `takeapart.perception.evaluate`. With --json stdout holds one JSON object and
+nothing else; progress goes to stderr.
 """
 
 from __future__ import annotations
@@ -118,6 +122,37 @@ def export(
     )
 
 
+@detector_app.command("quantize")
+def quantize(
+    out: Annotated[Path | None, typer.Option("--out", help="int8 ONNX file to write.")] = None,
+    model: Annotated[
+        Path | None, typer.Option("--model", help="float ONNX model (default: the shipped one).")
+    ] = None,
+    calib_count: Annotated[
+        int, typer.Option("--calib-count", help="Rendered calibration images.")
+    ] = 64,
+    calib_seed: Annotated[
+        int, typer.Option("--calib-seed", min=0, help="Seed of the calibration images.")
+    ] = 777,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """Static int8 copy of the detector (onnxruntime's QDQ), calibrated on rendered images."""
+    from takeapart.perception.quantize import quantize_detector
+
+    if out is None:
+        raise UserError("detector quantize: give the file to write with --out FILE.onnx")
+    summary = quantize_detector(
+        model, out, calib_count=calib_count, calib_seed=calib_seed,
+        progress=lambda msg: print(msg, file=sys.stderr, flush=True),
+    )  # fmt: skip
+    _emit(
+        summary,
+        as_json,
+        f"wrote {summary['out']} ({summary['bytes_out'] / 1e6:.1f} MB; "
+        f"{summary['float_nodes']} of {summary['nodes']} nodes kept in float)",
+    )
+
+
 @detector_app.command("eval")
 def evaluate(
     data: Annotated[
@@ -129,6 +164,14 @@ def evaluate(
     imgsz: Annotated[
         int | None, typer.Option("--imgsz", help="Input size (default: the model's).")
     ] = None,
+    precision: Annotated[
+        str | None, typer.Option("--precision", help="float32 or int8: which shipped model "
+                                 "(instead of --model)")
+    ] = None,
+    rect: Annotated[
+        bool, typer.Option("--rect", help="Pad the letterbox only to the stride (32), not to "
+                           "a square: 320x256 instead of 320x320 for a 640x480 frame")
+    ] = False,
     split: Annotated[str, typer.Option("--split", help="Which split to score.")] = "test",
     count: Annotated[
         int, typer.Option("--count", help="Images generated when --data is not given.")
@@ -154,6 +197,12 @@ def evaluate(
     from takeapart.commands.options import check_depth_noise
 
     check_depth_noise(depth_noise)
+    if precision is not None:
+        from takeapart.perception.detector import shipped_model_path
+
+        if model is not None:
+            raise UserError("detector eval: give --model FILE or --precision, not both")
+        model = shipped_model_path(precision)
     from takeapart.perception.evaluate import evaluate_detector, format_report
     from takeapart.sim.depth_noise import make
 
@@ -161,6 +210,7 @@ def evaluate(
         data=data,
         model=model,
         imgsz=imgsz,
+        rect=rect,
         split=split,
         count=count,
         seed=seed,

@@ -104,6 +104,7 @@ def evaluate_detector(
     data: str | Path | None = None,
     model: str | Path | None = None,
     imgsz: int | None = None,
+    rect: bool = False,
     split: str = "test",
     count: int = 20,
     seed: int = 12345,
@@ -118,7 +119,7 @@ def evaluate_detector(
     predictions include `screw_pass.find_screws` over the detected modules (on the noisy
     depth where there is one: what the loop's cameras would give it)."""
     say = progress or (lambda _msg: None)
-    det = YoloSegDetector(model, imgsz=imgsz)
+    det = YoloSegDetector(model, imgsz=imgsz, rect=rect)
     if data is not None:
         images = load_split(data, split)
         source = {"data": str(data), "split": split}
@@ -202,6 +203,8 @@ def evaluate_detector(
         else f"fixed {det.fixed_size}x{det.fixed_size}",
         "trained_imgsz": det.trained_imgsz,
         "imgsz": det.imgsz,
+        "letterbox": "rect" if det.rect else "square",
+        "precision": det.precision,
         **source,
         "images": len(images),
         "screw_pass": screw_pass,
@@ -297,8 +300,8 @@ def format_report(r: dict) -> str:
         return "-" if v is None or v != v else f"{v:.{nd}f}"
 
     lines = [
-        f"model {r['model']} ({r['model_input']}; trained at {r['trained_imgsz']} px, "
-        f"run at {r['imgsz']} px)",
+        f"model {r['model']} ({r['precision']}, {r['model_input']}; trained at "
+        f"{r['trained_imgsz']} px, run at {r['imgsz']} px, {r['letterbox']} letterbox)",
         f"{r['images']} images, {r['instances']} instances",
         f"box  mAP50 {f(r['box_map50'])}  mAP50-95 {f(r['box_map50_95'])}",
         f"mask mAP50 {f(r['mask_map50'])}  mAP50-95 {f(r['mask_map50_95'])}",
