@@ -274,6 +274,10 @@ class YoloSegDetector:
             opts.intra_op_num_threads = int(threads)
             opts.inter_op_num_threads = 1
         opts.log_severity_level = 3
+        # no spin-waiting after a run: on 2 shared cores onnxruntime's idle threads otherwise
+        # take the CPU from whatever runs next, numpy or another session (a 300 x 300 matmul
+        # after a run: 24 ms with spinning, 19 without; the network itself was not slower)
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
         try:
             self.session = ort.InferenceSession(
                 str(path), sess_options=opts, providers=["CPUExecutionProvider"]
