@@ -11,7 +11,10 @@ import typer
 from takeapart.errors import UserError
 from takeapart.fileio import to_json
 
-GROUPS = ("kinematics", "scene", "occupancy", "learning", "execution", "planning", "loop", "sweep")
+GROUPS = (
+    "kinematics", "scene", "occupancy", "perception", "learning", "execution", "planning", "loop",
+    "sweep",
+)
 
 
 def register(app: typer.Typer) -> None:
