@@ -2,9 +2,10 @@
 user error, and the shipped int8 copy against ultralytics' own float predictions.
 
 The reference predictions are the ones `test_detector.py` checks the float model against
-(ultralytics with the PyTorch weights). The int8 copy is held to looser tolerances, measured
-when it was made: same detections and classes, box IoU >= 0.8 (a leaf cell cut off by the
-frame's edge moved its cut side by 21 px), scores within 0.05, mask IoU >= 0.8.
+(ultralytics with the PyTorch weights). The int8 copy is held to looser bounds, set from what
+it gave when it was made: the same detections and classes, box corners within 5 px (3.9 at
+most), scores within 0.05 (0.03), mask IoU >= 0.8 (0.83 at least). A copy quantised whole
+finds nothing; one calibrated on the extremes (MinMax) moved a box side by 21 px.
 """
 
 from __future__ import annotations
@@ -110,7 +111,8 @@ def test_int8_model_agrees_with_ultralytics_float(rect):
         for t in item["predictions"]:
             ious = box_iou(np.array([t["box"]]), boxes)[0]
             m = mine[int(np.argmax(ious))]
-            assert m.class_id == t["class_id"] and ious.max() >= 0.8, (t, m.box)
+            assert m.class_id == t["class_id"], (t, m.box)
+            assert np.max(np.abs(m.box - np.array(t["box"]))) <= 5.0, (t, m.box)
             assert abs(m.score - t["score"]) < 0.05
             if len(t["polygon"]) >= 3:
                 ref_mask = rasterize_polygon(np.array(t["polygon"]), W, H)
