@@ -121,3 +121,36 @@ def test_a_flat_mark_is_not_a_screw_and_a_bump_is(colour):
     # the footprint bound holds: with a bound under the 12 mm head, no screw
     big = ScrewPassConfig(footprint_max_m=0.01)
     assert find_screws([host], z, K, 4, big, rgb=rgb if colour else None) == []
+
+
+def test_the_detection_service_reports_the_screws_with_the_pass_on(detector):
+    """`DetectionService(screw_pass=...)`: each screw once, merged over both wrist cameras,
+    at its place (within 8 mm of the simulator's); without the pass, no screw and the same
+    other detections; on the built-in cell (screws off), the pass changes nothing."""
+    from takeapart.perception.service import DetectionService
+    from takeapart.world.sim import SimulatedCell
+
+    def frames(cell):
+        with SimulatedCell(cell) as sim:
+            for r in cell.robots:
+                sim.set_joint_positions(r.name, r.observation)
+            truth = np.array([sim.body_pose(c.id)[:3, 3] for c in cell.components
+                              if c.label == "screw"])  # fmt: skip
+            return truth, {r.camera.name: sim.render_robot_camera(r.name) for r in cell.robots}
+
+    on = DetectionService(detector=detector, screw_pass=ScrewPassConfig())
+    off = DetectionService(detector=detector)
+    truth, views = frames(_pack_with_screws(0))
+    with_pass, without = on.query(views), off.query(views)
+    screws = [d for d in with_pass.detections if d.label == "screw"]
+    assert len(screws) == len(truth) == 6
+    d = np.linalg.norm(np.stack([s.position for s in screws])[:, None] - truth[None], axis=2)
+    assert d.min(axis=1).max() < 0.008 and len(set(d.argmin(axis=1))) == 6
+    assert not any(x.label == "screw" for x in without.detections)
+    rest = [x for x in with_pass.detections if x.label != "screw"]
+    assert [x.label for x in rest] == [x.label for x in without.detections]
+    _, views = frames(Cell.load())
+    a, b = on.query(views), off.query(views)
+    assert [(x.label, x.position.tolist()) for x in a.detections] == [
+        (x.label, x.position.tolist()) for x in b.detections
+    ]

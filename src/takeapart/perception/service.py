@@ -34,6 +34,7 @@ import numpy as np
 
 from takeapart.perception.detection import Detection
 from takeapart.perception.fusion import FusedObject, FusionConfig, fuse_mask
+from takeapart.perception.screw_pass import ScrewPassConfig, find_screws
 
 __all__ = ["Outage", "ServiceResult", "DetectionService", "check_frame"]
 
@@ -135,8 +136,10 @@ class DetectionService:
         min_score: float = 0.25,
         merge_distance: float = 0.04,
         min_mask_px: int = 8,
+        screw_pass: ScrewPassConfig | None = None,
     ):
         self._detector = detector
+        self.screw_pass = screw_pass
         self.fusion = fusion or FusionConfig()
         self.min_score = float(min_score)
         self.merge_distance = float(merge_distance)
@@ -155,6 +158,15 @@ class DetectionService:
 
             self._detector = YoloSegDetector()
         return self._detector
+
+    def _screws(self, instances: list, frame) -> list:
+        """The screw pass (`perception.screw_pass`) over this frame's detected modules."""
+        names = list(self.detector.names)
+        if "screw" not in names:
+            return []
+        return find_screws(instances, np.asarray(frame.depth, dtype=np.float64),
+                           frame.intrinsics, names.index("screw"), self.screw_pass,
+                           rgb=np.asarray(frame.rgb))  # fmt: skip
 
     def query(self, frames: Sequence[object | None] | Mapping[str, object | None]) -> ServiceResult:
         """Detections in the given frames. A mapping names each camera (so that a missing
@@ -176,6 +188,8 @@ class DetectionService:
                 try:
                     ta = time.perf_counter()
                     instances = self.detector.detect(np.asarray(frame.rgb))
+                    if self.screw_pass is not None:
+                        instances = instances + self._screws(instances, frame)
                     tb = time.perf_counter()
                 except (ValueError, RuntimeError) as exc:
                     reason = f"detector failed on the frame ({exc})"
