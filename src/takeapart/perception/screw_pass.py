@@ -30,8 +30,11 @@ this second pass
    neighbour module is level with the face, the tray's wall and the service plug stand
    higher, the busbar and the cable lower; a mark or a shadow is level with it);
 5. returns each blob, grown by up to `flank_px` onto the pixels around it that stand out in
-   shade or height (the screw's flanks), as a detection of the class `screw`, scored by its
-   height (8 mm gives 0.95).
+   shade or height (the screw's flanks: `flank_min_m` above the face, and `flank_sigmas`
+   times its height spread, so that under D435 noise the face's own noisy pixels do not
+   widen the box: at one spread, boxes came out 2-3 px wider than the 11 px head and 66 % of
+   the screws had a box IoU >= 0.5 on the tuning set; at two, 80 %), as a detection of the
+   class `screw`, scored by its height (8 mm gives 0.95).
 
 On the default pack with its screws on, from both wrist cameras' observation poses: 6 of 6
 screws in each view, within 2-4 mm, on exact depth and under the D435 model.
@@ -74,6 +77,7 @@ class ScrewPassConfig:
     join_px: int = 2  # fragments of one head this close are one blob
     flank_px: int = 5  # how far the mask grows onto the flanks
     flank_min_m: float = 0.002  # a flank pixel stands this much above the face
+    flank_sigmas: float = 2.0  # ... and this many times the face's own height spread
     noise_sigmas: float = 2.0  # the height a blob needs, in the face's height spread
     label: str = "screw"
 
@@ -184,8 +188,9 @@ def find_screws(
         hf = h[face_px & (h > -0.5)]
         spread = 1.4826 * float(np.median(np.abs(hf - np.median(hf)))) if len(hf) else 0.0
         h_min = max(cfg.height_min_m, cfg.noise_sigmas * spread)
-        # a flank pixel: above the face by `flank_min_m` or half what a blob needs (noise)
-        up = foot & (h >= max(cfg.flank_min_m, 0.5 * h_min)) & (h <= cfg.height_max_m)
+        # a flank pixel: above the face by `flank_min_m` and by `flank_sigmas` of its spread
+        up = foot & (h >= max(cfg.flank_min_m, cfg.flank_sigmas * spread))
+        up &= h <= cfg.height_max_m
         if rgb_full is None:
             cand = foot & (h >= cfg.height_min_m) & (h <= cfg.height_max_m)
             flank = up
