@@ -10,16 +10,13 @@ the training venv), since the default test run has no torch.
 from __future__ import annotations
 
 import hashlib
-import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from PIL import Image
+from tests.perception.reference_check import REFERENCE, assert_agrees_with_reference, load_reference
 
-from takeapart.perception.dataset import rasterize_polygon
 from takeapart.perception.detector import (
     LetterboxInfo,
     YoloSegDetector,
@@ -37,9 +34,6 @@ from takeapart.perception.metrics import (
     evaluate_map,
     match_predictions,
 )
-
-FIXTURES = Path(__file__).parent / "fixtures"
-REFERENCE = FIXTURES / "detector_reference.json"
 
 
 def test_letterbox_and_its_inverse():
@@ -175,7 +169,7 @@ needs_reference = pytest.mark.skipif(
 
 @pytest.fixture(scope="module")
 def reference():
-    return json.loads(REFERENCE.read_text())
+    return load_reference()
 
 
 @needs_reference
@@ -193,28 +187,7 @@ def test_onnx_decoder_agrees_with_ultralytics(reference, rect):
     only, 320 x 256 here): the same network on a fifth fewer pixels, held to the same bounds."""
     det = YoloSegDetector(imgsz=reference["imgsz"], conf=reference["conf"], iou=reference["iou"],
                           rect=rect)  # fmt: skip
-    total = 0
-    for item in reference["images"]:
-        with Image.open(FIXTURES / item["file"]) as im:
-            rgb = np.asarray(im.convert("RGB"))
-        H, W = rgb.shape[:2]
-        mine = det.detect(rgb)
-        theirs = item["predictions"]
-        assert len(mine) == len(theirs), item["file"]
-        mine_boxes = np.stack([m.box for m in mine]) if mine else np.zeros((0, 4))
-        for t in theirs:
-            ious = box_iou(np.array([t["box"]]), mine_boxes)[0]
-            k = int(np.argmax(ious))
-            m = mine[k]
-            assert m.class_id == t["class_id"] and m.label == t["label"]
-            assert np.max(np.abs(m.box - np.array(t["box"]))) <= 2.0, (t, m.box)
-            assert abs(m.score - t["score"]) < 0.02
-            if len(t["polygon"]) >= 3:
-                ref = rasterize_polygon(np.array(t["polygon"]), W, H)
-                iou = (ref & m.mask).sum() / max((ref | m.mask).sum(), 1)
-                assert iou > 0.8, (t["label"], iou)
-            total += 1
-    assert total >= 10
+    assert_agrees_with_reference(det, reference, box_px=2.0, score=0.02, mask_iou=0.8)
 
 
 def test_inference_path_imports_no_torch():

@@ -12,21 +12,16 @@ from __future__ import annotations
 
 import importlib.util
 import json
-from pathlib import Path
 from types import SimpleNamespace
 
-import numpy as np
 import pytest
-from PIL import Image
 from tests.cli.helpers import takeapart
+from tests.perception.reference_check import REFERENCE, assert_agrees_with_reference, load_reference
 
 from takeapart.errors import UserError
-from takeapart.perception.dataset import rasterize_polygon
-from takeapart.perception.detector import YoloSegDetector, box_iou, shipped_model_path
+from takeapart.perception.detector import YoloSegDetector, shipped_model_path
 from takeapart.perception.quantize import float_tail, require_quant_extra
 
-FIXTURES = Path(__file__).parent / "fixtures"
-REFERENCE = FIXTURES / "detector_reference.json"
 HAS_ONNX = importlib.util.find_spec("onnx") is not None
 
 
@@ -97,26 +92,7 @@ def test_shipped_int8_model_says_what_it_is():
 @int8_shipped
 @pytest.mark.parametrize("rect", [False, True], ids=["square", "rect"])
 def test_int8_model_agrees_with_ultralytics_float(rect):
-    ref = json.loads(REFERENCE.read_text())
+    ref = load_reference()
     det = YoloSegDetector(shipped_model_path("int8"), imgsz=ref["imgsz"], conf=ref["conf"],
                           iou=ref["iou"], rect=rect)  # fmt: skip
-    total = 0
-    for item in ref["images"]:
-        with Image.open(FIXTURES / item["file"]) as im:
-            rgb = np.asarray(im.convert("RGB"))
-        H, W = rgb.shape[:2]
-        mine = det.detect(rgb)
-        assert len(mine) == len(item["predictions"]), item["file"]
-        boxes = np.stack([m.box for m in mine])
-        for t in item["predictions"]:
-            ious = box_iou(np.array([t["box"]]), boxes)[0]
-            m = mine[int(np.argmax(ious))]
-            assert m.class_id == t["class_id"], (t, m.box)
-            assert np.max(np.abs(m.box - np.array(t["box"]))) <= 5.0, (t, m.box)
-            assert abs(m.score - t["score"]) < 0.05
-            if len(t["polygon"]) >= 3:
-                ref_mask = rasterize_polygon(np.array(t["polygon"]), W, H)
-                iou = (ref_mask & m.mask).sum() / max((ref_mask | m.mask).sum(), 1)
-                assert iou >= 0.8, (t["label"], iou)
-            total += 1
-    assert total >= 10
+    assert_agrees_with_reference(det, ref, box_px=5.0, score=0.05, mask_iou=0.8)
