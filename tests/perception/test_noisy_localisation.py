@@ -57,3 +57,37 @@ def test_d435_noise_changes_the_errors_and_reports_its_model(images):
     assert noisy != pytest.approx(clean[: len(noisy)], abs=1e-3)
     # the wrist camera looks from about 1 m: 4 mm RMS per pixel, averaged over a face
     assert np.median(noisy) < np.median(clean) + 10.0
+
+
+def test_touches_border_hand_cases():
+    from takeapart.perception.evaluate import touches_border
+
+    m = np.zeros((6, 8), bool)
+    assert not touches_border(m)
+    m[2:4, 3:5] = True
+    assert not touches_border(m)
+    for edge in (np.s_[0, 4], np.s_[5, 4], np.s_[3, 0], np.s_[3, 7]):
+        e = m.copy()
+        e[edge] = True
+        assert touches_border(e), edge
+
+
+def test_the_whole_views_errors_are_those_of_the_masks_clear_of_the_edge(images):
+    """The `_whole` figures: the same errors as all, restricted to the views whose mask stays
+    clear of the image's edge (the exact model, so the errors are the exact depth's)."""
+    from takeapart.perception.evaluate import touches_border
+
+    n = _NoisyLocalisation(DepthNoise.exact(), seed=3)
+    want = []
+    for g in images:
+        n.frame(g)
+        for m, inst in zip(g.instance_masks(), g.meta["instances"], strict=True):
+            Tg = np.asarray(inst["T_world_obj"], float)
+            n.add(m, inst, Tg, truth_mask=False)
+            f = fuse_mask(m, g.depth, g.intrinsics, g.T_world_camera)
+            if f is not None and not touches_border(m):
+                want.append(1e3 * float(np.linalg.norm(f.centroid - Tg[:3, 3])))
+    assert 0 < len(want) < len(n.cen[False])  # some views are cut off, not all
+    assert n.cen_whole == pytest.approx(want, abs=1e-3)
+    assert n.figures()["noisy_centroid_error_mm_p90_whole"] == pytest.approx(
+        np.percentile(want, 90), abs=1e-3)

@@ -96,6 +96,15 @@ def time_inference(
     return {"frame_ms": float(np.median(total)), "network_ms": float(np.median(net))}
 
 
+def touches_border(mask: np.ndarray) -> bool:
+    """Whether a mask reaches the image's edge: the part may go on beyond it, and the centre
+    of what is seen is then not the part's (the worst centroid errors of a test set are such
+    views: 17 of the 23 above the p90 on seed 999's 40 images were modules cut off by the
+    edge)."""
+    m = np.asarray(mask, dtype=bool)
+    return bool(m[0].any() or m[-1].any() or m[:, 0].any() or m[:, -1].any())
+
+
 def _median(v: list[float]) -> float | None:
     return float(np.median(v)) if v else None
 
@@ -136,6 +145,7 @@ def evaluate_detector(
     cen_err: list[float] = []
     ori_err: list[float] = []
     cen_err_gt: list[float] = []
+    cen_err_whole: list[float] = []  # the matched views not cut off by the image's edge
     ori_err_gt: list[float] = []
     per_class_loc: dict[str, list[float]] = {c: [] for c in CLASSES}
     matched = missed = 0
@@ -186,6 +196,8 @@ def evaluate_detector(
             matched += 1
             e = 1e3 * float(np.linalg.norm(f.centroid - Tg[:3, 3]))
             cen_err.append(e)
+            if not touches_border(preds[k].mask):
+                cen_err_whole.append(e)
             per_class_loc[inst["label"]].append(e)
             ori_err.append(orientation_error_deg(f.T_world_obj, Tg, inst["size"]))
     box = evaluate_map(pairs_box, "box", CLASSES)
@@ -229,6 +241,11 @@ def evaluate_detector(
         "centroid_error_mm_median": _median(cen_err),
         "centroid_error_mm_mean": float(np.mean(cen_err)) if cen_err else None,
         "centroid_error_mm_p90": float(np.percentile(cen_err, 90)) if cen_err else None,
+        "whole_views": len(cen_err_whole),
+        "centroid_error_mm_median_whole": _median(cen_err_whole),
+        "centroid_error_mm_p90_whole": (
+            float(np.percentile(cen_err_whole, 90)) if cen_err_whole else None
+        ),
         "orientation_error_deg_median": _median(ori_err),
         "orientation_error_deg_p90": float(np.percentile(ori_err, 90)) if ori_err else None,
         "true_mask_centroid_error_mm_median": _median(cen_err_gt),
@@ -255,6 +272,7 @@ class _NoisyLocalisation:
         self.fusion = FusionConfig(depth_sigma=model.depth_rms_m)
         self.rng = np.random.default_rng([seed, 29])
         self.cen: dict[bool, list[float]] = {True: [], False: []}
+        self.cen_whole: list[float] = []
         self.ori: dict[bool, list[float]] = {True: [], False: []}
         self.lost = {True: 0, False: 0}
         self._g: GroundTruthImage | None = None
@@ -275,7 +293,10 @@ class _NoisyLocalisation:
         if f is None:
             self.lost[truth_mask] += 1
             return
-        self.cen[truth_mask].append(1e3 * float(np.linalg.norm(f.centroid - Tg[:3, 3])))
+        e = 1e3 * float(np.linalg.norm(f.centroid - Tg[:3, 3]))
+        self.cen[truth_mask].append(e)
+        if not truth_mask and not touches_border(mask):
+            self.cen_whole.append(e)
         self.ori[truth_mask].append(orientation_error_deg(f.T_world_obj, Tg, inst["size"]))
 
     def figures(self) -> dict:
@@ -284,6 +305,9 @@ class _NoisyLocalisation:
             "depth_noise": self.model.to_dict(),
             "noisy_centroid_error_mm_median": _median(c),
             "noisy_centroid_error_mm_p90": float(np.percentile(c, 90)) if c else None,
+            "noisy_centroid_error_mm_p90_whole": (
+                float(np.percentile(self.cen_whole, 90)) if self.cen_whole else None
+            ),
             "noisy_orientation_error_deg_median": _median(o),
             "noisy_not_fused": self.lost[False],
             "noisy_true_mask_centroid_error_mm_median": _median(self.cen[True]),
@@ -318,12 +342,17 @@ def format_report(r: dict) -> str:
         f"({r['localised']} localised, {r['not_localised']} not); with the true masks "
         f"{f(r['true_mask_centroid_error_mm_median'], 1)} mm, "
         f"{f(r['true_mask_orientation_error_deg_median'], 1)} deg",
+        f"3-D, the {r['whole_views']} views not cut off by the image's edge: centroid error "
+        f"median {f(r['centroid_error_mm_median_whole'], 1)} mm, p90 "
+        f"{f(r['centroid_error_mm_p90_whole'], 1)} mm (all: p90 "
+        f"{f(r['centroid_error_mm_p90'], 1)} mm)",
     ]
     if "depth_noise" in r:
         lines.append(
             f"3-D with {r['depth_noise']['model']} depth noise: centroid error median "
             f"{f(r['noisy_centroid_error_mm_median'], 1)} mm (p90 "
-            f"{f(r['noisy_centroid_error_mm_p90'], 1)}), orientation "
+            f"{f(r['noisy_centroid_error_mm_p90'], 1)}; not cut off "
+            f"{f(r['noisy_centroid_error_mm_p90_whole'], 1)}), orientation "
             f"{f(r['noisy_orientation_error_deg_median'], 1)} deg; true masks "
             f"{f(r['noisy_true_mask_centroid_error_mm_median'], 1)} mm; not fused "
             f"{r['noisy_not_fused']} (true masks {r['noisy_true_mask_not_fused']})"
