@@ -28,6 +28,7 @@ import typer
 from typer.core import TyperGroup
 
 from takeapart.errors import UserError
+from takeapart.threads import single_threaded_blas
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -314,20 +315,6 @@ def run(argv: list[str] | None = None) -> int:
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler)
-
-
-# BLAS threads: one, as every trial process of a sweep runs (experiments.sweep.TRIAL_ENV), unless
-# the user's environment says otherwise. The loop's matrices are small: on 2 busy cores
-# OpenBLAS's threads only wait for onnxruntime's and each other (the detector's 5 x 32 by
-# 32 x 5120 mask product took 5-23 ms with them, 0.15 ms without). The default job's results
-# are the same either way (tests/runtime/test_same_results.py passes under both).
-BLAS_THREADS = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-
-
-def single_threaded_blas(env: dict[str, str] | os._Environ = os.environ) -> None:
-    """Default the BLAS thread counts to one; must run before numpy is first imported."""
-    for k, v in BLAS_THREADS.items():
-        env.setdefault(k, v)
 
 
 def main() -> None:

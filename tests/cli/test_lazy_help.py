@@ -49,7 +49,7 @@ def test_listed_help_is_the_commands_own(name):
 def test_blas_runs_on_one_thread_unless_the_user_says_otherwise():
     """`main()` defaults the BLAS thread counts before numpy is imported (it is not, by the
     command-line module itself), so a command's numpy runs as a sweep's trials do."""
-    from takeapart.cli import BLAS_THREADS, single_threaded_blas
+    from takeapart.threads import BLAS_THREADS, single_threaded_blas
 
     code = "import sys, takeapart.cli; print('numpy' in sys.modules)"
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

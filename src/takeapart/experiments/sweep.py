@@ -35,16 +35,12 @@ from typing import Any
 
 from takeapart.errors import UserError
 from takeapart.fileio import atomic_write_json
+from takeapart.threads import BLAS_THREADS
 
 BACKENDS = ("local", "ray")
 PARENT_ENV = "TAKEAPART_TRIAL_PARENT"
 # the same environment for every trial process, whichever backend starts it
-TRIAL_ENV = {
-    "OMP_NUM_THREADS": "1",
-    "OPENBLAS_NUM_THREADS": "1",
-    "MKL_NUM_THREADS": "1",
-    "PYTHONHASHSEED": "0",
-}
+TRIAL_ENV = {**BLAS_THREADS, "PYTHONHASHSEED": "0"}
 MANIFEST = "sweep.json"
 TRIALS = "trials"
 
