@@ -163,3 +163,42 @@ def test_the_present_share_under_noise_is_the_one_resolves_assumes(height, sigma
         ev = top_face_evidence(there + rng.normal(0, sigma, there.shape), K, T_CAM, T, size)
         shares.append(ev.present / ev.with_evidence)
     assert np.mean(shares) == pytest.approx(present_share(height, sigma), abs=0.02)
+
+
+def test_a_screw_head_is_sampled_densely_enough_for_a_verdict():
+    """A 15 x 14 mm head: the 1 cm inset leaves one point, under the MIN_PIXELS a verdict
+    needs, so no camera could confirm it. It is sampled 5 x 5 within a fifth of its sides
+    instead; a part that gives MIN_PIXELS points the old way keeps them (the busbar: 18)."""
+    from takeapart.perception.placement_check import MIN_PIXELS, SMALL_SIDE_POINTS
+
+    head = np.array([0.015, 0.014, 0.008])
+    T = pose((0.01, -0.02, 0.004), (0.0, 0.0, 0.3))
+    pts = top_face_points(T, head)
+    assert len(pts) == SMALL_SIDE_POINTS**2 >= MIN_PIXELS
+    local = (pts - T[:3, 3]) @ T[:3, :3]  # in the head's frame
+    np.testing.assert_allclose(local[:, 2], 0.004)
+    np.testing.assert_allclose(np.abs(local[:, :2]).max(axis=0), 0.6 * head[:2] / 2)
+    # a wrist camera 0.22 m above it, looking straight down (fx = 200: 1 mm is 0.9 px)
+    T_cam = pose((0.01, -0.02, 0.228), (np.pi, 0.0, 0.0))
+    there = _depth_of_scene_under(T_cam, [((-0.0075, 0.0075, -0.0075, 0.0075), 0.008)], T)
+    ev = top_face_evidence(there, K, T_cam, T, head)
+    assert ev.present >= MIN_PIXELS and ev.verdict() == "present"
+    gone = _depth_of_scene_under(T_cam, [], T)
+    assert top_face_evidence(gone, K, T_cam, T, head).verdict() == "absent"
+
+
+def _depth_of_scene_under(T_cam, squares, T_part):
+    """Depth image of a camera looking straight down at a floor at z = 0 with flat-topped
+    squares around the part's centre ((x0, x1, y0, y1) about it, axis-aligned) -> top z."""
+    v, u = np.mgrid[0 : K.height, 0 : K.width]
+    rays = np.stack([(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones_like(u, float)], -1)
+    d_world = rays @ T_cam[:3, :3].T
+    h = T_cam[2, 3]
+    depth = np.full(u.shape, -h / d_world[..., 2])
+    for (x0, x1, y0, y1), top in squares:
+        t = (top - h) / d_world[..., 2]
+        x = T_cam[0, 3] + t * d_world[..., 0] - T_part[0, 3]
+        y = T_cam[1, 3] + t * d_world[..., 1] - T_part[1, 3]
+        inside = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+        depth = np.where(inside & (t < depth), t, depth)
+    return depth

@@ -44,6 +44,7 @@ import numpy as np
 from takeapart.runtime.intrinsics import CameraIntrinsics
 
 GRID_M = 0.01
+SMALL_SIDE_POINTS = 5  # points across a side too short for the 1 cm inset
 MIN_SHARE = 0.6
 MIN_PIXELS = 8
 PRESENT_SHARE = 0.4  # below this share of the height above the expected bottom: absent
@@ -100,7 +101,10 @@ def resolves(height_m: float, sigma_m: float) -> bool:
 
 def top_face_points(T_world_box: np.ndarray, size: np.ndarray, grid: float = GRID_M):
     """World points on the inner part of the box's top face (its face nearest +z in the
-    world), `grid` apart, inset by a fifth of each side and at least 1 cm."""
+    world), `grid` apart, inset by a fifth of each side and at least 1 cm. A face too small
+    for that to give `MIN_PIXELS` points (a screw head: one point) is inset by a fifth alone
+    and sampled at `SMALL_SIDE_POINTS` points a side: with fewer points than a verdict needs
+    pixels (`TopFaceEvidence.verdict`), no camera could ever confirm the part."""
     T = np.asarray(T_world_box, float)
     h = 0.5 * np.asarray(size, float)
     up = int(np.argmax(np.abs(T[2, :3])))  # the box axis nearest the world's vertical
@@ -109,6 +113,8 @@ def top_face_points(T_world_box: np.ndarray, size: np.ndarray, grid: float = GRI
     for a in axes:
         inner = h[a] - max(0.01, 0.4 * h[a])
         spans.append(np.arange(-inner, inner + 1e-9, grid) if inner > 0 else np.array([0.0]))
+    if spans[0].size * spans[1].size < MIN_PIXELS:
+        spans = [np.linspace(-0.6 * h[a], 0.6 * h[a], SMALL_SIDE_POINTS) for a in axes]
     g0, g1 = np.meshgrid(*spans, indexing="ij")
     local = np.zeros((g0.size, 3))
     local[:, axes[0]] = g0.ravel()
