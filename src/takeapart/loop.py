@@ -155,7 +155,8 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
             skip_same_frame=fast.map,
             give_up=give_up,
         )
-        self.service = service if service is not None else DetectionService.for_sensor(depth_sigma)
+        self.service = service or DetectionService.for_sensor(
+            depth_sigma, screw_pass=cell.spec.perception.screw_pass)
         tools = {r.tool.name for r in cell.robots}
         self.table = table if table is not None else LookupTable.default(known_tools=tools)
         self.policy = schedule_policy(schedule, self.table)  # an unknown schedule raises
@@ -185,11 +186,8 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
         self.view_motions: list = []
         self._views_at: dict = {}  # None (about the pack) or a point -> its viewpoints
         self._tried: set[tuple[str, str]] = set()
-        self.recorder = (
-            Recorder(self.ex, world=self.runtime, meta={"planner": planner, "seed": seed})
-            if record
-            else None
-        )
+        meta = {"planner": planner, "seed": seed}
+        self.recorder = Recorder(self.ex, world=self.runtime, meta=meta) if record else None
 
     # -- perception ---------------------------------------------------------------------------
     def scan(self, at_destination: tuple[str, ...] = ()) -> list[Detection]:

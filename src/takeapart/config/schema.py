@@ -157,6 +157,15 @@ class DropoffSpec(_Strict):
     _positive = field_validator("size")(_positive_size)
 
 
+class PerceptionSpec(_Strict):
+    """How the cell's loop looks at the pack. `screw_pass`: after each wrist frame's
+    detection, look again over every detected module for screw heads
+    (`perception.screw_pass`); a pack with screws needs it, since the network itself does not
+    find them at the wrist cameras' resolution. Off by default: it costs time on every scan."""
+
+    screw_pass: bool = False
+
+
 class CellSpec(_Strict):
     name: str = "cell"
     static: list[BoxSpec] = []
@@ -164,6 +173,7 @@ class CellSpec(_Strict):
     cameras: list[FixedCameraSpec] = []
     pack: PackSpec
     dropoffs: list[DropoffSpec] = []
+    perception: PerceptionSpec = PerceptionSpec()
 
     @model_validator(mode="after")
     def _cross_checks(self) -> CellSpec:

@@ -146,10 +146,11 @@ class DetectionService:
         self.min_mask_px = int(min_mask_px)
 
     @classmethod
-    def for_sensor(cls, depth_sigma) -> DetectionService:
+    def for_sensor(cls, depth_sigma, screw_pass: bool = False) -> DetectionService:
         """The service for cameras of a known depth noise (`FusionConfig.depth_sigma`: the
-        RMS at a depth; None: exact depth, the defaults)."""
-        return cls(fusion=FusionConfig(depth_sigma=depth_sigma))
+        RMS at a depth; None: exact depth, the defaults), with the screw pass if asked."""
+        return cls(fusion=FusionConfig(depth_sigma=depth_sigma),
+                   screw_pass=ScrewPassConfig() if screw_pass else None)
 
     @property
     def detector(self):
