@@ -55,6 +55,7 @@ from takeapart.loop_workers import CooperativeTasks
 from takeapart.tasks.objects import TaskState
 from takeapart.tasks.planner import plan_tasks
 from takeapart.tasks.policy import Concurrency, ReleasePolicy
+from takeapart.tasks.precedence import held_by_relations
 from takeapart.tasks.release import release, released_tasks
 
 SCHEDULES = ("paper", "concurrent", "table")
@@ -288,13 +289,42 @@ class LoopSchedule:
         return kept
 
     # -- what to start --------------------------------------------------------------------------
+    def _held_back(self, out: set[str]) -> set[str]:
+        """The tasks that a task never to be tried again (`out`) still holds (`held_by`,
+        transitively): left out of the plan with it, so that a module whose screw was not
+        taken out is never lifted (seen on the full pack: a screw given up, then the module's
+        lift met it). Class precedence (`after`) holds nothing back this way, nor does a part
+        lost and searched for. Reported once as a failure, which a later success clears."""
+        held = held_by_relations(self.book.objects, self.table)
+        states = self.book.states()
+        told = self.__dict__.setdefault("_held_told", set())  # (task, reason) reported
+        back: set[str] = set()
+        grew = True
+        while grew:
+            grew = False
+            for i, holders in held.items():
+                why = sorted(h for h in holders & (out | back)
+                             if states.get(h) != TaskState.COMPLETED)  # fmt: skip
+                if i in out or i in back or states.get(i) != TaskState.PENDING or not why:
+                    continue
+                back.add(i)
+                grew = True
+                reason = f"held by {', '.join(why)}, which the job gave up"
+                if (i, reason) not in told:
+                    told.add((i, reason))
+                    self.failed.append({"id": i, "reason": reason})
+                    self._event("", "held_back", f"{i}: {reason}")
+        return back
+
     def _next_task(self, attempts: dict[str, int], busy: set[str] = frozenset()):
         """The first robot (in the cell's order) not in `busy` with a released task. Tasks
         given up (a full area, a part let go of away from its source) or tried twice are left
         out of the plan, so that the robot goes on with its other tasks (their precedence
         successors included: the loop does not keep the rest of the job waiting for a part it
-        gave up); tasks in progress stay in it (their robots are busy)."""
+        gave up), except those a left-out task still holds (`_held_back`); tasks in progress
+        stay in it (their robots are busy)."""
         out = set(self.given_up) | {t for t, n in attempts.items() if n >= 2}
+        out |= self._held_back(out)
         out |= {o.id for o in self.book.objects if o.search_gate_m is not None}  # lost, unfound
         keep = tuple(
             o for o in self.book.objects if o.id not in out or o.state == TaskState.IN_PROGRESS
