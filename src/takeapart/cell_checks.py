@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from takeapart.grasping import top_down_grasp
-from takeapart.loop_slots import clear_of_bases
+from takeapart.loop_slots import class_tool, clear_of_bases
 from takeapart.planning.scene import PlanningScene
 from takeapart.planning.sphere_scene import set_down_gap_m
 from takeapart.reach_checks import (
@@ -283,11 +283,13 @@ def measured_sizes(sizes: list[np.ndarray]) -> list[np.ndarray]:
 
 def plan_class_slots(label: str, center, size, yaw: float, sizes: list, cell=None) -> SlotPlan:
     """The slots a class's area must offer, as the self-checks and random cells plan them:
-    the parts as the loop may measure them, the set-down's gap (`set_down_gap_m`), with a
+    the parts as the loop may measure them, the set-down's gap (`set_down_gap_m`; with a
+    `cell` and more than one part, with the class's tool, as the loop's `DropoffSlots`), with a
     `cell` only the places clear of its robots' bases (`loop_slots.clear_of_bases`)."""
     usable = None if cell is None else clear_of_bases(cell, max(float(s[2]) for s in sizes))
+    tool = class_tool(cell, label) if cell is not None and len(sizes) > 1 else None
     return plan_slots(label, np.asarray(center, float), np.asarray(size, float),
-                      measured_sizes(sizes), yaw=yaw, gap_m=set_down_gap_m(sizes),
+                      measured_sizes(sizes), yaw=yaw, gap_m=set_down_gap_m(sizes, tool),
                       usable=usable)  # fmt: skip
 
 
@@ -373,11 +375,12 @@ def dropoffs_reachable_by_their_tool(
 
 def detections_by_frame(cell: Cell, frames: dict[str, Frame], service=None) -> dict[str, list]:
     """The real detector once on each eye-in-hand frame at the observation poses: camera name
-    -> its detections (both detector checks read these; one inference a frame)."""
+    -> its detections (both detector checks read these; one inference a frame), with the
+    screw pass where the cell's `perception` asks for it, as the loop's service."""
     if service is None:
         from takeapart.perception.service import DetectionService
 
-        service = DetectionService()
+        service = DetectionService.for_sensor(None, screw_pass=cell.spec.perception.screw_pass)
     cams = [r.camera.name for r in cell.robots if r.camera is not None and r.camera.name in frames]
     return {name: service.query({name: frames[name]}).detections for name in cams}
 
@@ -415,8 +418,9 @@ def dropoffs_hold_the_measured_parts(cell: Cell, seen: dict[str, list]) -> Check
             measured.append(size)
         try:
             clear = clear_of_bases(cell, max(float(s[2]) for s in sizes))
+            tool = class_tool(cell, label) if len(sizes) > 1 else None
             plan = plan_slots(label, d.center, d.size, measured, yaw=d.yaw,
-                              gap_m=set_down_gap_m(sizes), usable=clear)  # fmt: skip
+                              gap_m=set_down_gap_m(sizes, tool), usable=clear)  # fmt: skip
             notes.append(f"{label} {len(measured)}/{len(plan)}")
         except AreaFull as exc:
             bad.append(str(exc))

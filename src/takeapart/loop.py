@@ -172,7 +172,7 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
         self.outages: list[dict] = []
         self.extents: dict[str, np.ndarray] = {}
         # the drop-off slots, planned once per area after the first scan (`loop_slots`)
-        self.slots = DropoffSlots(cell, self.ex.wmap.map.is_occupied)
+        self.slots = DropoffSlots(cell, self.ex.wmap.map.is_occupied, table=self.table)
         self.slot_reach = SlotReach(cell)
         self.slot_of: dict[str, tuple[str, object]] = {}  # task id -> (label, its Slot)
         # the cell model beside the book: first-seen positions, object id -> component id

@@ -97,11 +97,30 @@ def clear_of_bases(cell: Cell, height: float) -> Callable[[Slot], bool]:
     return usable
 
 
+def class_tool(cell: Cell, label: str, table=None):
+    """The tool that sets `label`'s parts down: the lookup table's (default: the built-in
+    table) as a robot of the cell carries it, None where none does."""
+    robots = getattr(cell, "robots", ())
+    if not robots:
+        return None
+    if table is None:
+        from takeapart.tasks.lookup import LookupTable
+
+        table = LookupTable.default(known_tools={r.tool.name for r in robots})
+    if label not in table:
+        return None
+    name = table.tool(label)
+    return next((r.tool for r in robots if r.tool.name == name), None)
+
+
 class DropoffSlots:
-    def __init__(self, cell: Cell, occupied: Occupied, gap_m: float | None = None):
+    def __init__(
+        self, cell: Cell, occupied: Occupied, gap_m: float | None = None, table=None
+    ):
         self.cell = cell
         self.occupied = occupied
         self.gap_m = gap_m  # None: each class's set-down gap (`set_down_gap_m`)
+        self.table = table  # the lookup table: each class's tool, for its gap (`_gap`)
         self.gaps: dict[str, float] = {}  # label -> the gap its area was planned with
         self.plans: dict[str, SlotPlan] = {}
         self.full: dict[str, str] = {}  # label -> the AreaFull message found at the start
@@ -129,7 +148,7 @@ class DropoffSlots:
         """Plan `label`'s area for `count` parts of (at most) the largest of `sizes`; a full
         area is recorded in `full` (the loop fails that class's parts with it)."""
         center, size, yaw = self._area(label)
-        gap = self._gap(label, sizes)
+        gap = self._gap(label, sizes, count)
         self.heights[label] = max(float(np.asarray(s)[2]) for s in sizes)
         try:
             p = plan_slots(label, center, size, list(sizes), count=count, yaw=yaw, gap_m=gap,
@@ -142,10 +161,12 @@ class DropoffSlots:
         self._slots[label] = list(p.slots)
         self.taken.setdefault(label, {})
 
-    def _gap(self, label: str, sizes: Sequence[np.ndarray]) -> float:
+    def _gap(self, label: str, sizes: Sequence[np.ndarray], count: int) -> float:
         """The gap between `label`'s parts: the given one, or the set-down's for the largest
-        of `sizes` and of what the area was planned with before."""
-        gap = self.gap_m if self.gap_m is not None else set_down_gap_m(list(sizes))
+        of `sizes` and of what the area was planned with before; for an area of more than
+        one part, the set-down's with the class's tool (`class_tool`)."""
+        tool = class_tool(self.cell, label, self.table) if count > 1 else None
+        gap = self.gap_m if self.gap_m is not None else set_down_gap_m(list(sizes), tool)
         self.gaps[label] = max(gap, self.gaps.get(label, 0.0))
         return self.gaps[label]
 
@@ -212,7 +233,7 @@ class DropoffSlots:
         old = self.plans[label]
         sizes = [np.array([*s.footprint, 0.0]) for s in old.slots] + [part_size]
         taken = [self._slots[label][k] for k in self.taken[label]]
-        gap = self._gap(label, [part_size])
+        gap = self._gap(label, [part_size], self.count.get(label, 1))
 
         def occupied(pts: np.ndarray) -> np.ndarray:
             # what the map holds, `CLEAR_M` around (the monitor keeps that far from it)

@@ -225,3 +225,56 @@ def test_a_slot_under_a_part_still_to_take_is_not_given_to_another_part():
     beside = TrackedObject("leaf_cell_2", "leaf_cell", 2, "vacuum_gripper",
                            pose((0.29 + 0.15 + 0.16, -0.575, 0.02)))  # fmt: skip
     assert not lies_on(slot, [beside], ext)  # 1 cm beyond the slot's side
+
+
+def test_the_tool_reach_past_a_part_worked_by_hand():
+    """Three-finger tool: fingers b and c at (+-0.03, -0.03) m from the axis with 22 mm radius
+    reach 0.0424 + 0.022 = 0.0644 m; their lowest point is 2 mm under the TCP, which stands
+    12 mm above the top face: 10 mm above it, under the 1 cm margin + 2 cm tolerance, so they
+    count; the body (lowest 4 cm over the TCP: 52 mm above the face) does not. Past a 16 mm
+    screw: 0.0644 - 0.008. The vacuum cup (25 mm, on the face) reaches past no module."""
+    from takeapart.planning.sphere_scene import (
+        MONITOR_CONTACT_MARGIN_M,
+        SET_DOWN_TOLERANCE_M,
+        cover_bulge_m,
+        set_down_gap_m,
+        tool_reach_past_m,
+    )
+    from takeapart.robots.tools import THREE_FINGER_GRIPPER, VACUUM_GRIPPER
+
+    screw = np.array([0.016, 0.016, 0.008])
+    fingers = np.hypot(0.03, 0.03) + 0.022
+    assert tool_reach_past_m(THREE_FINGER_GRIPPER, screw) == pytest.approx(fingers - 0.008)
+    assert tool_reach_past_m(THREE_FINGER_GRIPPER, [0.14, 0.03, 0.008]) == pytest.approx(
+        fingers - 0.015)  # the busbar: its short side decides
+    assert tool_reach_past_m(VACUUM_GRIPPER, LEAF) == 0.0
+    margins = MONITOR_CONTACT_MARGIN_M + SET_DOWN_TOLERANCE_M
+    assert set_down_gap_m([screw], THREE_FINGER_GRIPPER) == pytest.approx(
+        fingers - 0.008 + margins)
+    assert set_down_gap_m([screw]) == pytest.approx(cover_bulge_m(screw) + margins)
+    assert set_down_gap_m([LEAF], VACUUM_GRIPPER) == set_down_gap_m([LEAF])
+
+
+def test_parts_set_down_by_fingers_are_spaced_for_the_fingers_where_an_area_holds_several():
+    """The full pack's six screws in its 0.30 m area: every two slots at least the fingers'
+    gap apart (edge to edge); an area for one part keeps the set-down's gap without the tool
+    (the built-in cell's single busbar, cable and plug areas are planned as before)."""
+    from takeapart.config.schema import DEFAULT_CELL
+    from takeapart.planning.sphere_scene import set_down_gap_m
+    from takeapart.robots.tools import THREE_FINGER_GRIPPER
+    from takeapart.tasks.lookup import LookupTable
+
+    screw = np.array([0.016, 0.016, 0.008])
+    full_pack = Cell.load(DEFAULT_CELL.with_name("full_pack.yaml"))
+    slots = DropoffSlots(full_pack, _nothing, table=LookupTable.default())
+    slots.plan("screw", [screw] * 6, 6)
+    got = [slots.take("screw", f"s{i}", screw) for i in range(6)]
+    gap = set_down_gap_m([screw], THREE_FINGER_GRIPPER)
+    assert slots.gaps["screw"] == pytest.approx(gap)
+    for i, a in enumerate(got):
+        for b in got[i + 1 :]:
+            d = np.abs(a.center[:2] - b.center[:2]) - a.footprint  # edge to edge, per axis
+            assert d.max() >= gap - 1e-9
+    one = DropoffSlots(_cell(), _nothing, table=LookupTable.default())
+    one.plan("busbar", [np.array([0.14, 0.03, 0.008])], 1)
+    assert one.gaps["busbar"] == pytest.approx(set_down_gap_m([np.array([0.14, 0.03, 0.008])]))

@@ -81,7 +81,9 @@ dropoffs:
   - {label: busbar, center: [-0.50, -0.55, 0.0], size: [0.20, 0.20]}
   - {label: cable, center: [-0.50, 0.55, 0.0], size: [0.20, 0.36]}
   - {label: service_plug, center: [-0.25, -0.62, 0.0], size: [0.20, 0.20]}
-  - {label: screw, center: [-0.25, 0.62, 0.0], size: [0.15, 0.15]}
+  # the screws' area is larger than the built-in cell's: the fingers reach 6 cm round a screw,
+  # so screws are set down 11 cm apart (`sphere_scene.set_down_gap_m` with the tool)
+  - {label: screw, center: [-0.22, 0.60, 0.0], size: [0.30, 0.30]}
 
 perception:
   screw_pass: true

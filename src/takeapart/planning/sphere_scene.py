@@ -92,15 +92,42 @@ def cover_bulge_m(size) -> float:
     return float(max(np.max(np.abs(grid[:, i]) + radii) - size[i] / 2 for i in (0, 1)))
 
 
-def set_down_gap_m(sizes) -> float:
+def set_down_gap_m(sizes, tool=None) -> float:
     """The gap between neighbouring parts that a straight set-down needs: the monitor sees the
     held part as its cover spheres, which bulge past its sides (`cover_bulge_m`; 1.7 cm for a
     35 mm leaf-cell module), it stops at its contact margin, and the part lands within
     `SET_DOWN_TOLERANCE_M` of its slot. With less (0.03 m), four modules side by side ended
     `stop: predicted contact d=0.003` above the slot (issue 15). `sizes`: the class's part
-    sizes (3,) each; the largest bulge decides."""
+    sizes (3,) each; the largest bulge decides. With `tool` (the class's, given where the area
+    holds more than one part), what of the tool reaches past the part beside a neighbour as
+    tall as it (`tool_reach_past_m`) counts too: three-finger fingers 6 cm round a 15 mm screw
+    stopped 1 cm above the screw set down 6.7 cm away."""
     bulge = max(cover_bulge_m(s) for s in sizes) if len(sizes) else 0.0
+    if tool is not None and len(sizes):
+        bulge = max(bulge, max(tool_reach_past_m(tool, s) for s in sizes))
     return bulge + MONITOR_CONTACT_MARGIN_M + SET_DOWN_TOLERANCE_M
+
+
+def tool_reach_past_m(tool, size) -> float:
+    """How far the tool's capsules reach past the sides of a part it sets down, counting the
+    capsules that come lower than the contact margin and the set-down tolerance above the
+    part's top face (a neighbour as tall as the part meets those): the largest distance from
+    the tool's axis (capsule end plus radius) less half the part's shorter side. The TCP of a
+    finger tool stands `FINGER_STANDOFF_M` above the top face (`grasping.top_down_grasp`),
+    a suction cup's on it."""
+    from takeapart.grasping import FINGER_STANDOFF_M
+
+    size = np.asarray(size, dtype=float)
+    tcp_z = float(tool.tcp_offset[2])  # flange z of the TCP (z out of the flange: down)
+    standoff = FINGER_STANDOFF_M if tool.grasp == "fingers" else 0.0
+    reach = 0.0
+    for c in tool.capsules:
+        lowest = max(c.a[2], c.b[2]) + c.radius
+        above_top = standoff - (lowest - tcp_z)
+        if above_top < MONITOR_CONTACT_MARGIN_M + SET_DOWN_TOLERANCE_M:
+            axis = max(float(np.hypot(c.a[0], c.a[1])), float(np.hypot(c.b[0], c.b[1])))
+            reach = max(reach, axis + c.radius)
+    return max(0.0, reach - 0.5 * float(min(size[0], size[1])))
 
 
 @dataclass
