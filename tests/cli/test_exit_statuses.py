@@ -44,6 +44,14 @@ def renamed(d: dict) -> None:
     d["name"] = "another_cell"
 
 
+def perception_maybe(d: dict) -> None:
+    d["perception"] = {"screw_pass": "maybe"}
+
+
+def perception_misspelt(d: dict) -> None:
+    d["perception"] = {"screws": True}
+
+
 def _model(tmp: Path, edit) -> Path:
     """A model store whose r1/pick model is corrupted by `edit(text or dict)`."""
     store = tmp / "models"
@@ -143,6 +151,10 @@ USER_MISTAKES = [
     ("compare-resume-no-out", ["compare", "--case", "1", "--resume"], "--resume"),
     ("compare-bad-case", ["compare", "--case", "4"], "--case"),
     ("compare-zero-trials", ["compare", "--trials", "0"], "--trials"),
+    ("run-perception-not-bool", ["run", "--config", "{maybe}"],
+     "maybe.yaml: field 'perception.screw_pass': Input should be a valid boolean"),
+    ("run-perception-misspelt", ["run", "--config", "{misspelt}"],
+     "field 'perception.screws': unknown field"),
 ]
 
 
@@ -152,6 +164,8 @@ def places(tmp_path: Path) -> dict[str, str]:
     (tmp_path / "empty").mkdir()
     p = {"tmp": str(tmp_path), "empty": str(tmp_path / "empty"),
          "three": str(_cell(tmp_path, "three.yaml", third_robot)),
+         "maybe": str(_cell(tmp_path, "maybe.yaml", perception_maybe)),
+         "misspelt": str(_cell(tmp_path, "misspelt.yaml", perception_misspelt)),
          "renamed": str(_cell(tmp_path, "renamed.yaml", renamed,
                               CELL.read_text().replace("r1", "left")))}  # fmt: skip
     for key, edit in (("truncate", "truncate"), ("nan", nan_mean), ("asym", asymmetric),
