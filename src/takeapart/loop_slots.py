@@ -15,6 +15,7 @@ after the first scan, each task taking the next free slot of its class.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -30,6 +31,10 @@ from takeapart.tasks.placement import (
     plan_slots,
 )
 from takeapart.world.cell import Cell
+
+if TYPE_CHECKING:
+    from takeapart.robots.tools import Tool
+    from takeapart.tasks.lookup import LookupTable
 
 
 class SlotReach:
@@ -97,7 +102,7 @@ def clear_of_bases(cell: Cell, height: float) -> Callable[[Slot], bool]:
     return usable
 
 
-def class_tool(cell: Cell, label: str, table=None):
+def class_tool(cell: Cell, label: str, table: LookupTable | None = None) -> Tool | None:
     """The tool that sets `label`'s parts down: the lookup table's (default: the built-in
     table) as a robot of the cell carries it, None where none does."""
     robots = getattr(cell, "robots", ())
@@ -115,7 +120,11 @@ def class_tool(cell: Cell, label: str, table=None):
 
 class DropoffSlots:
     def __init__(
-        self, cell: Cell, occupied: Occupied, gap_m: float | None = None, table=None
+        self,
+        cell: Cell,
+        occupied: Occupied,
+        gap_m: float | None = None,
+        table: LookupTable | None = None,
     ):
         self.cell = cell
         self.occupied = occupied

@@ -29,6 +29,7 @@ rendered frames included); else the next draw, at most `max_tries`. No draw pass
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -40,6 +41,9 @@ from takeapart.planning.sphere_scene import set_down_gap_m
 from takeapart.tasks.lookup import LookupTable
 from takeapart.tasks.placement import AreaFull, footprint_of
 from takeapart.world.cell import Cell
+
+if TYPE_CHECKING:
+    from takeapart.robots.tools import Tool
 
 TABLE_Y_M = 1.6
 TABLE_H_M = 0.8
@@ -214,7 +218,7 @@ def _draw_layout(rng: np.random.Generator) -> dict | None:
             "pack": pack, "dropoffs": []}  # fmt: skip
 
 
-def dropoff_size(sizes: list, gap: float | None = None, tool=None) -> list[float]:
+def dropoff_size(sizes: list, gap: float | None = None, tool: Tool | None = None) -> list[float]:
     """An area that holds parts of `sizes` side by side and `DROPOFF_SPARE` more: one row
     along y, two when that row would be longer than 0.8 m; `DROPOFF_EDGE_M` round the grid.
     The gap is the set-down's (`set_down_gap_m`, with `tool`, the class's), the footprint as

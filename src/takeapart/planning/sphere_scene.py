@@ -21,7 +21,7 @@ field's error bound, on environment distances only.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
@@ -29,6 +29,9 @@ from takeapart.planning import kernels
 from takeapart.robots.batch_fk import BatchFK
 from takeapart.robots.urdf import MOUNT_LINKS
 from takeapart.world.cell import Box, Cell, CellRobot
+
+if TYPE_CHECKING:
+    from takeapart.robots.tools import Tool
 
 
 class DistanceFieldLike(Protocol):
@@ -92,7 +95,7 @@ def cover_bulge_m(size) -> float:
     return float(max(np.max(np.abs(grid[:, i]) + radii) - size[i] / 2 for i in (0, 1)))
 
 
-def set_down_gap_m(sizes, tool=None) -> float:
+def set_down_gap_m(sizes, tool: Tool | None = None) -> float:
     """The gap between neighbouring parts that a straight set-down needs: the monitor sees the
     held part as its cover spheres, which bulge past its sides (`cover_bulge_m`; 1.7 cm for a
     35 mm leaf-cell module), it stops at its contact margin, and the part lands within
@@ -108,7 +111,7 @@ def set_down_gap_m(sizes, tool=None) -> float:
     return bulge + MONITOR_CONTACT_MARGIN_M + SET_DOWN_TOLERANCE_M
 
 
-def tool_reach_past_m(tool, size) -> float:
+def tool_reach_past_m(tool: Tool, size) -> float:
     """How far the tool's capsules reach past the sides of a part it sets down, counting the
     capsules that come lower than the contact margin and the set-down tolerance above the
     part's top face (a neighbour as tall as the part meets those): the largest distance from
