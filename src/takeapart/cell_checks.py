@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from takeapart.grasping import top_down_grasp
-from takeapart.loop_slots import class_tool, clear_of_bases
+from takeapart.loop_slots import class_gap_m, clear_of_bases
 from takeapart.planning.scene import PlanningScene
 from takeapart.planning.sphere_scene import set_down_gap_m
 from takeapart.reach_checks import (
@@ -281,16 +281,18 @@ def measured_sizes(sizes: list[np.ndarray]) -> list[np.ndarray]:
     return [np.asarray(s, float) + [SIZE_ALLOWANCE_M, SIZE_ALLOWANCE_M, 0.0] for s in sizes]
 
 
-def plan_class_slots(label: str, center, size, yaw: float, sizes: list, cell=None) -> SlotPlan:
+def plan_class_slots(
+    label: str, center, size, yaw: float, sizes: list, cell=None, gap_m: float | None = None
+) -> SlotPlan:
     """The slots a class's area must offer, as the self-checks and random cells plan them:
-    the parts as the loop may measure them, the set-down's gap (`set_down_gap_m`; with a
-    `cell` and more than one part, with the class's tool, as the loop's `DropoffSlots`), with a
-    `cell` only the places clear of its robots' bases (`loop_slots.clear_of_bases`)."""
+    the parts as the loop may measure them, the set-down's gap (`gap_m`, default: with a
+    `cell` the loop's `loop_slots.class_gap_m`, else `set_down_gap_m`), with a `cell` only
+    the places clear of its robots' bases (`loop_slots.clear_of_bases`)."""
     usable = None if cell is None else clear_of_bases(cell, max(float(s[2]) for s in sizes))
-    tool = class_tool(cell, label) if cell is not None and len(sizes) > 1 else None
+    if gap_m is None:
+        gap_m = set_down_gap_m(sizes) if cell is None else class_gap_m(cell, label, sizes)
     return plan_slots(label, np.asarray(center, float), np.asarray(size, float),
-                      measured_sizes(sizes), yaw=yaw, gap_m=set_down_gap_m(sizes, tool),
-                      usable=usable)  # fmt: skip
+                      measured_sizes(sizes), yaw=yaw, gap_m=gap_m, usable=usable)  # fmt: skip
 
 
 def dropoffs_hold_their_parts(cell: Cell) -> tuple[dict[str, SlotPlan], Check]:
@@ -418,9 +420,8 @@ def dropoffs_hold_the_measured_parts(cell: Cell, seen: dict[str, list]) -> Check
             measured.append(size)
         try:
             clear = clear_of_bases(cell, max(float(s[2]) for s in sizes))
-            tool = class_tool(cell, label) if len(sizes) > 1 else None
             plan = plan_slots(label, d.center, d.size, measured, yaw=d.yaw,
-                              gap_m=set_down_gap_m(sizes, tool), usable=clear)  # fmt: skip
+                              gap_m=class_gap_m(cell, label, sizes), usable=clear)  # fmt: skip
             notes.append(f"{label} {len(measured)}/{len(plan)}")
         except AreaFull as exc:
             bad.append(str(exc))

@@ -297,23 +297,23 @@ class LoopSchedule:
         lost and searched for. Reported once as a failure, which a later success clears."""
         held = held_by_relations(self.book.objects, self.table)
         states = self.book.states()
-        told = self.__dict__.setdefault("_held_told", set())  # (task, reason) reported
         back: set[str] = set()
         grew = True
         while grew:
             grew = False
             for i, holders in held.items():
+                if i in out or i in back or states.get(i) != TaskState.PENDING:
+                    continue
                 why = sorted(h for h in holders & (out | back)
                              if states.get(h) != TaskState.COMPLETED)  # fmt: skip
-                if i in out or i in back or states.get(i) != TaskState.PENDING or not why:
+                if not why:
                     continue
                 back.add(i)
                 grew = True
-                reason = f"held by {', '.join(why)}, which the job gave up"
-                if (i, reason) not in told:
-                    told.add((i, reason))
-                    self.failed.append({"id": i, "reason": reason})
-                    self._event("", "held_back", f"{i}: {reason}")
+                failure = {"id": i, "reason": f"held by {', '.join(why)}, which the job gave up"}
+                if failure not in self.failed:  # asked at every choice: reported once
+                    self.failed.append(failure)
+                    self._event("", "held_back", f"{i}: {failure['reason']}")
         return back
 
     def _next_task(self, attempts: dict[str, int], busy: set[str] = frozenset()):

@@ -118,6 +118,21 @@ def class_tool(cell: Cell, label: str, table: LookupTable | None = None) -> Tool
     return next((r.tool for r in robots if r.tool.name == name), None)
 
 
+def class_gap_m(
+    cell: Cell,
+    label: str,
+    sizes: Sequence[np.ndarray],
+    count: int | None = None,
+    table: LookupTable | None = None,
+) -> float:
+    """The set-down gap of `label`'s area for `count` parts (default: one per size) of
+    `sizes`: with the class's tool (`class_tool`) where the area holds more than one part,
+    since the tool then meets its neighbours (`set_down_gap_m`). The one rule that the loop,
+    the self-checks and the random cells plan with."""
+    n = len(sizes) if count is None else count
+    return set_down_gap_m(list(sizes), class_tool(cell, label, table) if n > 1 else None)
+
+
 class DropoffSlots:
     def __init__(
         self,
@@ -173,9 +188,10 @@ class DropoffSlots:
     def _gap(self, label: str, sizes: Sequence[np.ndarray], count: int) -> float:
         """The gap between `label`'s parts: the given one, or the set-down's for the largest
         of `sizes` and of what the area was planned with before; for an area of more than
-        one part, the set-down's with the class's tool (`class_tool`)."""
-        tool = class_tool(self.cell, label, self.table) if count > 1 else None
-        gap = self.gap_m if self.gap_m is not None else set_down_gap_m(list(sizes), tool)
+        one part, the set-down's with the class's tool (`class_gap_m`)."""
+        gap = self.gap_m
+        if gap is None:
+            gap = class_gap_m(self.cell, label, sizes, count, self.table)
         self.gaps[label] = max(gap, self.gaps.get(label, 0.0))
         return self.gaps[label]
 

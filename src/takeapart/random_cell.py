@@ -29,21 +29,17 @@ rendered frames included); else the next draw, at most `max_tries`. No draw pass
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from takeapart.cell_checks import measured_sizes, plan_class_slots
 from takeapart.config.schema import KNOWN_TOOLS, parse_cell
 from takeapart.errors import ConfigError, UserError
-from takeapart.loop_slots import class_tool
+from takeapart.loop_slots import class_gap_m
 from takeapart.planning.sphere_scene import set_down_gap_m
 from takeapart.tasks.lookup import LookupTable
 from takeapart.tasks.placement import AreaFull, footprint_of
 from takeapart.world.cell import Cell
-
-if TYPE_CHECKING:
-    from takeapart.robots.tools import Tool
 
 TABLE_Y_M = 1.6
 TABLE_H_M = 0.8
@@ -218,16 +214,15 @@ def _draw_layout(rng: np.random.Generator) -> dict | None:
             "pack": pack, "dropoffs": []}  # fmt: skip
 
 
-def dropoff_size(sizes: list, gap: float | None = None, tool: Tool | None = None) -> list[float]:
+def dropoff_size(sizes: list, gap: float | None = None) -> list[float]:
     """An area that holds parts of `sizes` side by side and `DROPOFF_SPARE` more: one row
     along y, two when that row would be longer than 0.8 m; `DROPOFF_EDGE_M` round the grid.
-    The gap is the set-down's (`set_down_gap_m`, with `tool`, the class's), the footprint as
-    the self-check measures it (`measured_sizes`). The spare place is the slack the run
-    needs: a set-down the monitor stops blocks its slot and goes on in another; an area sized
-    exactly for its parts was full after one blocked place (`drop-off 'busbar' ... holds 1
-    parts, 1 of them occupied`)."""
-    if gap is None:  # the class's tool counts where the area holds more than one part
-        gap = set_down_gap_m(sizes, tool if len(sizes) > 1 else None)
+    The gap is the given one (the class's, `loop_slots.class_gap_m`) or the set-down's
+    (`set_down_gap_m`), the footprint as the self-check measures it (`measured_sizes`). The
+    spare place is the slack the run needs: a set-down the monitor stops blocks its slot and
+    goes on in another; an area sized exactly for its parts was full after one blocked place
+    (`drop-off 'busbar' ... holds 1 parts, 1 of them occupied`)."""
+    gap = set_down_gap_m(sizes) if gap is None else gap
     fp = footprint_of(measured_sizes(sizes))
     n = len(sizes) + DROPOFF_SPARE
     rows = 1 if n * fp[1] + (n - 1) * gap <= 0.8 else 2
@@ -264,7 +259,8 @@ def _place_dropoffs(rng: np.random.Generator, data: dict, source: str) -> dict |
     for label in order:
         parts = by_class[label]
         sizes = [p.size for p in parts]
-        size = dropoff_size(sizes, tool=class_tool(cell, label, table))
+        gap = class_gap_m(cell, label, sizes, table=table)  # once a class, not a place
+        size = dropoff_size(sizes, gap)
         robots = [r for r in cell.robots if r.tool.name == table.tool(label)]
         enabled = [p for p in parts if p.enabled]
         height = max(float(s[2]) for s in sizes)
@@ -279,7 +275,7 @@ def _place_dropoffs(rng: np.random.Generator, data: dict, source: str) -> dict |
                 continue
             center = np.array([xy[0], xy[1], 0.0])
             try:
-                plan = plan_class_slots(label, center, np.array(size), yaw, sizes, cell)
+                plan = plan_class_slots(label, center, np.array(size), yaw, sizes, cell, gap)
             except AreaFull:
                 continue
             if len(plan) < len(sizes) + DROPOFF_SPARE:  # the spare lost near a base
