@@ -135,6 +135,7 @@ def run_checks(
     )
 
     checks.append(components_reachable_by_their_tool(cell, table))
+    checks.append(precedence_releasable(cell, table))
     plans, held = dropoffs_hold_their_parts(cell)
     checks.append(held)
     checks.append(dropoffs_reachable_by_their_tool(cell, table, plans))
@@ -260,6 +261,26 @@ def components_reachable_by_their_tool(cell: Cell, table: LookupTable) -> Check:
         not bad,
         "; ".join(bad) if bad else "every part's pre-grasp and grasp reachable with its tool",
     )
+
+
+def precedence_releasable(cell: Cell, table: LookupTable) -> Check:
+    """The cell file's relations by id can all be released under the main job's schedule
+    (`concurrent`); the detail names a schedule that refuses them (`paper` releases by
+    priority) and why (`tasks.cell_precedence.check_cell_precedence`)."""
+    from takeapart.errors import ConfigError
+    from takeapart.loop_schedule import schedule_policy
+    from takeapart.tasks.cell_precedence import cell_relations, check_cell_precedence
+
+    refused = {}
+    for schedule in ("concurrent", "paper"):
+        try:
+            check_cell_precedence(cell, table, schedule_policy(schedule, table))
+        except ConfigError as exc:
+            refused[schedule] = f"{exc.field}: {exc.problem}"
+    n = len(cell_relations(cell))
+    detail = "; ".join(f"--schedule {s} refuses {why}" for s, why in refused.items())
+    return Check("precedence_releasable", "concurrent" not in refused,
+                 detail or f"{n} relation{'s' if n != 1 else ''} by id, releasable")  # fmt: skip
 
 
 def class_sizes(cell: Cell) -> dict[str, list[np.ndarray]]:

@@ -41,7 +41,7 @@ from takeapart.grasping import GRASP_CLEARANCE_M
 from takeapart.loop_confirm import LoopConfirmation
 from takeapart.loop_model import match_components, never_detected, outside_the_arms, set_down
 from takeapart.loop_motion import APPROACH_M, LoopMotions
-from takeapart.loop_schedule import LoopSchedule, schedule_policy
+from takeapart.loop_schedule import LoopSchedule, cell_policy
 from takeapart.loop_slots import DropoffSlots, SlotReach, lies_on, plan_areas
 from takeapart.loop_views import MAX_EXTRA_SCANS, LoopViews
 from takeapart.perception.detection import Detection
@@ -141,6 +141,9 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
         self.goal_rng = np.random.default_rng([seed, 7])
         self.seed = seed
         fast = fast if fast is not None else FastPaths()
+        tools = {r.tool.name for r in cell.robots}
+        self.table = table if table is not None else LookupTable.default(known_tools=tools)
+        self.policy = cell_policy(cell, schedule, self.table)  # raises on an unknown schedule
         # the cell the loop works: simulated here; it is reached only through the runtime's
         # robots, grippers and cameras (its truth stays in the world: `SimRuntime.seal`)
         q0 = {r.name: r.observation for r in cell.robots}
@@ -157,9 +160,6 @@ class DisassemblyLoop(LoopSchedule, LoopMotions, LoopViews, LoopConfirmation):
         )
         self.service = service or DetectionService.for_sensor(
             depth_sigma, screw_pass=cell.spec.perception.screw_pass)
-        tools = {r.tool.name for r in cell.robots}
-        self.table = table if table is not None else LookupTable.default(known_tools=tools)
-        self.policy = schedule_policy(schedule, self.table)  # an unknown schedule raises
         self.schedule = schedule
         self._taken: set[str] = set()  # tasks whose part the tool is meant to meet now
         self._made_way: set[str] = set()  # robots moved out of another's way (loop_motion)

@@ -51,11 +51,12 @@ from functools import cached_property
 
 import numpy as np
 
+from takeapart.loop_relations import LoopRelations
 from takeapart.loop_workers import CooperativeTasks
+from takeapart.tasks.cell_precedence import check_cell_precedence
 from takeapart.tasks.objects import TaskState
 from takeapart.tasks.planner import plan_tasks
 from takeapart.tasks.policy import Concurrency, ReleasePolicy
-from takeapart.tasks.precedence import held_by_relations
 from takeapart.tasks.release import release, released_tasks
 
 SCHEDULES = ("paper", "concurrent", "table")
@@ -127,7 +128,16 @@ def schedule_policy(schedule: str, table) -> ReleasePolicy:
     raise ValueError(f"schedule: expected one of {', '.join(SCHEDULES)}, got '{schedule}'")
 
 
-class LoopSchedule:
+def cell_policy(cell, schedule: str, table) -> ReleasePolicy:
+    """The schedule's release policy, once the cell's relations by id are known to be
+    releasable under it (`tasks.cell_precedence.check_cell_precedence`: a `ConfigError`
+    naming the cell file's relation otherwise)."""
+    policy = schedule_policy(schedule, table)
+    check_cell_precedence(cell, table, policy)
+    return policy
+
+
+class LoopSchedule(LoopRelations):
     workers: CooperativeTasks | None = None
     reservations: dict[str, list[Reservation]]
 
@@ -289,33 +299,6 @@ class LoopSchedule:
         return kept
 
     # -- what to start --------------------------------------------------------------------------
-    def _held_back(self, out: set[str]) -> set[str]:
-        """The tasks that a task never to be tried again (`out`) still holds (`held_by`,
-        transitively): left out of the plan with it, so that a module whose screw was not
-        taken out is never lifted (seen on the full pack: a screw given up, then the module's
-        lift met it). Class precedence (`after`) holds nothing back this way, nor does a part
-        lost and searched for. Reported once as a failure, which a later success clears."""
-        held = held_by_relations(self.book.objects, self.table)
-        states = self.book.states()
-        back: set[str] = set()
-        grew = True
-        while grew:
-            grew = False
-            for i, holders in held.items():
-                if i in out or i in back or states.get(i) != TaskState.PENDING:
-                    continue
-                why = sorted(h for h in holders & (out | back)
-                             if states.get(h) != TaskState.COMPLETED)  # fmt: skip
-                if not why:
-                    continue
-                back.add(i)
-                grew = True
-                failure = {"id": i, "reason": f"held by {', '.join(why)}, which the job gave up"}
-                if failure not in self.failed:  # asked at every choice: reported once
-                    self.failed.append(failure)
-                    self._event("", "held_back", f"{i}: {failure['reason']}")
-        return back
-
     def _next_task(self, attempts: dict[str, int], busy: set[str] = frozenset()):
         """The first robot (in the cell's order) not in `busy` with a released task. Tasks
         given up (a full area, a part let go of away from its source) or tried twice are left
@@ -324,13 +307,16 @@ class LoopSchedule:
         gave up), except those a left-out task still holds (`_held_back`); tasks in progress
         stay in it (their robots are busy)."""
         out = set(self.given_up) | {t for t, n in attempts.items() if n >= 2}
-        out |= self._held_back(out)
+        unseen_held = self._held_unseen(out)
+        out |= unseen_held
+        out |= self._held_back(out, unseen_held)
         out |= {o.id for o in self.book.objects if o.search_gate_m is not None}  # lost, unfound
         keep = tuple(
             o for o in self.book.objects if o.id not in out or o.state == TaskState.IN_PROGRESS
         )
         book = replace(self.book, objects=keep)
-        plan = plan_tasks(book, self._capabilities(), self.table, policy=self.policy)
+        plan = plan_tasks(book, self._capabilities(), self.table, policy=self.policy,
+                          held_by=self._relations(keep) if self.cell_relations else None)
         if plan.unassigned:
             # a task that no robot can do (tool, part and a drop-off slot in reach) fails with
             # the allocation's reason, and the job goes on without it: under the paper's

@@ -52,6 +52,14 @@ def perception_misspelt(d: dict) -> None:
     d["perception"] = {"screws": True}
 
 
+def precedence_unknown_id(d: dict) -> None:
+    d["precedence"] = [{"first": "screw_9", "then": "leaf_cell_1"}]
+
+
+def precedence_against_priority(d: dict) -> None:
+    d["precedence"] = [{"first": "cable_1", "then": "leaf_cell_1"}]  # Table I: cable last
+
+
 def _model(tmp: Path, edit) -> Path:
     """A model store whose r1/pick model is corrupted by `edit(text or dict)`."""
     store = tmp / "models"
@@ -155,6 +163,13 @@ USER_MISTAKES = [
      "maybe.yaml: field 'perception.screw_pass': Input should be a valid boolean"),
     ("run-perception-misspelt", ["run", "--config", "{misspelt}"],
      "field 'perception.screws': unknown field"),
+    ("run-precedence-unknown-id", ["run", "--config", "{unknown_id}"],
+     "unknown_id.yaml: field 'precedence[0].first': no component 'screw_9'"),
+    ("run-precedence-never-released", ["run", "--schedule", "paper", "--config", "{against}",
+                                       "--out", "{tmp}/run"],
+     "against.yaml: field 'precedence[0]': cable_1 before leaf_cell_1 can never be released"),
+    ("cell-precedence-unknown-id", ["cell", "--config", "{unknown_id}"],
+     "field 'precedence[0].first'"),
 ]
 
 
@@ -166,6 +181,8 @@ def places(tmp_path: Path) -> dict[str, str]:
          "three": str(_cell(tmp_path, "three.yaml", third_robot)),
          "maybe": str(_cell(tmp_path, "maybe.yaml", perception_maybe)),
          "misspelt": str(_cell(tmp_path, "misspelt.yaml", perception_misspelt)),
+         "unknown_id": str(_cell(tmp_path, "unknown_id.yaml", precedence_unknown_id)),
+         "against": str(_cell(tmp_path, "against.yaml", precedence_against_priority)),
          "renamed": str(_cell(tmp_path, "renamed.yaml", renamed,
                               CELL.read_text().replace("r1", "left")))}  # fmt: skip
     for key, edit in (("truncate", "truncate"), ("nan", nan_mean), ("asym", asymmetric),

@@ -16,8 +16,9 @@ from takeapart.world.transforms import pose
 class _Schedule(LoopSchedule):
     """The schedule's bookkeeping alone: a task book, the table, the failures and events."""
 
-    def __init__(self, book: TaskBook, table: LookupTable):
+    def __init__(self, book: TaskBook, table: LookupTable, relations=(), cell_ids=None):
         self.book, self.table, self.failed, self.events = book, table, [], []
+        self.cell_relations, self.cell_ids = tuple(relations), dict(cell_ids or {})
 
     def _event(self, robot: str, kind: str, detail: str) -> None:
         self.events.append((kind, detail))
@@ -75,3 +76,34 @@ def test_nothing_is_held_back_by_a_task_done_or_by_class_precedence_alone():
     # nor does a class's precedence (`after`): a screw given up holds no cable or plug back
     assert loop._held_back({screws[0]}) <= {o.id for o in book.objects
                                              if o.label in ("leaf_cell", "busbar")}
+
+
+def test_a_part_of_the_cell_model_not_detected_holds_what_the_cell_file_puts_after_it():
+    """The cell's relation by id `screw_9 before the first module`, with screw_9 in the model
+    but not in the book: the module waits (left out, reported), and the busbar that the module
+    holds by the table's rule waits with it; once the screw is matched, it is a task that holds
+    the module like any other."""
+    from takeapart.tasks.cell_precedence import CellRelation
+
+    book, _ = _pack_book()
+    m1, m2, m3 = _by_x(book, "leaf_cell")
+    busbar = _by_x(book, "busbar")[0]
+    cell_ids = {m1: "leaf_cell_1", m2: "leaf_cell_2", m3: "leaf_cell_3", busbar: "busbar_1"}
+    rel = [CellRelation(0, "screw_9", "leaf_cell_1")]
+    loop = _Schedule(book, LookupTable.default(), rel, cell_ids)
+    unseen = loop._held_unseen(set())
+    assert unseen == {m1}
+    assert loop.failed == [{"id": m1, "reason": "held by screw_9, which no scan has detected"}]
+    assert loop._held_back(unseen, unseen) == {busbar}
+    assert loop.failed[1] == {"id": busbar, "reason": f"held by {m1}, which a part no scan has "
+                              "detected holds back"}  # fmt: skip
+    loop._held_unseen(set())
+    assert len(loop.failed) == 2  # reported once
+    # the screw seen (matched to a task of the book: here the one over the third module):
+    # nothing is held unseen, and the relation holds the first module behind that task, the
+    # table's rule the third
+    screw = _by_x(book, "screw")[-1]
+    seen = _Schedule(book, LookupTable.default(), rel, cell_ids | {screw: "screw_9"})
+    assert seen._held_unseen(set()) == set()
+    assert screw in seen._relations(book.objects)[m1]
+    assert seen._held_back({screw}) == {m1, m3, busbar}

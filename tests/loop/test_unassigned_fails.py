@@ -34,7 +34,7 @@ def test_an_unassigned_module_fails_and_the_cable_after_it_is_released():
     events = []
     lp = LoopSchedule()
     lp.book, lp.table, lp.policy = book, table, schedule_policy("paper", table)
-    lp.given_up, lp.failed = {}, []
+    lp.given_up, lp.failed, lp.cell_relations = {}, [], ()  # a cell without relations by id
     lp.cell = SimpleNamespace(robots=[SimpleNamespace(name="v"), SimpleNamespace(name="f")])
     lp._capabilities = lambda: [vac, fin]
     lp._event = lambda *a: events.append(a)

@@ -166,6 +166,28 @@ class PerceptionSpec(_Strict):
     screw_pass: bool = False
 
 
+class PrecedenceSpec(_Strict):
+    """An object-level relation, written by the cell's component ids: every part in `first`
+    is taken out before any part in `then` (`tasks.cell_precedence`). Either side is an id or
+    a list of ids."""
+
+    first: Annotated[list[str], Field(min_length=1)]
+    then: Annotated[list[str], Field(min_length=1)]
+
+    @field_validator("first", "then", mode="before")
+    @classmethod
+    def _one_id(cls, v: object) -> object:
+        return [v] if isinstance(v, str) else v
+
+    @property
+    def first_ids(self) -> tuple[str, ...]:
+        return tuple(self.first)
+
+    @property
+    def then_ids(self) -> tuple[str, ...]:
+        return tuple(self.then)
+
+
 class CellSpec(_Strict):
     name: str = "cell"
     static: list[BoxSpec] = []
@@ -174,6 +196,7 @@ class CellSpec(_Strict):
     pack: PackSpec
     dropoffs: list[DropoffSpec] = []
     perception: PerceptionSpec = PerceptionSpec()
+    precedence: list[PrecedenceSpec] = []
 
     @model_validator(mode="after")
     def _cross_checks(self) -> CellSpec:
@@ -208,7 +231,7 @@ def parse_cell(data: object, source: str) -> CellSpec:
     if not isinstance(data, dict):
         raise ConfigError(source, "(top level)", "expected a mapping with robots, pack, ...")
     try:
-        return CellSpec.model_validate(data)
+        spec = CellSpec.model_validate(data)
     except ValidationError as exc:
         err = exc.errors()[0]
         field = _loc(tuple(err["loc"]))
@@ -223,6 +246,29 @@ def parse_cell(data: object, source: str) -> CellSpec:
         if more:
             msg += f" (and {more} more problem{'s' if more > 1 else ''})"
         raise ConfigError(source, field, msg) from None
+    _check_precedence_ids(spec, source)
+    return spec
+
+
+def _check_precedence_ids(spec: CellSpec, source: str) -> None:
+    """Every id of `precedence` names a component of the pack (enabled or not), and no
+    relation puts a part before itself. What the lookup table and the schedule make of the
+    relations is checked where they are known (`tasks.cell_precedence.check_cell_precedence`)."""
+    ids = [c.id for c in spec.pack.components]
+    for i, rel in enumerate(spec.precedence):
+        for side, names in (("first", rel.first_ids), ("then", rel.then_ids)):
+            for n in names:
+                if n not in ids:
+                    raise ConfigError(
+                        source, f"precedence[{i}].{side}",
+                        f"no component {n!r} in the pack (its ids: {', '.join(ids)})",
+                    )  # fmt: skip
+        both = sorted(set(rel.first_ids) & set(rel.then_ids))
+        if both:
+            raise ConfigError(
+                source, f"precedence[{i}]",
+                f"{', '.join(both)} in both 'first' and 'then': a part cannot come before itself",
+            )  # fmt: skip
 
 
 def load_cell_spec(path: str | Path | None = None) -> CellSpec:

@@ -162,6 +162,7 @@ def plan_tasks(
     policy: ReleasePolicy | None = None,
     strict: bool = False,
     exact_max: int = DEFAULT_EXACT_MAX,
+    held_by: Mapping[str, frozenset[str]] | None = None,
 ) -> TaskPlan:
     """Plan the remaining disassembly for `robots`.
 
@@ -170,6 +171,9 @@ def plan_tasks(
     `table` defaults to the book's table or the default table; `policy` to the table's
     `release` section. `strict=True` makes a detected class absent from the table an error
     instead of a `skipped` entry. `exact_max` is the largest priority level ordered exactly.
+    `held_by` is the object-level relation to plan with (id -> ids holding it), where the
+    caller has resolved more than the table's own rule (the cell's relations by id:
+    `tasks.cell_precedence`); by default the table's `held_by` on the source's instances.
     """
     check_robots(robots)
     if isinstance(source, TaskBook):
@@ -204,7 +208,7 @@ def plan_tasks(
         else:
             pending.append(Task(o.id, o.label, row.priority, row.tool, o.T_world_obj))
 
-    held = held_by_relations(book.objects, table)
+    held = held_by if held_by is not None else held_by_relations(book.objects, table)
     # robots at work at once: the earliest estimated finish (`allocation_time`); one at a
     # time: the paper's distance cost
     by_time = policy.concurrency == Concurrency.CONCURRENT
