@@ -31,3 +31,26 @@ def cell_with(tmp_path: Path, keep: dict[str, dict] | None = None, extra: list[d
     path = tmp_path / "cell.yaml"
     path.write_text(yaml.safe_dump(spec, sort_keys=False))
     return Cell.load(path)
+
+
+def run_sealed(cell: Cell, seed: int, schedule: str = "concurrent") -> tuple[dict, list, object]:
+    """The GMM loop on `cell` with its world sealed (the loop sees it only through cameras
+    and joint states), planning time not charged: (results, the events with their times, the
+    loop, closed)."""
+    from takeapart.loop import DisassemblyLoop
+    from takeapart.sim.runtime import SimRuntime
+
+    rt = SimRuntime(cell, q0={r.name: r.observation for r in cell.robots})
+    loop = DisassemblyLoop(cell, "gmm", seed, count_planning_time=False, runtime=rt,
+                           schedule=schedule, record=False)  # fmt: skip
+    events: list[dict] = []
+    loop._event = lambda robot, kind, detail: events.append(
+        {"t": loop.ex.t, "robot": robot, "kind": kind, "detail": detail}
+    )
+    try:
+        rt.seal()
+        res = loop.run()
+        rt._sealed = False
+    finally:
+        loop.close()
+    return res, events, loop

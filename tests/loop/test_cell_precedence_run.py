@@ -11,9 +11,9 @@ import pytest
 import yaml
 
 from takeapart.config.schema import DEFAULT_CELL, parse_cell
-from takeapart.loop import DisassemblyLoop
-from takeapart.sim.runtime import SimRuntime
 from takeapart.world.cell import Cell
+
+from .cells import run_sealed
 
 MODULES = ["leaf_cell_1", "leaf_cell_2", "leaf_cell_3"]
 
@@ -23,19 +23,7 @@ def test_no_module_starts_before_the_interlock_is_out():
     data = yaml.safe_load(DEFAULT_CELL.read_text(encoding="utf-8"))
     data["precedence"] = [{"first": "service_plug_1", "then": MODULES}]
     cell = Cell(parse_cell(data, "interlock.yaml"), source="interlock.yaml")
-    rt = SimRuntime(cell, q0={r.name: r.observation for r in cell.robots})
-    loop = DisassemblyLoop(cell, "gmm", 1, count_planning_time=False, runtime=rt,
-                           schedule="concurrent", record=False)  # fmt: skip
-    events: list[dict] = []
-    loop._event = lambda robot, kind, detail: events.append(
-        {"t": loop.ex.t, "robot": robot, "kind": kind, "detail": detail}
-    )
-    try:
-        rt.seal()  # the loop sees the world only through its cameras and joint states
-        res = loop.run()
-        rt._sealed = False
-    finally:
-        loop.close()
+    res, events, _ = run_sealed(cell, 1)
     assert sorted(res["completed"]) == sorted(c.id for c in cell.components)
     assert res["failed"] == [] and res["collisions"] == 0
     cell_id = {o["id"]: o["cell_id"] for o in res["objects"]}

@@ -8,29 +8,17 @@ from __future__ import annotations
 import pytest
 
 from takeapart.experiments.schedule import schedule_metrics
-from takeapart.loop import DisassemblyLoop
-from takeapart.sim.runtime import SimRuntime
 from takeapart.world.cell import Cell
+
+from .cells import run_sealed
 
 
 @pytest.mark.slow
 def test_both_arms_work_at_once_in_precedence_order_without_contact():
     cell = Cell.load()
-    rt = SimRuntime(cell, q0={r.name: r.observation for r in cell.robots})
-    loop = DisassemblyLoop(cell, "gmm", 1, count_planning_time=False, runtime=rt,
-                           schedule="concurrent", record=False)  # fmt: skip
-    events: list[dict] = []  # the loop's events (a recorder would read the world for replays)
-    loop._event = lambda robot, kind, detail: events.append(
-        {"t": loop.ex.t, "robot": robot, "kind": kind, "detail": detail}
-    )
-    try:
-        rt.seal()
-        res = loop.run()
-        rt._sealed = False
-        metrics = schedule_metrics(loop.ex.records, [r.name for r in cell.robots],
-                                   res["makespan_s"])  # fmt: skip
-    finally:
-        loop.close()
+    res, events, loop = run_sealed(cell, 1)  # events: a recorder would read the world
+    metrics = schedule_metrics(loop.ex.records, [r.name for r in cell.robots],
+                               res["makespan_s"])  # fmt: skip
     assert res["schedule"] == "concurrent"
     assert sorted(res["completed"]) == sorted(c.id for c in cell.components if c.enabled)
     assert res["failed"] == [] and res["collisions"] == 0

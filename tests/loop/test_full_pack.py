@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 from takeapart.config.schema import DEFAULT_CELL
-from takeapart.loop import DisassemblyLoop
 from takeapart.perception.service import DetectionService
-from takeapart.sim.runtime import SimRuntime
 from takeapart.tasks.lookup import LookupTable
 from takeapart.tasks.precedence import held_by_relations
 from takeapart.world.cell import Cell
+
+from .cells import run_sealed
 
 FULL_PACK = DEFAULT_CELL.with_name("full_pack.yaml")
 
@@ -54,20 +54,8 @@ def test_the_cell_switches_the_screw_pass_on_in_the_loops_service():
 @pytest.mark.slow
 def test_the_full_pack_is_taken_apart_in_precedence_order_without_contact():
     cell = Cell.load(FULL_PACK)
-    rt = SimRuntime(cell, q0={r.name: r.observation for r in cell.robots})
-    loop = DisassemblyLoop(cell, "gmm", 0, count_planning_time=False, runtime=rt,
-                           schedule="concurrent", record=False)  # fmt: skip
+    res, events, loop = run_sealed(cell, 0)
     assert loop.service.screw_pass is not None
-    events: list[dict] = []
-    loop._event = lambda robot, kind, detail: events.append(
-        {"t": loop.ex.t, "robot": robot, "kind": kind, "detail": detail}
-    )
-    try:
-        rt.seal()  # the loop sees the world only through its cameras and joint states
-        res = loop.run()
-        rt._sealed = False
-    finally:
-        loop.close()
     assert sorted(res["completed"]) == sorted(c.id for c in cell.components)
     assert res["failed"] == [] and res["collisions"] == 0
     first_start: dict[str, float] = {}

@@ -154,3 +154,28 @@ def test_the_detection_service_reports_the_screws_with_the_pass_on(detector):
     assert [(x.label, x.position.tolist()) for x in a.detections] == [
         (x.label, x.position.tolist()) for x in b.detections
     ]
+
+
+def test_weak_candidates_rank_what_fails_the_height_test_below_the_services_threshold():
+    """The mark raised 1.5 mm (half the 3 mm a screw needs): without `weak_candidates` it is
+    no screw; with them it comes back scored 0.2 x 1.5 / 3 = 0.1, under the detection
+    service's `min_score`, and the screw beside it is returned exactly as before."""
+    from takeapart.perception.detector import InstanceMask
+    from takeapart.perception.screw_pass import WEAK_SCORE
+    from takeapart.perception.service import DetectionService
+
+    K, z, rgb, face, mark, bump = _face_scene()
+    z[mark] = 0.6 - 0.0015
+    host = InstanceMask("leaf_cell", 2, 0.9, np.array([0, 0, 640, 480], float), face)
+    plain = find_screws([host], z, K, 4, rgb=rgb)
+    assert len(plain) == 1 and (plain[0].mask & bump).any()
+    both = find_screws([host], z, K, 4, ScrewPassConfig(weak_candidates=True), rgb=rgb)
+    strong = [s for s in both if s.score >= WEAK_SCORE]
+    weak = [s for s in both if s.score < WEAK_SCORE]
+    assert len(strong) == 1 and strong[0].score == plain[0].score
+    assert np.array_equal(strong[0].mask, plain[0].mask)
+    assert len(weak) == 1 and (weak[0].mask & mark).sum() >= 0.9 * mark.sum()
+    assert weak[0].score == pytest.approx(0.1, abs=0.01)
+    import inspect
+
+    assert WEAK_SCORE < inspect.signature(DetectionService).parameters["min_score"].default

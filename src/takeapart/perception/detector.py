@@ -243,6 +243,9 @@ def _parse_meta(meta: dict[str, str]) -> tuple[dict[int, str] | None, int | None
     return names, imgsz
 
 
+DEFAULT_CONF = 0.25  # ultralytics predict's confidence; the loop runs the detector at it
+
+
 class YoloSegDetector:
     """A YOLOv8-seg ONNX model run by onnxruntime on the CPU.
 
@@ -257,7 +260,7 @@ class YoloSegDetector:
         self,
         model_path: str | Path | None = None,
         imgsz: int | None = None,
-        conf: float = 0.25,
+        conf: float = DEFAULT_CONF,
         iou: float = 0.7,
         max_det: int = 300,
         threads: int | None = None,

@@ -3,13 +3,19 @@ figures, for the ONNX model as the system runs it.
 
 * **mAP**: box and mask mAP50 and mAP50-95 (`takeapart.perception.metrics`, COCO's
   definition) of `YoloSegDetector` on the test split. Ground truth is the renderer's own
-  instance masks (and their tight boxes), not the label polygons.
+  instance masks (and their tight boxes), not the label polygons. AP integrates the whole
+  precision-recall curve, so the detector runs at ultralytics val's confidence (`EVAL_CONF`,
+  0.001; NMS IoU 0.7 and 300 detections as in its predictor) and the screw pass returns its
+  weak candidates too (`ScrewPassConfig.weak_candidates`). At the loop's own threshold
+  (`OPERATING_CONF`, 0.25) the curve stops where that threshold cuts it; those figures are
+  reported beside (`operating_point`). Before the nineteenth session this module computed
+  mAP at 0.25 only.
 * **3-D localisation**: each ground-truth instance is paired with the same-class prediction
-  of highest mask IoU (>= 0.5); the predicted mask is fused with the depth image
-  (`fuse_mask`) and its centre compared with the simulator's true body centre (mm), its
-  orientation with the true one up to the box's symmetries (`orientation_error_deg`). The
-  same fusion run on the *true* masks is reported beside it, to separate the detector's share
-  of the error from the fusion's.
+  of highest mask IoU (>= 0.5) among those the loop keeps (score above `OPERATING_CONF`);
+  the predicted mask is fused with the depth image (`fuse_mask`) and its centre compared
+  with the simulator's true body centre (mm), its orientation with the true one up to the
+  box's symmetries (`orientation_error_deg`). The same fusion run on the *true* masks is
+  reported beside it, to separate the detector's share of the error from the fusion's.
 * **CPU time per frame**: median over ``repeats`` runs (after two warm-up runs) of the whole
   `detect` call (letterbox, network, decoding, masks) on a 640x480 frame, with the input at
   320 and at 640 px; the network alone is reported too. The shipped model has dynamic input
@@ -37,7 +43,7 @@ from takeapart.perception.dataset import (
     intrinsics_dict,
     load_split,
 )
-from takeapart.perception.detector import YoloSegDetector
+from takeapart.perception.detector import DEFAULT_CONF, YoloSegDetector
 from takeapart.perception.fusion import FusionConfig, fuse_mask, orientation_error_deg
 from takeapart.perception.metrics import (
     GroundTruth,
@@ -46,10 +52,13 @@ from takeapart.perception.metrics import (
     mask_iou,
     mask_to_box,
 )
-from takeapart.perception.screw_pass import find_screws
+from takeapart.perception.screw_pass import ScrewPassConfig, find_screws
 from takeapart.sim.depth_noise import DepthNoise
 
 __all__ = ["evaluate_detector", "generate_test_images", "format_report", "time_inference"]
+
+EVAL_CONF = 0.001  # ultralytics val's confidence: the whole precision-recall curve
+OPERATING_CONF = DEFAULT_CONF  # the loop's (YoloSegDetector's default)
 
 
 def generate_test_images(count: int, seed: int) -> list[GroundTruthImage]:
@@ -128,7 +137,8 @@ def evaluate_detector(
     predictions include `screw_pass.find_screws` over the detected modules (on the noisy
     depth where there is one: what the loop's cameras would give it)."""
     say = progress or (lambda _msg: None)
-    det = YoloSegDetector(model, imgsz=imgsz, rect=rect)
+    det = YoloSegDetector(model, imgsz=imgsz, rect=rect, conf=EVAL_CONF)
+    weak = ScrewPassConfig(weak_candidates=True)
     if data is not None:
         images = load_split(data, split)
         source = {"data": str(data), "split": split}
@@ -141,7 +151,7 @@ def evaluate_detector(
 
         raise UserError(f"detector eval: the '{split}' split has no images")
     say(f"evaluating {det.path.name} at {det.imgsz} px on {len(images)} images ...")
-    pairs_box, pairs_mask = [], []
+    pairs, pairs_op = [], []  # every prediction; those above the loop's threshold
     cen_err: list[float] = []
     ori_err: list[float] = []
     cen_err_gt: list[float] = []
@@ -153,20 +163,21 @@ def evaluate_detector(
     for g in images:
         if noisy is not None:
             noisy.frame(g)
-        preds = det.detect(g.rgb)
-        if screw_pass:
+        every = det.detect(g.rgb)
+        if screw_pass:  # over the modules the loop keeps (the pass needs a host above 0.5)
             seen = noisy.depth if noisy is not None else g.depth
-            preds = preds + find_screws(preds, seen, g.intrinsics, CLASS_ID["screw"],
+            hosts = [p for p in every if p.score > OPERATING_CONF]
+            every = every + find_screws(hosts, seen, g.intrinsics, CLASS_ID["screw"], weak,
                                         rgb=g.rgb)  # fmt: skip
+        preds = [p for p in every if p.score > OPERATING_CONF]  # what the loop would see
         gms = g.instance_masks()
         insts = g.meta["instances"]
         gts = [
             GroundTruth(CLASS_ID[i["label"]], mask_to_box(m), m)
             for i, m in zip(insts, gms, strict=True)
         ]
-        P = [Prediction(p.class_id, p.score, p.box, p.mask) for p in preds]
-        pairs_box.append((P, gts))
-        pairs_mask.append((P, gts))
+        pairs.append(([Prediction(p.class_id, p.score, p.box, p.mask) for p in every], gts))
+        pairs_op.append(([Prediction(p.class_id, p.score, p.box, p.mask) for p in preds], gts))
         # 3-D localisation
         K, T = g.intrinsics, g.T_world_camera
         ious = mask_iou([p.mask for p in preds], gms) if preds and gms else None
@@ -200,10 +211,13 @@ def evaluate_detector(
                 cen_err_whole.append(e)
             per_class_loc[inst["label"]].append(e)
             ori_err.append(orientation_error_deg(f.T_world_obj, Tg, inst["size"]))
-    box = evaluate_map(pairs_box, "box", CLASSES)
-    mask = evaluate_map(pairs_mask, "mask", CLASSES)
+    box = evaluate_map(pairs, "box", CLASSES)
+    mask = evaluate_map(pairs, "mask", CLASSES)
+    box_op = evaluate_map(pairs_op, "box", CLASSES)
+    mask_op = evaluate_map(pairs_op, "mask", CLASSES)
     frame = images[0].rgb
     say(f"timing ({repeats} repeats per size) ...")
+    det.conf = OPERATING_CONF  # timed as the loop runs it (fewer boxes to decode and mask)
     t320 = time_inference(det, frame, 320, repeats)
     t640 = time_inference(det, frame, 640, repeats)
     import onnxruntime as ort
@@ -221,6 +235,7 @@ def evaluate_detector(
         "images": len(images),
         "screw_pass": screw_pass,
         "instances": int(sum(len(g.meta["instances"]) for g in images)),
+        "eval_conf": EVAL_CONF,
         "box_map50": box["map50"],
         "box_map50_95": box["map50_95"],
         "mask_map50": mask["map50"],
@@ -235,6 +250,14 @@ def evaluate_detector(
                 "centroid_error_mm_median": _median(per_class_loc[c]),
             }
             for c in CLASSES
+        },
+        "operating_point": {
+            "conf": OPERATING_CONF,
+            "box_map50": box_op["map50"],
+            "mask_map50": mask_op["map50"],
+            "per_class_mask_ap50": {
+                c: mask_op["per_class"].get(c, {}).get("ap50") for c in CLASSES
+            },
         },
         "localised": matched,
         "not_localised": missed,
@@ -327,8 +350,12 @@ def format_report(r: dict) -> str:
         f"model {r['model']} ({r['precision']}, {r['model_input']}; trained at "
         f"{r['trained_imgsz']} px, run at {r['imgsz']} px, {r['letterbox']} letterbox)",
         f"{r['images']} images, {r['instances']} instances",
-        f"box  mAP50 {f(r['box_map50'])}  mAP50-95 {f(r['box_map50_95'])}",
+        f"box  mAP50 {f(r['box_map50'])}  mAP50-95 {f(r['box_map50_95'])}"
+        f"  (conf {r['eval_conf']:g}, as ultralytics val)",
         f"mask mAP50 {f(r['mask_map50'])}  mAP50-95 {f(r['mask_map50_95'])}",
+        f"at the loop's conf {r['operating_point']['conf']:g}: box mAP50 "
+        f"{f(r['operating_point']['box_map50'])}, mask mAP50 "
+        f"{f(r['operating_point']['mask_map50'])}",
         "per class (box AP50 / mask AP50 / centroid error mm):",
     ]
     for c, v in r["per_class"].items():

@@ -56,7 +56,7 @@ from takeapart.perception.detector import InstanceMask
 from takeapart.perception.metrics import mask_to_box
 from takeapart.runtime.intrinsics import CameraIntrinsics
 
-__all__ = ["ScrewPassConfig", "find_screws"]
+__all__ = ["WEAK_SCORE", "ScrewPassConfig", "find_screws"]
 
 
 @dataclass(frozen=True)
@@ -80,6 +80,14 @@ class ScrewPassConfig:
     flank_sigmas: float = 2.0  # ... and this many times the face's own height spread
     noise_sigmas: float = 2.0  # the height a blob needs, in the face's height spread
     label: str = "screw"
+    #: also return the blobs that fail the height test (a head the noise hides, or a mark),
+    #: scored below `WEAK_SCORE`: under the service's `min_score`, so never a detection of the
+    #: loop's; `detector eval` ranks them for the precision-recall curve, as it does the
+    #: network's low-confidence boxes (ultralytics' val at conf 0.001)
+    weak_candidates: bool = False
+
+
+WEAK_SCORE = 0.2  # the highest score of a candidate that failed the height test
 
 
 def _face_plane(points: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
@@ -225,15 +233,19 @@ def find_screws(
             hb = h[grown & foot]
             hb = hb[hb > -0.5]
             height = float(np.percentile(hb, 90)) if len(hb) else -1.0
-            if not h_min <= height <= cfg.height_max_m:
+            weak = not h_min <= height <= cfg.height_max_m
+            if weak and not (cfg.weak_candidates and 0.0 < height < h_min):
                 continue  # level with the face (a mark, a shadow) or far above it
             # the screw's flanks: the pixels around it that stand out in shade or height
             with_flanks, _ = ndimage.label(mask | (grown & flank & ~taken))
             head = mask
             mask = with_flanks == with_flanks[mask][0]  # the part connected to the head
             mask = ndimage.binary_opening(mask) | head  # without the stray pixels (noise)
-            taken |= mask
-            score = float(min(0.99, 0.55 + 50.0 * height))
+            if weak:  # ranked by how near the test it came; takes no pixel from the others
+                score = WEAK_SCORE * height / h_min
+            else:
+                taken |= mask
+                score = float(min(0.99, 0.55 + 50.0 * height))
             out = np.zeros(z_full.shape, dtype=bool)
             out[win] = mask
             found.append(InstanceMask(cfg.label, class_id, score, mask_to_box(out), out))
