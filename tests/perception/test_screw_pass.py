@@ -179,3 +179,16 @@ def test_weak_candidates_rank_what_fails_the_height_test_below_the_services_thre
     import inspect
 
     assert WEAK_SCORE < inspect.signature(DetectionService).parameters["min_score"].default
+
+
+def test_a_module_the_network_is_unsure_of_gives_weak_candidates_only():
+    """A host under `min_host_score` (0.3 < 0.5): nothing by default; with weak candidates,
+    its screw scored 0.2 x 0.3 / 0.5 = 0.12, under the service's threshold."""
+    from takeapart.perception.detector import InstanceMask
+
+    K, z, rgb, face, mark, bump = _face_scene()
+    unsure = InstanceMask("leaf_cell", 2, 0.3, np.array([0, 0, 640, 480], float), face)
+    assert find_screws([unsure], z, K, 4, rgb=rgb) == []
+    found = find_screws([unsure], z, K, 4, ScrewPassConfig(weak_candidates=True), rgb=rgb)
+    assert len(found) == 1 and (found[0].mask & bump).sum() >= 0.9 * bump.sum()
+    assert found[0].score == pytest.approx(0.12)

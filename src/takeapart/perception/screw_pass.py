@@ -80,10 +80,11 @@ class ScrewPassConfig:
     flank_sigmas: float = 2.0  # ... and this many times the face's own height spread
     noise_sigmas: float = 2.0  # the height a blob needs, in the face's height spread
     label: str = "screw"
-    #: also return the blobs that fail the height test (a head the noise hides, or a mark),
-    #: scored below `WEAK_SCORE`: under the service's `min_score`, so never a detection of the
-    #: loop's; `detector eval` ranks them for the precision-recall curve, as it does the
-    #: network's low-confidence boxes (ultralytics' val at conf 0.001)
+    #: also return the blobs that fail the height test (a head the noise hides, or a mark)
+    #: and what the pass finds on modules under `min_host_score`, scored below `WEAK_SCORE`:
+    #: under the service's `min_score`, so never a detection of the loop's; `detector eval`
+    #: ranks them for the precision-recall curve, as it does the network's low-confidence
+    #: boxes (ultralytics' val at conf 0.001)
     weak_candidates: bool = False
 
 
@@ -161,7 +162,8 @@ def find_screws(
     found: list[InstanceMask] = []
     taken_full = np.zeros(z_full.shape, dtype=bool)
     for host in hosts:
-        if host.label not in cfg.host_labels or host.score < cfg.min_host_score:
+        unsure = host.score < cfg.min_host_score  # weak candidates only, scored under it
+        if host.label not in cfg.host_labels or (unsure and not cfg.weak_candidates):
             continue
         full = np.asarray(host.mask, dtype=bool)
         if not full.any():
@@ -233,19 +235,21 @@ def find_screws(
             hb = h[grown & foot]
             hb = hb[hb > -0.5]
             height = float(np.percentile(hb, 90)) if len(hb) else -1.0
-            weak = not h_min <= height <= cfg.height_max_m
-            if weak and not (cfg.weak_candidates and 0.0 < height < h_min):
+            low = not h_min <= height <= cfg.height_max_m
+            if low and not (cfg.weak_candidates and 0.0 < height < h_min):
                 continue  # level with the face (a mark, a shadow) or far above it
             # the screw's flanks: the pixels around it that stand out in shade or height
             with_flanks, _ = ndimage.label(mask | (grown & flank & ~taken))
             head = mask
             mask = with_flanks == with_flanks[mask][0]  # the part connected to the head
             mask = ndimage.binary_opening(mask) | head  # without the stray pixels (noise)
-            if weak:  # ranked by how near the test it came; takes no pixel from the others
+            score = float(min(0.99, 0.55 + 50.0 * height))
+            if low:  # ranked by how near the test it came
                 score = WEAK_SCORE * height / h_min
-            else:
+            if unsure:  # on a module the network is unsure of
+                score = min(score, WEAK_SCORE * host.score / cfg.min_host_score)
+            if not (low or unsure):  # a weak candidate takes no pixel from the others
                 taken |= mask
-                score = float(min(0.99, 0.55 + 50.0 * height))
             out = np.zeros(z_full.shape, dtype=bool)
             out[win] = mask
             found.append(InstanceMask(cfg.label, class_id, score, mask_to_box(out), out))
