@@ -170,6 +170,9 @@ USER_MISTAKES = [
      "against.yaml: field 'precedence[0]': cable_1 before leaf_cell_1 can never be released"),
     ("cell-precedence-unknown-id", ["cell", "--config", "{unknown_id}"],
      "field 'precedence[0].first'"),
+    ("compare-precedence-never-released", ["compare", "--case", "3", "--config", "{against}",
+                                           "--trials", "1", "--out", "{tmp}/c3"],
+     "against.yaml: field 'precedence[0]': cable_1 before leaf_cell_1 can never be released"),
 ]
 
 

@@ -95,6 +95,11 @@ def register(app: typer.Typer) -> None:
         from takeapart.world.cell import Cell
 
         cell = Cell.load(config)  # a bad cell file stops here, not in every trial
+        if case == 3:  # and so do relations by id that the trials' schedule cannot release
+            from takeapart.loop_schedule import cell_policy
+            from takeapart.tasks.lookup import LookupTable
+
+            cell_policy(cell, schedule, LookupTable.default({r.tool.name for r in cell.robots}))
         allow_fallback(fallback_model)
         models = check_models(cell, allow_fallback=fallback_model)  # the gmm planner's
         config_path = None if config is None else str(config.resolve())
