@@ -3,29 +3,42 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from pathlib import Path
 
 from takeapart.experiments.compare import comparable
 
-from .helpers import alive
+from .helpers import HERE, alive
 
 FAKE = ["--trial-function", "fake_trial:trial"]
 
 
+def _the_tests_own(proc: Path) -> bool:
+    """Whether a process runs with the tests' environment (`cli_env`: this folder on its
+    PYTHONPATH, so that the fake trial imports), not that of a sweep that happens to run
+    beside the tests with the same interpreter."""
+    for var in (proc / "environ").read_bytes().split(b"\0"):
+        if var.startswith(b"PYTHONPATH="):
+            return str(HERE).encode() in var.split(b"=", 1)[1].split(os.pathsep.encode())
+    return False
+
+
 def trial_processes() -> set[int]:
-    """Running trial processes of this checkout's interpreter (other checkouts' are not ours)."""
+    """Running trial processes of this checkout's interpreter (other checkouts' are not ours)
+    that the tests started (`_the_tests_own`)."""
     out = set()
     for d in Path("/proc").iterdir():
         if not d.name.isdigit():
             continue
         try:
             cmd = (d / "cmdline").read_bytes().split(b"\0")
+            if (b"takeapart.experiments.trial" in cmd and cmd[0].decode() == sys.executable
+                    and _the_tests_own(d)):  # fmt: skip
+                out.add(int(d.name))
         except OSError:
             continue
-        if b"takeapart.experiments.trial" in cmd and cmd[0].decode() == sys.executable:
-            out.add(int(d.name))
     return {p for p in out if alive(p)}
 
 
