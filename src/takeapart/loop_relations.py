@@ -74,7 +74,7 @@ class LoopRelations:
                     continue
                 back.add(i)
                 grew = True
-                gone = ("a part no scan has detected holds back" if set(why) <= waiting
+                gone = ("waits for a part no scan has detected" if set(why) <= waiting
                         else "the job gave up")  # fmt: skip
                 failure = {"id": i, "reason": f"held by {', '.join(why)}, which {gone}"}
                 if failure not in self.failed:  # asked at every choice: reported once

@@ -95,8 +95,8 @@ def test_a_part_of_the_cell_model_not_detected_holds_what_the_cell_file_puts_aft
     assert unseen == {m1}
     assert loop.failed == [{"id": m1, "reason": "held by screw_9, which no scan has detected"}]
     assert loop._held_back(unseen, unseen) == {busbar}
-    assert loop.failed[1] == {"id": busbar, "reason": f"held by {m1}, which a part no scan has "
-                              "detected holds back"}  # fmt: skip
+    assert loop.failed[1] == {"id": busbar, "reason": f"held by {m1}, which waits for a part no "
+                              "scan has detected"}  # fmt: skip
     loop._held_unseen(set())
     assert len(loop.failed) == 2  # reported once
     # the screw seen (matched to a task of the book: here the one over the third module):
