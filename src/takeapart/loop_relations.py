@@ -52,14 +52,21 @@ class LoopRelations:
                 self._event("", "held_back", f"{i}: {failure['reason']}")
         return back
 
-    def _held_back(self, out: set[str], waiting: set[str] = frozenset()) -> set[str]:
+    def _held_back(
+        self,
+        out: set[str],
+        waiting: set[str] = frozenset(),
+        held: dict[str, frozenset[str]] | None = None,
+    ) -> set[str]:
         """The tasks that a task never to be tried again (`out`) still holds (`held_by`,
         transitively): left out of the plan with it, so that a module whose screw was not
         taken out is never lifted (seen on the full pack: a screw given up, then the module's
         lift met it). Class precedence (`after`) holds nothing back this way, nor does a part
         lost and searched for. Reported once as a failure, which a later success clears.
-        `waiting` (within `out`) are tasks left out while they wait for a part not detected."""
-        held = self._relations(self.book.objects)
+        `waiting` (within `out`) are tasks left out while they wait for a part not detected;
+        `held` the object-level relation on the book (default: `_relations` of its objects)."""
+        if held is None:
+            held = self._relations(self.book.objects)
         states = self.book.states()
         back: set[str] = set()
         grew = True

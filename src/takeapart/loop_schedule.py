@@ -309,14 +309,17 @@ class LoopSchedule(LoopRelations):
         out = set(self.given_up) | {t for t, n in attempts.items() if n >= 2}
         unseen_held = self._held_unseen(out)
         out |= unseen_held
-        out |= self._held_back(out, unseen_held)
+        held = self._relations(self.book.objects)  # one relation for what is held and the plan
+        out |= self._held_back(out, unseen_held, held)
         out |= {o.id for o in self.book.objects if o.search_gate_m is not None}  # lost, unfound
         keep = tuple(
             o for o in self.book.objects if o.id not in out or o.state == TaskState.IN_PROGRESS
         )
         book = replace(self.book, objects=keep)
+        # with relations by id, the same merged relation (entries of tasks left out hold no
+        # task of the plan); without, the plan resolves the table's rule on what it keeps
         plan = plan_tasks(book, self._capabilities(), self.table, policy=self.policy,
-                          held_by=self._relations(keep) if self.cell_relations else None)
+                          held_by=held if self.cell_relations else None)
         if plan.unassigned:
             # a task that no robot can do (tool, part and a drop-off slot in reach) fails with
             # the allocation's reason, and the job goes on without it: under the paper's

@@ -179,14 +179,6 @@ class PrecedenceSpec(_Strict):
     def _one_id(cls, v: object) -> object:
         return [v] if isinstance(v, str) else v
 
-    @property
-    def first_ids(self) -> tuple[str, ...]:
-        return tuple(self.first)
-
-    @property
-    def then_ids(self) -> tuple[str, ...]:
-        return tuple(self.then)
-
 
 class CellSpec(_Strict):
     name: str = "cell"
@@ -256,14 +248,14 @@ def _check_precedence_ids(spec: CellSpec, source: str) -> None:
     relations is checked where they are known (`tasks.cell_precedence.check_cell_precedence`)."""
     ids = [c.id for c in spec.pack.components]
     for i, rel in enumerate(spec.precedence):
-        for side, names in (("first", rel.first_ids), ("then", rel.then_ids)):
+        for side, names in (("first", rel.first), ("then", rel.then)):
             for n in names:
                 if n not in ids:
                     raise ConfigError(
                         source, f"precedence[{i}].{side}",
                         f"no component {n!r} in the pack (its ids: {', '.join(ids)})",
                     )  # fmt: skip
-        both = sorted(set(rel.first_ids) & set(rel.then_ids))
+        both = sorted(set(rel.first) & set(rel.then))
         if both:
             raise ConfigError(
                 source, f"precedence[{i}]",

@@ -78,8 +78,8 @@ def cell_relations(cell) -> tuple[CellRelation, ...]:
     return tuple(
         CellRelation(i, f, t)
         for i, rel in enumerate(cell.spec.precedence)
-        for f in rel.first_ids
-        for t in rel.then_ids
+        for f in rel.first
+        for t in rel.then
         if f in enabled and t in enabled
     )
 
