@@ -85,6 +85,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
 # the command modules, for code that looks them up (no import happens through this)
 COMMAND_MODULES = tuple(module for module, _ in COMMANDS.values())
 
+# commands that never load the simulator (planning, tasks and learning import no pybullet, a
+# test of tests/test_structure.py): they skip `_quiet_pybullet`, whose import is 0.1-0.2 s of
+# a `takeapart plan` (issue 13); tests/cli/test_lazy_help.py runs them and finds no banner
+WITHOUT_SIMULATOR = frozenset({"plan", "tasks", "learn"})
+
 
 class _Listed(typer.core.TyperCommand):
     """What `--help` shows of a command that has not been imported: its name and help line."""
@@ -119,7 +124,8 @@ def _quiet_pybullet() -> None:
 def load_command(name: str) -> Any:
     """The click command of `name`, built by importing its module only."""
     module, _ = COMMANDS[name]
-    _quiet_pybullet()
+    if name not in WITHOUT_SIMULATOR:
+        _quiet_pybullet()
     sub = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
     sub.callback()(lambda: None)  # a callback makes typer build a group of what registers
     importlib.import_module(module).register(sub)

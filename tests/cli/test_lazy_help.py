@@ -57,3 +57,48 @@ def test_blas_runs_on_one_thread_unless_the_user_says_otherwise():
     env = {"OPENBLAS_NUM_THREADS": "4"}
     single_threaded_blas(env)
     assert env == {**BLAS_THREADS, "OPENBLAS_NUM_THREADS": "4"}
+
+
+
+BANNER = "pybullet build time"
+
+
+def test_commands_without_the_simulator_skip_the_quiet_import(monkeypatch):
+    import takeapart.cli as cli
+
+    calls = []
+    monkeypatch.setattr(cli, "_quiet_pybullet", lambda: calls.append(1))
+    assert cli.WITHOUT_SIMULATOR <= set(COMMANDS)
+    for name in sorted(cli.WITHOUT_SIMULATOR):
+        cli.load_command(name)
+    assert calls == []
+    cli.load_command("cell")
+    assert calls == [1]
+
+
+def test_commands_without_the_simulator_never_load_it(tmp_path):
+    """`plan`, `tasks` and `learn` skip the quiet pybullet import (WITHOUT_SIMULATOR): were
+    pybullet loaded anyway, its build-time banner would stand in their output."""
+    import numpy as np
+
+    from takeapart.learning.demos import save_npz
+    from takeapart.learning.synthetic import synthetic_demos
+
+    from .helpers import takeapart
+
+    for args in (["plan", "--robot", "r1", "--target", "cable_1", "--json"],
+                 ["tasks", "--json"]):  # fmt: skip
+        r = takeapart(*args)
+        assert r.rc == 0, r.err
+        assert BANNER not in r.out + r.err
+    demos = synthetic_demos(3, np.random.default_rng(1), robot="ur10e_1", stage="pick",
+                            n_samples=30)  # fmt: skip
+    f = save_npz(tmp_path / "d.npz", demos)
+    r = takeapart("learn", "--demos", str(f), "--out", str(tmp_path / "store"), "--k-min", "2",
+                  "--k-max", "2", "--json")  # fmt: skip
+    assert r.rc == 0, r.err
+    assert BANNER not in r.out + r.err
+    # a command that loads it keeps the banner out of its output, as before
+    r = takeapart("cell", "--out", str(tmp_path / "cell"), "--json")
+    assert r.rc == 0, r.err
+    assert BANNER not in r.out + r.err
