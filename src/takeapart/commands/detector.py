@@ -1,6 +1,7 @@
 """`takeapart detector dataset|train|export|eval`: the perception model's life cycle.
 
     takeapart detector dataset --out DIR --count N [--seed N] [--width W --height H]
+                               [--pack-yaw-deg D] [--pack-shift-m M]
                                [--jobs J] [--json]
     takeapart detector train   --data DIR/data.yaml --out DIR [--epochs E] [--imgsz 320|640]
                                [--seed N] [--batch B] [--json]          (needs the [train] extra)
@@ -8,7 +9,8 @@
                                [--static]                               (needs the [train] extra)
     takeapart detector quantize --out model.int8.onnx [--model FILE] [--calib-count N]
                                [--calib-seed N] [--json]                (needs the [quant] extra)
-    takeapart detector eval    [--data DIR] [--model FILE | --precision float32|int8]
+    takeapart detector eval    [--data DIR | --count N --seed N [--pack-yaw-deg D]
+                               [--pack-shift-m M]] [--model FILE | --precision float32|int8]
                                [--imgsz N] [--rect] [--json]
 
 The data set, training and export are in `takeapart.perception.dataset` and
@@ -43,6 +45,19 @@ def _emit(obj: dict, as_json: bool, human: str) -> None:
         print(human)
 
 
+PackYaw = Annotated[
+    float | None,
+    typer.Option("--pack-yaw-deg", help="The whole pack turned per image by a yaw from +-this "
+                 "(deg, 0 to 180; default 180: any yaw; 0 with --pack-shift-m 0: the cell "
+                 "file's own pose, as the shipped detector's data set)"),
+]
+PackShift = Annotated[
+    float | None,
+    typer.Option("--pack-shift-m", help="... and shifted by up to +-this in x and y (m, 0 to "
+                 "0.3; default 0.1)"),
+]
+
+
 @detector_app.command("dataset")
 def dataset(
     out: Annotated[Path | None, typer.Option("--out", help="Folder to write into.")] = None,
@@ -51,6 +66,8 @@ def dataset(
     width: Annotated[int, typer.Option("--width", help="Image width (px).")] = 640,
     height: Annotated[int, typer.Option("--height", help="Image height (px).")] = 480,
     jobs: Annotated[int, typer.Option("--jobs", help="Worker processes.")] = 1,
+    pack_yaw_deg: PackYaw = None,
+    pack_shift_m: PackShift = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """Render a synthetic YOLO-seg data set (train/val/test) from the simulated cell."""
@@ -60,7 +77,9 @@ def dataset(
         raise UserError("detector dataset: give the output folder with --out DIR")
     if jobs < 1:
         raise UserError(f"detector dataset: --jobs {jobs}: expected a positive integer")
-    cfg = DatasetConfig(count=count, seed=seed, width=width, height=height)
+    turn = {k: v for k, v in (("pack_yaw_deg", pack_yaw_deg), ("pack_shift_m", pack_shift_m))
+            if v is not None}  # fmt: skip
+    cfg = DatasetConfig(count=count, seed=seed, width=width, height=height, **turn)
     summary = write_dataset(out, cfg, jobs=jobs, progress=_stderr_progress)
     s = summary["splits"]
     _emit(
@@ -191,6 +210,8 @@ def evaluate(
                      "module that finds its screws from colour and depth (on the noisy depth "
                      "with --depth-noise)"),
     ] = True,
+    pack_yaw_deg: PackYaw = None,
+    pack_shift_m: PackShift = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """mAP (box, mask), 3-D localisation error and CPU inference time on a test split."""
@@ -218,6 +239,8 @@ def evaluate(
         progress=lambda msg: print(msg, file=sys.stderr, flush=True),
         depth_noise=make(depth_noise),
         screw_pass=screw_pass,
+        pack_yaw_deg=pack_yaw_deg,
+        pack_shift_m=pack_shift_m,
     )
     _emit(report, as_json, format_report(report))
 

@@ -95,6 +95,7 @@ def write_sample(out: Path, split: str, sample: Sample) -> None:
         "light_direction": list(sample.light_direction),
         "shadow": sample.shadow,
         "present": list(sample.present),
+        "T_world_pack": None if sample.T_world_pack is None else sample.T_world_pack.tolist(),
         "instances": [
             {
                 "body": i.body,
@@ -185,6 +186,8 @@ def write_dataset(
         "width": config.width,
         "height": config.height,
         "split_fractions": list(config.split),
+        "pack_yaw_deg": config.pack_yaw_deg,
+        "pack_shift_m": config.pack_shift_m,
         "splits": per_split,
         "instances": per_class,
         "classes": list(CLASSES),

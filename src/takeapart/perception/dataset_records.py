@@ -33,6 +33,12 @@ class DatasetConfig:
     p_screws: float = 0.5  # share of images with screws switched on
     p_complete: float = 0.3  # share of images with the whole pack present
     polygon_tolerance_px: float = 0.7  # Douglas-Peucker tolerance of the label polygons
+    # the whole pack (tray, parts, screws) turned about the tray's centre by a yaw drawn from
+    # +-pack_yaw_deg and shifted by up to +-pack_shift_m in x and y, per image (issue 19: any
+    # yaw); 0 and 0 draw every image on the cell file's own pack pose, as the shipped
+    # detector's data set was drawn
+    pack_yaw_deg: float = 180.0
+    pack_shift_m: float = 0.1
 
     def __post_init__(self) -> None:
         if self.count < 1:
@@ -41,6 +47,14 @@ class DatasetConfig:
             raise UserError(f"dataset: image size {self.width}x{self.height}: expected >= 32")
         if len(self.split) != 3 or abs(sum(self.split) - 1.0) > 1e-9 or min(self.split) < 0:
             raise UserError(f"dataset: split {self.split}: expected three fractions summing to 1")
+        if not 0.0 <= self.pack_yaw_deg <= 180.0:
+            raise UserError(f"dataset: --pack-yaw-deg {self.pack_yaw_deg}: expected 0 to 180")
+        if not 0.0 <= self.pack_shift_m <= 0.3:
+            raise UserError(f"dataset: --pack-shift-m {self.pack_shift_m}: expected 0 to 0.3")
+
+    @property
+    def turns_pack(self) -> bool:
+        return self.pack_yaw_deg > 0.0 or self.pack_shift_m > 0.0
 
 
 @dataclass(frozen=True)
@@ -68,6 +82,7 @@ class Sample:
     present: tuple[str, ...]  # components in the scene (visible or not)
     light_direction: tuple[float, float, float]
     shadow: bool
+    T_world_pack: np.ndarray | None = None  # the pack pose the image was drawn on
 
     def label_text(self) -> str:
         lines = []

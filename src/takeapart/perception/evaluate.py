@@ -61,9 +61,14 @@ EVAL_CONF = 0.001  # ultralytics val's confidence: the whole precision-recall cu
 OPERATING_CONF = DEFAULT_CONF  # the loop's (YoloSegDetector's default)
 
 
-def generate_test_images(count: int, seed: int) -> list[GroundTruthImage]:
-    """``count`` images rendered in memory (as the data-set writer would draw them)."""
-    cfg = DatasetConfig(count=max(count, 1), seed=seed)
+def generate_test_images(
+    count: int, seed: int, pack_yaw_deg: float | None = None, pack_shift_m: float | None = None
+) -> list[GroundTruthImage]:
+    """``count`` images rendered in memory (as the data-set writer would draw them); the
+    pack turned and shifted per image as `DatasetConfig`'s defaults say unless given."""
+    turn = {k: v for k, v in (("pack_yaw_deg", pack_yaw_deg), ("pack_shift_m", pack_shift_m))
+            if v is not None}  # fmt: skip
+    cfg = DatasetConfig(count=max(count, 1), seed=seed, **turn)
     out = []
     with SceneRandomizer(cfg) as scene:
         for i in range(count):
@@ -130,6 +135,8 @@ def evaluate_detector(
     progress: Callable[[str], None] | None = None,
     depth_noise: DepthNoise | None = None,
     screw_pass: bool = True,
+    pack_yaw_deg: float | None = None,
+    pack_shift_m: float | None = None,
 ) -> dict:
     """The figures of the module docstring. With `depth_noise` the 3-D localisation is run a
     second time on each image's depth with that noise on (drawn from `seed`), from the same
@@ -144,8 +151,15 @@ def evaluate_detector(
         source = {"data": str(data), "split": split}
     else:
         say(f"rendering {count} test images (seed {seed}) ...")
-        images = generate_test_images(count, seed)
-        source = {"data": None, "generated": count, "seed": seed}
+        images = generate_test_images(count, seed, pack_yaw_deg, pack_shift_m)
+        drawn = DatasetConfig()
+        source = {
+            "data": None,
+            "generated": count,
+            "seed": seed,
+            "pack_yaw_deg": drawn.pack_yaw_deg if pack_yaw_deg is None else pack_yaw_deg,
+            "pack_shift_m": drawn.pack_shift_m if pack_shift_m is None else pack_shift_m,
+        }
     if not images:
         from takeapart.errors import UserError
 

@@ -84,7 +84,7 @@ class SceneRandomizer:
     cell: object | None = None
 
     def __post_init__(self) -> None:
-        from takeapart.world.cell import Cell
+        from takeapart.world.cell import Cell, tray_boxes
         from takeapart.world.sim import SimulatedCell
 
         if self.cell is None:
@@ -101,6 +101,9 @@ class SceneRandomizer:
         self._tray_lo = np.array(tray.center[:2]) - inner
         self._tray_hi = np.array(tray.center[:2]) + inner
         self._T_pack = np.asarray(self.cell.T_world_pack, float)
+        # the tray's boxes as the cell places them: moved with the pack when it is turned
+        boxes = tray_boxes(self.cell.spec.pack.tray, T_world_pack=self._T_pack)
+        self._tray = [(b.name, np.asarray(b.T_world_box, float)) for b in boxes]
         # which leaf cell holds each screw down (the one whose footprint contains it)
         self._host: dict[str, str] = {}
         cells = [c for c in self.components.values() if c.label == "leaf_cell"]
@@ -123,6 +126,22 @@ class SceneRandomizer:
         self.close()
 
     # -- drawing the scene --------------------------------------------------------------------
+    def _pack_motion(self, seed: int, index: int) -> np.ndarray | None:
+        """The world motion D of the whole pack for one image (None: the cell's own pose):
+        a turn about the tray's centre by a yaw from +-pack_yaw_deg, then a shift of up to
+        +-pack_shift_m in x and y. Drawn from its own stream, so that every other draw of
+        the image is what it is on the cell's own pose."""
+        cfg = self.config
+        if not cfg.turns_pack:
+            return None
+        rng = np.random.default_rng([int(seed), int(index), 1])
+        yaw = rng.uniform(-math.radians(cfg.pack_yaw_deg), math.radians(cfg.pack_yaw_deg))
+        shift = rng.uniform(-cfg.pack_shift_m, cfg.pack_shift_m, 2)
+        c = np.array([*np.asarray(self.cell.pack_center, float)[:2], 0.0])
+        to_c, back = np.eye(4), np.eye(4)
+        to_c[:3, 3], back[:3, 3] = c + [*shift, 0.0], -c
+        return to_c @ _yaw_pose(0.0, 0.0, 0.0, yaw) @ back
+
     def _place(self, rng: np.random.Generator) -> dict[str, np.ndarray]:
         """Jittered poses of the main components (no screws), footprints kept apart and
         inside the tray."""
@@ -167,11 +186,17 @@ class SceneRandomizer:
             at, up = R @ at + self._T_pack[:3, 3], R @ up
         return at, up
 
-    def _camera_pose(self, rng: np.random.Generator, robot) -> tuple[np.ndarray, np.ndarray]:
+    def _camera_pose(
+        self, rng: np.random.Generator, robot, motion: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """A camera pose around `robot`'s observation pose that its arm reaches, and the
-        joint configuration; raises RuntimeError after many unreachable draws."""
+        joint configuration; raises RuntimeError after many unreachable draws. With the pack
+        moved by `motion`, the camera looks where the moved pack is, from where it stands
+        (the image's up is the observation pose's: the robot does not know the turn)."""
         T_obs = robot.observation_camera_pose
         target0, up0 = self._look(robot)
+        if motion is not None:
+            target0 = motion[:3, :3] @ target0 + motion[:3, 3]
         for _ in range(50):
             eye = T_obs[:3, 3] + np.array(
                 [rng.uniform(-0.12, 0.12), rng.uniform(-0.12, 0.12), rng.uniform(-0.30, 0.10)]
@@ -209,6 +234,12 @@ class SceneRandomizer:
                 present.add(cid)
             h0 = comps[host].T_world_part
             poses[cid] = poses[host] @ np.linalg.inv(h0) @ comps[cid].T_world_part
+        motion = self._pack_motion(seed, index)
+        T_world_pack = self._T_pack if motion is None else motion @ self._T_pack
+        if motion is not None:
+            poses = {cid: motion @ T for cid, T in poses.items()}
+            for name, T in self._tray:
+                sim.set_body_pose(name, motion @ T)
         for cid, comp in comps.items():
             if cid in present:
                 sim.set_body_pose(cid, poses[cid])
@@ -220,7 +251,7 @@ class SceneRandomizer:
         for name, rgba in self._static_colors.items():
             set_body_color(sim, name, _jitter_color(rng, rgba, 0.05))
         # arms: the imaging arm at an IK solution, the other at its observation pose or home
-        T_cam, q = self._camera_pose(rng, robot)
+        T_cam, q = self._camera_pose(rng, robot, motion)
         sim.set_joint_positions(robot.name, q)
         for other in robots:
             if other.name == robot.name:
@@ -264,6 +295,7 @@ class SceneRandomizer:
             present=tuple(sorted(present)),
             light_direction=light,
             shadow=shadow,
+            T_world_pack=T_world_pack.copy(),
         )
 
     def _labels(
