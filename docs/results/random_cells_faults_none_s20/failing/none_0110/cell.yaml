@@ -1,0 +1,124 @@
+# A random cell: takeapart cell --random 774147985 (takeapart.random_cell).
+# World frame: origin at the centre of the table top, z up. Metres and radians.
+name: random_cell
+static:
+- name: table
+  center: [0.0, 0.0, -0.4]
+  size: [1.1748, 1.6, 0.8]
+  color: [0.55, 0.45, 0.35]
+- name: pedestal_r1
+  center: [-0.7374, 0.0, -0.4]
+  size: [0.3, 0.3, 0.8]
+  color: [0.3, 0.3, 0.32]
+  mount_for: [r1]
+- name: pedestal_r2
+  center: [0.7374, 0.0, -0.4]
+  size: [0.3, 0.3, 0.8]
+  color: [0.3, 0.3, 0.32]
+  mount_for: [r2]
+- name: pedestal_r3
+  center: [-0.2425, -0.95, -0.4]
+  size: [0.3, 0.3, 0.8]
+  color: [0.3, 0.3, 0.32]
+  mount_for: [r3]
+- name: floor
+  center: [0.0, 0.0, -0.825]
+  size: [3.6, 3.6, 0.05]
+  color: [0.75, 0.75, 0.75]
+robots:
+- name: r1
+  model: ur10e
+  tool: vacuum_gripper
+  base:
+    xyz: [-0.7374, 0.0, 0.0]
+    rpy: [0.0, 0.0, -0.2121]
+  home: [3.1416, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]
+  camera:
+    name: r1_wrist_camera
+    mount:
+      xyz: [0.0, -0.11, 0.1]
+      rpy: [0.0, 0.0, 0.0]
+    width: 640
+    height: 480
+- name: r2
+  model: ur10e
+  tool: three_finger_gripper
+  base:
+    xyz: [0.7374, 0.0, 0.0]
+    rpy: [0.0, 0.0, -2.8643]
+  home: [3.1416, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]
+  camera:
+    name: r2_wrist_camera
+    mount:
+      xyz: [0.0, -0.11, 0.1]
+      rpy: [0.0, 0.0, 0.0]
+    width: 640
+    height: 480
+- name: r3
+  model: ur10e
+  tool: vacuum_gripper
+  base:
+    xyz: [-0.2425, -0.95, 0.0]
+    rpy: [0.0, 0.0, 1.7551]
+  home: [3.1416, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]
+  camera:
+    name: r3_wrist_camera
+    mount:
+      xyz: [0.0, -0.11, 0.1]
+      rpy: [0.0, 0.0, 0.0]
+    width: 640
+    height: 480
+cameras:
+- name: fixed_depth_camera
+  position: [0.0, 2.2, 1.8]
+  look_at: [0.0, 0.0, 0.35]
+  up: [0.0, 0.0, 1.0]
+  width: 320
+  height: 240
+  rate_hz: 10.0
+pack:
+  name: random_pack
+  tray:
+    center: [0.0, 0.0, 0.0]
+    size: [0.64, 0.62, 0.1]
+    wall: 0.02
+    floor: 0.01
+    color: [0.25, 0.27, 0.3]
+  components:
+  - id: leaf_cell_1
+    label: leaf_cell
+    center: [-0.13, 0.12, 0.0275]
+    size: [0.22, 0.3, 0.035]
+    color: [0.72, 0.74, 0.78]
+  - id: leaf_cell_2
+    label: leaf_cell
+    center: [0.13, 0.12, 0.0275]
+    size: [0.22, 0.3, 0.035]
+    color: [0.72, 0.74, 0.78]
+  - id: busbar_1
+    label: busbar
+    center: [0.0, -0.085, 0.014]
+    size: [0.14, 0.03, 0.008]
+    color: [0.85, 0.55, 0.2]
+  - id: cable_1
+    label: cable
+    size: [0.3, 0.022, 0.022]
+    color: [0.9, 0.35, 0.05]
+    center: [0.0393, -0.19, 0.02]
+    yaw: -0.073
+  pose:
+    xyz: [0.0127, -0.3854, 0.0]
+    yaw: 0.2209
+dropoffs:
+- label: leaf_cell
+  center: [0.0126, 0.3, 0.0]
+  size: [0.35, 0.8164]
+  yaw: 1.5708
+- label: cable
+  center: [-0.0374, 0.65, 0.0]
+  size: [0.35, 0.1454]
+  yaw: 0.0
+- label: busbar
+  center: [0.3126, 0.7, 0.0]
+  size: [0.19, 0.1584]
+  yaw: 0.0
