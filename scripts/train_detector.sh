@@ -37,9 +37,10 @@ fi
 mkdir -p "$OUT" "$MODEL_DIR" "$FIXTURES"
 export YOLO_CONFIG_DIR="$PWD/$OUT/.ultralytics"
 
-# the shipped network's data set: every image on the cell file's own pack pose (drawn before the
-# data set turned the pack; drop the two flags to train on turned and shifted packs)
-DATASET_CMD="takeapart detector dataset --out $OUT/data --count $COUNT --seed $DATA_SEED --pack-yaw-deg 0 --pack-shift-m 0"
+# the shipped network's data set: every image on the cell file's own pack pose, no distractors
+# (drawn before the data set turned the pack and added them; drop the three flags to train on
+# turned and shifted packs among distractors)
+DATASET_CMD="takeapart detector dataset --out $OUT/data --count $COUNT --seed $DATA_SEED --pack-yaw-deg 0 --pack-shift-m 0 --distractors 0"
 TRAIN_CMD="takeapart detector train --data $OUT/data/data.yaml --out $OUT/run --epochs $EPOCHS --imgsz $IMGSZ --seed $TRAIN_SEED"
 EXPORT_CMD="takeapart detector export --weights $OUT/run/train/weights/best.pt --out $MODEL_DIR/yolov8n_seg.onnx --imgsz $IMGSZ"
 EVAL_CMD="takeapart detector eval --data $OUT/data --json"

@@ -1,7 +1,7 @@
 """`takeapart detector dataset|train|export|eval`: the perception model's life cycle.
 
     takeapart detector dataset --out DIR --count N [--seed N] [--width W --height H]
-                               [--pack-yaw-deg D] [--pack-shift-m M]
+                               [--pack-yaw-deg D] [--pack-shift-m M] [--distractors N]
                                [--jobs J] [--json]
     takeapart detector train   --data DIR/data.yaml --out DIR [--epochs E] [--imgsz 320|640]
                                [--seed N] [--batch B] [--json]          (needs the [train] extra)
@@ -10,7 +10,8 @@
     takeapart detector quantize --out model.int8.onnx [--model FILE] [--calib-count N]
                                [--calib-seed N] [--json]                (needs the [quant] extra)
     takeapart detector eval    [--data DIR | --count N --seed N [--pack-yaw-deg D]
-                               [--pack-shift-m M]] [--model FILE | --precision float32|int8]
+                               [--pack-shift-m M] [--distractors N]]
+                               [--model FILE | --precision float32|int8]
                                [--imgsz N] [--rect] [--json]
 
 The data set, training and export are in `takeapart.perception.dataset` and
@@ -57,6 +58,13 @@ PackShift = Annotated[
                  "0.3; default 0.1)"),
 ]
 
+Distractors = Annotated[
+    int | None,
+    typer.Option("--distractors", help="Up to this many unlabelled boxes on and around the "
+                 "pack per image (0 to 6; default 3; 0: none, as the shipped detector's data "
+                 "set)"),
+]
+
 
 @detector_app.command("dataset")
 def dataset(
@@ -68,6 +76,7 @@ def dataset(
     jobs: Annotated[int, typer.Option("--jobs", help="Worker processes.")] = 1,
     pack_yaw_deg: PackYaw = None,
     pack_shift_m: PackShift = None,
+    distractors: Distractors = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """Render a synthetic YOLO-seg data set (train/val/test) from the simulated cell."""
@@ -77,9 +86,10 @@ def dataset(
         raise UserError("detector dataset: give the output folder with --out DIR")
     if jobs < 1:
         raise UserError(f"detector dataset: --jobs {jobs}: expected a positive integer")
-    turn = {k: v for k, v in (("pack_yaw_deg", pack_yaw_deg), ("pack_shift_m", pack_shift_m))
-            if v is not None}  # fmt: skip
-    cfg = DatasetConfig(count=count, seed=seed, width=width, height=height, **turn)
+    scene = {"pack_yaw_deg": pack_yaw_deg, "pack_shift_m": pack_shift_m,
+             "max_distractors": distractors}  # fmt: skip
+    given = {k: v for k, v in scene.items() if v is not None}
+    cfg = DatasetConfig(count=count, seed=seed, width=width, height=height, **given)
     summary = write_dataset(out, cfg, jobs=jobs, progress=_stderr_progress)
     s = summary["splits"]
     _emit(
@@ -212,6 +222,7 @@ def evaluate(
     ] = True,
     pack_yaw_deg: PackYaw = None,
     pack_shift_m: PackShift = None,
+    distractors: Distractors = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """mAP (box, mask), 3-D localisation error and CPU inference time on a test split."""
@@ -241,6 +252,7 @@ def evaluate(
         screw_pass=screw_pass,
         pack_yaw_deg=pack_yaw_deg,
         pack_shift_m=pack_shift_m,
+        max_distractors=distractors,
     )
     _emit(report, as_json, format_report(report))
 

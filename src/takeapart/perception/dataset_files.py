@@ -188,6 +188,7 @@ def write_dataset(
         "split_fractions": list(config.split),
         "pack_yaw_deg": config.pack_yaw_deg,
         "pack_shift_m": config.pack_shift_m,
+        "max_distractors": config.max_distractors,
         "splits": per_split,
         "instances": per_class,
         "classes": list(CLASSES),

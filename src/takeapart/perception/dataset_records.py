@@ -17,6 +17,16 @@ CLASS_ID: dict[str, int] = {c: i for i, c in enumerate(CLASSES)}
 SPLITS: tuple[str, ...] = ("train", "val", "test")
 DEPTH_SCALE = 1e-4  # metres per unit of the 16-bit depth PNG (0.1 mm, up to 6.5 m)
 PARKED_Z = -50.0  # where a "removed" body goes: far below the floor, never in view
+# the distractors' edge lengths (m): things that are not parts of the pack (a tool case, a
+# rag, a cable tie bundle, a cup, a box, a bar), none of a labelled class's size
+DISTRACTOR_SIZES = (
+    (0.05, 0.05, 0.05),
+    (0.12, 0.08, 0.02),
+    (0.25, 0.03, 0.03),
+    (0.06, 0.06, 0.12),
+    (0.10, 0.10, 0.05),
+    (0.04, 0.15, 0.04),
+)
 
 
 @dataclass(frozen=True)
@@ -39,6 +49,9 @@ class DatasetConfig:
     # detector's data set was drawn
     pack_yaw_deg: float = 180.0
     pack_shift_m: float = 0.1
+    # up to this many unlabelled boxes (of DISTRACTOR_SIZES) on and around the pack per image,
+    # kept off the labelled parts' footprints; 0: none, as the shipped network's data set
+    max_distractors: int = 3
 
     def __post_init__(self) -> None:
         if self.count < 1:
@@ -51,6 +64,9 @@ class DatasetConfig:
             raise UserError(f"dataset: --pack-yaw-deg {self.pack_yaw_deg}: expected 0 to 180")
         if not 0.0 <= self.pack_shift_m <= 0.3:
             raise UserError(f"dataset: --pack-shift-m {self.pack_shift_m}: expected 0 to 0.3")
+        if not 0 <= self.max_distractors <= len(DISTRACTOR_SIZES):
+            raise UserError(f"dataset: --distractors {self.max_distractors}: expected 0 to "
+                            f"{len(DISTRACTOR_SIZES)}")  # fmt: skip
 
     @property
     def turns_pack(self) -> bool:

@@ -62,13 +62,13 @@ OPERATING_CONF = DEFAULT_CONF  # the loop's (YoloSegDetector's default)
 
 
 def generate_test_images(
-    count: int, seed: int, pack_yaw_deg: float | None = None, pack_shift_m: float | None = None
+    count: int, seed: int, **scene: float | int | None
 ) -> list[GroundTruthImage]:
     """``count`` images rendered in memory (as the data-set writer would draw them); the
-    pack turned and shifted per image as `DatasetConfig`'s defaults say unless given."""
-    turn = {k: v for k, v in (("pack_yaw_deg", pack_yaw_deg), ("pack_shift_m", pack_shift_m))
-            if v is not None}  # fmt: skip
-    cfg = DatasetConfig(count=max(count, 1), seed=seed, **turn)
+    pack's turn and the distractors as `DatasetConfig`'s defaults say, unless `scene` gives
+    `pack_yaw_deg`, `pack_shift_m` or `max_distractors` (None: the default)."""
+    given = {k: v for k, v in scene.items() if v is not None}
+    cfg = DatasetConfig(count=max(count, 1), seed=seed, **given)
     out = []
     with SceneRandomizer(cfg) as scene:
         for i in range(count):
@@ -137,6 +137,7 @@ def evaluate_detector(
     screw_pass: bool = True,
     pack_yaw_deg: float | None = None,
     pack_shift_m: float | None = None,
+    max_distractors: int | None = None,
 ) -> dict:
     """The figures of the module docstring. With `depth_noise` the 3-D localisation is run a
     second time on each image's depth with that noise on (drawn from `seed`), from the same
@@ -151,15 +152,12 @@ def evaluate_detector(
         source = {"data": str(data), "split": split}
     else:
         say(f"rendering {count} test images (seed {seed}) ...")
-        images = generate_test_images(count, seed, pack_yaw_deg, pack_shift_m)
+        scene = {"pack_yaw_deg": pack_yaw_deg, "pack_shift_m": pack_shift_m,
+                 "max_distractors": max_distractors}  # fmt: skip
+        images = generate_test_images(count, seed, **scene)
         drawn = DatasetConfig()
-        source = {
-            "data": None,
-            "generated": count,
-            "seed": seed,
-            "pack_yaw_deg": drawn.pack_yaw_deg if pack_yaw_deg is None else pack_yaw_deg,
-            "pack_shift_m": drawn.pack_shift_m if pack_shift_m is None else pack_shift_m,
-        }
+        source = {"data": None, "generated": count, "seed": seed}
+        source.update({k: getattr(drawn, k) if v is None else v for k, v in scene.items()})
     if not images:
         from takeapart.errors import UserError
 

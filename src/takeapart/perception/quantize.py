@@ -140,9 +140,10 @@ def quantize_detector(
 
     say = progress or (lambda _msg: None)
     say(f"rendering {calib_count} calibration images (seed {calib_seed}) ...")
-    # on the cell's own pack pose: the shipped int8 copy was calibrated so, before the data
-    # set turned the pack, and `quantize` reproduces it
-    images = generate_test_images(calib_count, calib_seed, pack_yaw_deg=0.0, pack_shift_m=0.0)
+    # on the cell's own pack pose, no distractors: the shipped int8 copy was calibrated so,
+    # before the data set turned the pack, and `quantize` reproduces it
+    images = generate_test_images(calib_count, calib_seed, pack_yaw_deg=0.0, pack_shift_m=0.0,
+                                  max_distractors=0)  # fmt: skip
     inputs = [det.preprocess(g.rgb)[0] for g in images]
 
     class _Images(CalibrationDataReader):

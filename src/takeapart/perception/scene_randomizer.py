@@ -15,6 +15,7 @@ import numpy as np
 from takeapart.perception.camera import look_at_optical
 from takeapart.perception.dataset_records import (
     CLASS_ID,
+    DISTRACTOR_SIZES,
     PARKED_Z,
     DatasetConfig,
     InstanceLabel,
@@ -84,7 +85,7 @@ class SceneRandomizer:
     cell: object | None = None
 
     def __post_init__(self) -> None:
-        from takeapart.world.cell import Cell, tray_boxes
+        from takeapart.world.cell import Box, Cell, tray_boxes
         from takeapart.world.sim import SimulatedCell
 
         if self.cell is None:
@@ -104,6 +105,16 @@ class SceneRandomizer:
         # the tray's boxes as the cell places them: moved with the pack when it is turned
         boxes = tray_boxes(self.cell.spec.pack.tray, T_world_pack=self._T_pack)
         self._tray = [(b.name, np.asarray(b.T_world_box, float)) for b in boxes]
+        self._tray_half = np.asarray(self.cell.spec.pack.tray.size[:2], float) / 2.0
+        # unlabelled boxes, made only when drawn (0: the scene has exactly the cell's bodies)
+        self._distractors: list[tuple[str, np.ndarray]] = []
+        if self.config.max_distractors > 0:
+            park = np.eye(4)
+            park[:3, 3] = (0.0, 0.0, PARKED_Z)
+            for k, size in enumerate(DISTRACTOR_SIZES):
+                name, size = f"distractor_{k}", np.asarray(size, float)
+                self.sim.add_obstacle(Box(name, park.copy(), size))
+                self._distractors.append((name, size))
         # which leaf cell holds each screw down (the one whose footprint contains it)
         self._host: dict[str, str] = {}
         cells = [c for c in self.components.values() if c.label == "leaf_cell"]
@@ -141,6 +152,40 @@ class SceneRandomizer:
         to_c, back = np.eye(4), np.eye(4)
         to_c[:3, 3], back[:3, 3] = c + [*shift, 0.0], -c
         return to_c @ _yaw_pose(0.0, 0.0, 0.0, yaw) @ back
+
+    def _place_distractors(
+        self, seed: int, index: int, T_world_pack: np.ndarray, prints: list[np.ndarray]
+    ) -> None:
+        """Up to `max_distractors` of the unlabelled boxes, on the table in and around the
+        tray (pack frame: within its half-size plus 0.15 m), any yaw, random colours, off the
+        footprints `prints` of the parts in the scene; the others parked. Drawn from their
+        own stream, as the pack's turn is."""
+        if not self._distractors:
+            return
+        rng = np.random.default_rng([int(seed), int(index), 2])
+        n = int(rng.integers(0, self.config.max_distractors + 1))
+        chosen = set(rng.choice(len(self._distractors), size=n, replace=False).tolist())
+        base_z = float(np.asarray(self.cell.pack_center, float)[2])
+        reach = self._tray_half + 0.15
+        centre = np.asarray(self.cell.spec.pack.tray.center[:2], float)
+        for k, (name, size) in enumerate(self._distractors):
+            T = np.eye(4)
+            T[:3, 3] = (0.0, 0.0, PARKED_Z)
+            if k in chosen:
+                for _ in range(12):
+                    x, y = centre + rng.uniform(-reach, reach)
+                    local = _yaw_pose(x, y, 0.0, rng.uniform(-math.pi, math.pi))
+                    cand = T_world_pack @ local
+                    in_tray = bool(np.all(np.abs([x, y] - centre) <= self._tray_half))
+                    floor = self.cell.spec.pack.tray.floor if in_tray else 0.0
+                    cand[2, 3] = base_z + floor + size[2] / 2.0  # on the tray's floor or table
+                    fp = _footprint(cand, size)
+                    if not any(_overlap(fp, q) for q in prints):
+                        T = cand
+                        prints.append(fp)
+                        break
+            self.sim.set_body_pose(name, T)
+            set_body_color(self.sim, name, _jitter_color(rng, (0.5, 0.5, 0.5, 1.0), 1.0))
 
     def _place(self, rng: np.random.Generator) -> dict[str, np.ndarray]:
         """Jittered poses of the main components (no screws), footprints kept apart and
@@ -248,6 +293,8 @@ class SceneRandomizer:
                 park[:3, 3] = (0.0, 0.0, PARKED_Z)
                 sim.set_body_pose(cid, park)
             set_body_color(sim, cid, _jitter_color(rng, comp.color, 0.12))
+        prints = [_footprint(poses[c], comps[c].size) for c in sorted(present)]
+        self._place_distractors(seed, index, T_world_pack, prints)
         for name, rgba in self._static_colors.items():
             set_body_color(sim, name, _jitter_color(rng, rgba, 0.05))
         # arms: the imaging arm at an IK solution, the other at its observation pose or home
