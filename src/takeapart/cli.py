@@ -86,8 +86,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
 COMMAND_MODULES = tuple(module for module, _ in COMMANDS.values())
 
 # commands that never load the simulator (planning, tasks and learning import no pybullet, a
-# test of tests/test_structure.py): they skip `_quiet_pybullet`, whose import is 0.1-0.2 s of
-# a `takeapart plan` (issue 13); tests/cli/test_lazy_help.py runs them and finds no banner
+# test of tests/test_structure.py): they skip `_quiet_pybullet`, so that the simulator stays
+# out of what does not use it (its import is 0.06-0.1 s alone on the machine, too little to
+# show in a whole `plan`); tests/cli/test_lazy_help.py runs them and finds no banner
 WITHOUT_SIMULATOR = frozenset({"plan", "tasks", "learn"})
 
 

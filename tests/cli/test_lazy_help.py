@@ -59,7 +59,6 @@ def test_blas_runs_on_one_thread_unless_the_user_says_otherwise():
     assert env == {**BLAS_THREADS, "OPENBLAS_NUM_THREADS": "4"}
 
 
-
 BANNER = "pybullet build time"
 
 

@@ -25,10 +25,9 @@ def _iou(a: np.ndarray, b: np.ndarray) -> float:
 @pytest.fixture(scope="module")
 def samples():
     # on the cell's own pack pose, no distractors (the draws these tests were written on):
-    # turned, seed 11
-    # draws a service plug cut to a 26 x 7 px sliver by the image's top edge, whose simplified
-    # polygon (0.7 px tolerance on a 7 px height) has IoU 0.78; turned packs are in
-    # test_dataset_turned_pack.py
+    # turned, seed 11 draws a service plug cut to a 26 x 7 px sliver by the image's top edge,
+    # whose simplified polygon (0.7 px tolerance on a 7 px height) has IoU 0.78; turned packs
+    # are in test_dataset_turned_pack.py
     cfg = DatasetConfig(count=4, seed=11, width=320, height=240, pack_yaw_deg=0.0,
                         pack_shift_m=0.0, max_distractors=0)  # fmt: skip
     with SceneRandomizer(cfg) as scene:

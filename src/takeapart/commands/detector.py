@@ -86,10 +86,9 @@ def dataset(
         raise UserError("detector dataset: give the output folder with --out DIR")
     if jobs < 1:
         raise UserError(f"detector dataset: --jobs {jobs}: expected a positive integer")
-    scene = {"pack_yaw_deg": pack_yaw_deg, "pack_shift_m": pack_shift_m,
-             "max_distractors": distractors}  # fmt: skip
-    given = {k: v for k, v in scene.items() if v is not None}
-    cfg = DatasetConfig(count=count, seed=seed, width=width, height=height, **given)
+    cfg = DatasetConfig.given(count=count, seed=seed, width=width, height=height,
+                              pack_yaw_deg=pack_yaw_deg, pack_shift_m=pack_shift_m,
+                              max_distractors=distractors)  # fmt: skip
     summary = write_dataset(out, cfg, jobs=jobs, progress=_stderr_progress)
     s = summary["splits"]
     _emit(

@@ -68,6 +68,12 @@ class DatasetConfig:
             raise UserError(f"dataset: --distractors {self.max_distractors}: expected 0 to "
                             f"{len(DISTRACTOR_SIZES)}")  # fmt: skip
 
+    @classmethod
+    def given(cls, **fields: object) -> DatasetConfig:
+        """A configuration of the fields given, those None left at their defaults (the
+        command-line options that were not set)."""
+        return cls(**{k: v for k, v in fields.items() if v is not None})
+
     @property
     def turns_pack(self) -> bool:
         return self.pack_yaw_deg > 0.0 or self.pack_shift_m > 0.0

@@ -67,8 +67,7 @@ def generate_test_images(
     """``count`` images rendered in memory (as the data-set writer would draw them); the
     pack's turn and the distractors as `DatasetConfig`'s defaults say, unless `scene` gives
     `pack_yaw_deg`, `pack_shift_m` or `max_distractors` (None: the default)."""
-    given = {k: v for k, v in scene.items() if v is not None}
-    cfg = DatasetConfig(count=max(count, 1), seed=seed, **given)
+    cfg = DatasetConfig.given(count=max(count, 1), seed=seed, **scene)
     out = []
     with SceneRandomizer(cfg) as scene:
         for i in range(count):
@@ -155,9 +154,9 @@ def evaluate_detector(
         scene = {"pack_yaw_deg": pack_yaw_deg, "pack_shift_m": pack_shift_m,
                  "max_distractors": max_distractors}  # fmt: skip
         images = generate_test_images(count, seed, **scene)
-        drawn = DatasetConfig()
+        drawn = DatasetConfig.given(**scene)
         source = {"data": None, "generated": count, "seed": seed}
-        source.update({k: getattr(drawn, k) if v is None else v for k, v in scene.items()})
+        source.update({k: getattr(drawn, k) for k in scene})
     if not images:
         from takeapart.errors import UserError
 

@@ -148,10 +148,10 @@ class SceneRandomizer:
         rng = np.random.default_rng([int(seed), int(index), 1])
         yaw = rng.uniform(-math.radians(cfg.pack_yaw_deg), math.radians(cfg.pack_yaw_deg))
         shift = rng.uniform(-cfg.pack_shift_m, cfg.pack_shift_m, 2)
-        c = np.array([*np.asarray(self.cell.pack_center, float)[:2], 0.0])
-        to_c, back = np.eye(4), np.eye(4)
-        to_c[:3, 3], back[:3, 3] = c + [*shift, 0.0], -c
-        return to_c @ _yaw_pose(0.0, 0.0, 0.0, yaw) @ back
+        cx, cy = np.asarray(self.cell.pack_center, float)[:2]
+        back = np.eye(4)
+        back[:2, 3] = (-cx, -cy)
+        return _yaw_pose(cx + shift[0], cy + shift[1], 0.0, yaw) @ back
 
     def _place_distractors(
         self, seed: int, index: int, T_world_pack: np.ndarray, prints: list[np.ndarray]
